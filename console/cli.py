@@ -1,0 +1,53 @@
+"""The ``xilbench`` entry point: one command, one subcommand per operator action.
+
+Each subcommand lives in ``console/commands/<name>.py`` with ``register(subparsers)`` and
+``main(args) -> int``. Errors of the ``XilbenchError`` tree become one line on stderr and a
+non-zero exit status; anything else is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+from collections.abc import Sequence
+
+from sim.errors import XilbenchError
+
+# Order is the order in --help.
+COMMANDS = ("configs", "run", "node", "router", "bench_emulator", "compare", "study", "runs")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="xilbench",
+        description="Operator console for distributed X-in-the-loop FCEV powertrain tests. "
+        "With no subcommand, opens the console (TUI).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"console.commands.{name}").register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    os.environ.setdefault("RERUN_ANALYTICS", "0")
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command is None:
+            from console.commands import tui
+
+            return tui.main(args)
+        return int(args.func(args))
+    except XilbenchError as err:
+        print(f"xilbench: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("xilbench: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""Run orchestration: the contract the CLI and the TUI use to make a run.
+
+``execute_run(request, observer, stop)`` runs one configuration to its end (or until ``stop``
+is set, or a fault) and returns the committed run folder. Live data reaches the observer in
+batches (``SampleBatch``) so that a UI can throttle; events are short texts with a level.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal, Protocol
+
+import numpy as np
+
+Mode = Literal["accelerated", "realtime"]
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """Everything that defines a run (the CLI's `xilbench run` options)."""
+
+    config: str
+    """Configuration name (A1..B3 or a user's)."""
+    cycle: str = "wltc-class3b"
+    """Cycle name (``wltc-class1`` ... ``wltc-class3b``) or a CSV path."""
+    duration_s: float | None = None
+    """Simulated seconds to run; ``None`` is the whole cycle."""
+    mode: Mode = "accelerated"
+    preset: str = "default"
+    """Preset name (``default``, ``paper``) or a TOML path."""
+    runs_dir: Path = Path("runs")
+    seed: int = 0
+    rrd: Path | None = None
+    """Extra copy of the recording; the run folder always gets ``recording.rrd``."""
+    viewer: str | None = None
+    """Rerun viewer URL to stream to live, or ``None``."""
+    config_file: Path | None = None
+    """A user's configurations file (adds to / overrides the shipped A1..B3)."""
+    options: dict[str, str] = field(default_factory=dict)
+    """Configuration-specific options (remote endpoint, CAN interface, ...)."""
+
+
+@dataclass(frozen=True)
+class SampleBatch:
+    """Consecutive 100 Hz samples: ``time_s`` and one array per signal (same length)."""
+
+    time_s: np.ndarray
+    columns: dict[str, np.ndarray]
+
+
+class RunObserver(Protocol):
+    """Receives live data from a run; called from the run's thread, must not block long."""
+
+    def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None: ...
+
+    def on_samples(self, batch: SampleBatch) -> None: ...
+
+    def on_event(self, level: Literal["info", "warning", "error"], text: str) -> None: ...
+
+
+class NullObserver:
+    def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
+        pass
+
+    def on_samples(self, batch: SampleBatch) -> None:
+        pass
+
+    def on_event(self, level: Literal["info", "warning", "error"], text: str) -> None:
+        pass
+
+
+def execute_run(
+    request: RunRequest,
+    observer: RunObserver | None = None,
+    stop: threading.Event | None = None,
+) -> Path:
+    """Run ``request`` and return the committed run folder (status complete or aborted)."""
+    raise NotImplementedError  # filled in by the simulation issue (A1) and the link issue
