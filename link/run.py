@@ -3,6 +3,10 @@
 ``execute_run(request, observer, stop)`` runs one configuration to its end (or until ``stop``
 is set, or a fault) and returns the committed run folder. Live data reaches the observer in
 batches (``SampleBatch``) so that a UI can throttle; events are short texts with a level.
+``on_start`` gets the (still hidden) run folder: an observer may write files into it (the
+console's Rerun recorder writes ``recording.rrd``) and must close them in ``on_finish``, which
+runs before the folder is committed. ``link`` never imports rerun or textual: recording and
+display are observers supplied by ``console``.
 """
 
 from __future__ import annotations
@@ -59,6 +63,10 @@ class RunObserver(Protocol):
 
     def on_event(self, level: Literal["info", "warning", "error"], text: str) -> None: ...
 
+    def on_finish(self, status: str, reason: str | None) -> None:
+        """Called before the run folder is committed: flush and close files written into it."""
+        ...
+
 
 class NullObserver:
     def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
@@ -68,6 +76,9 @@ class NullObserver:
         pass
 
     def on_event(self, level: Literal["info", "warning", "error"], text: str) -> None:
+        pass
+
+    def on_finish(self, status: str, reason: str | None) -> None:
         pass
 
 
