@@ -1,0 +1,448 @@
+"""The run controller of a networked configuration (A2–A4, B1–B3).
+
+It starts the local node processes (``python -m console.cli node ...``, the same command a
+remote site runs by hand), waits for the nodes to appear (liveliness), sends each the run setup
+(HELLO, repeated until READY), gives a common start time (START), follows the run (liveliness
+and ABORT for faults; TABLE batches under ``xil/<run_id>/data/**`` for the data) and stops the
+nodes (STOP). It returns the collected tables; ``link.run`` writes them into the run folder.
+
+Topology on one machine: the controller listens on E0; node II listens on E2 and connects to
+E0; node I listens on E1 and connects to E0 and E2 — a full mesh of direct peer links, so the
+coupling traffic never takes a detour through the controller. With a remote node, the remote
+node's endpoint replaces E2 (both the controller and the local node connect to it).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import zenoh
+
+from link import keys
+from link import wire as w
+from link.session import SessionOptions, TlsOptions, local_endpoint, open_session
+from link.setup import RunSetup
+from sim.errors import LinkError
+
+SignalsCallback = Callable[[np.ndarray, dict[str, np.ndarray]], None]
+EventCallback = Callable[[str, str], None]
+
+
+@dataclass(frozen=True)
+class NodePlacement:
+    """Where the two nodes run: both local, or one at ``remote_endpoint``."""
+
+    remote_role: w.Role | None = None
+    remote_endpoint: str | None = None
+    tls: TlsOptions | None = None
+    appear_timeout_s: float = 20.0
+    """How long to wait for a node to show up (local ones start in about a second)."""
+
+
+@dataclass
+class ControllerResult:
+    status: str
+    """``complete`` or ``aborted``."""
+    reason: str | None
+    signals: pd.DataFrame
+    link: pd.DataFrame
+    health: pd.DataFrame
+    nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    bad_messages: int = 0
+    wall_s: float = 0.0
+
+
+class _Collector:
+    """TABLE batches by (table, role), and the live merge of both nodes' signal rows."""
+
+    def __init__(self, on_signals: SignalsCallback | None) -> None:
+        self.batches: dict[tuple[w.Table, w.Role], list[w.TableBatch]] = {}
+        self.rows: dict[tuple[w.Table, w.Role], int] = {}
+        self.on_signals = on_signals
+        self._pending: dict[w.Role, list[w.TableBatch]] = {w.Role.I: [], w.Role.II: []}
+        self._emitted = 0
+
+    def add(self, batch: w.TableBatch) -> None:
+        key = (batch.table, batch.role)
+        self.batches.setdefault(key, []).append(batch)
+        n = len(next(iter(batch.columns.values())))
+        self.rows[key] = self.rows.get(key, 0) + n
+        if batch.table == w.Table.SIGNALS and self.on_signals is not None:
+            self._pending[batch.role].append(batch)
+            self._emit()
+
+    def _emit(self) -> None:
+        # Both nodes' rows of the same exchanges, in order (batches arrive in order per node).
+        avail = min(self.rows.get((w.Table.SIGNALS, r), 0) for r in (w.Role.I, w.Role.II))
+        if avail <= self._emitted or self.on_signals is None:
+            return
+        merged: dict[str, np.ndarray] = {}
+        time_s = None
+        for role in (w.Role.I, w.Role.II):
+            cols = _concat(self._pending[role])
+            start = self._pending[role][0].first_step if self._pending[role] else 0
+            lo, hi = self._emitted - start, avail - start
+            for name, col in cols.items():
+                if name == "time_s":
+                    time_s = col[lo:hi]
+                else:
+                    merged[name] = col[lo:hi]
+            rest = {n: c[hi:] for n, c in cols.items()}
+            self._pending[role] = (
+                [w.TableBatch(w.Table.SIGNALS, role, avail, rest)]
+                if len(next(iter(rest.values()))) else []
+            )
+        self._emitted = avail
+        if time_s is not None:
+            self.on_signals(time_s, merged)
+
+    def frame(self, table: w.Table, role: w.Role) -> pd.DataFrame:
+        batches = self.batches.get((table, role), [])
+        if not batches:
+            return pd.DataFrame()
+        df = pd.DataFrame(_concat(batches))
+        if table != w.Table.LINK:
+            df = df.drop_duplicates(subset=df.columns[0:1]).reset_index(drop=True)
+        return df
+
+
+def _concat(batches: list[w.TableBatch]) -> dict[str, np.ndarray]:
+    if not batches:
+        return {}
+    names = list(batches[0].columns)
+    return {n: np.concatenate([b.columns[n] for b in batches]) for n in names}
+
+
+class Controller:
+    """One networked run from the controlling site's side."""
+
+    def __init__(
+        self,
+        setup: RunSetup,
+        placement: NodePlacement,
+        log_dir: Path,
+        *,
+        stop: threading.Event | None = None,
+        on_signals: SignalsCallback | None = None,
+        on_event: EventCallback | None = None,
+        python: str = sys.executable,
+    ) -> None:
+        self.setup = setup
+        self.placement = placement
+        self.log_dir = Path(log_dir)
+        self.stop_event = stop or threading.Event()
+        self.on_event = on_event or (lambda level, text: None)
+        self.python = python
+        self.collector = _Collector(on_signals)
+        self.cond = threading.Condition()
+        self.present: set[str] = set()
+        self.ready: dict[str, dict[str, Any]] = {}
+        self.done: dict[str, dict[str, Any]] = {}
+        self.aborted: dict[str, str] = {}
+        self.abort_reason: str | None = None
+        self.bad_messages = 0
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.running = False
+        self.seq = 0
+
+    # ------------------------------------------------------------ callbacks
+
+    def _decode(self, sample: zenoh.Sample) -> w.Message | None:
+        try:
+            return w.decode(sample.payload.to_bytes(), self.setup.run_id)
+        except w.DecodeError:
+            with self.cond:
+                self.bad_messages += 1
+            return None
+
+    def _on_data(self, sample: zenoh.Sample) -> None:
+        msg = self._decode(sample)
+        if msg is None:
+            return
+        if msg.header.kind != w.Kind.TABLE:
+            with self.cond:
+                self.bad_messages += 1
+            return
+        with self.cond:
+            self.collector.add(msg.body)
+            self.cond.notify_all()
+
+    def _on_ctl(self, sample: zenoh.Sample) -> None:
+        who = str(sample.key_expr).rsplit("/", 1)[-1]
+        if who == "ctl":
+            return  # our own START/STOP/ABORT
+        msg = self._decode(sample)
+        if msg is None:
+            return
+        with self.cond:
+            if who not in ("I", "II"):
+                self.bad_messages += 1
+            elif msg.header.kind == w.Kind.READY:
+                self.ready[who] = msg.body
+            elif msg.header.kind == w.Kind.DONE:
+                self.done[who] = msg.body
+            elif msg.header.kind == w.Kind.ABORT:
+                self.aborted[who] = msg.body
+                if self.abort_reason is None:
+                    self.abort_reason = f"node {who}: {msg.body}"
+            else:
+                self.bad_messages += 1
+            self.cond.notify_all()
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        who = str(sample.key_expr).rsplit("/", 1)[-1]
+        with self.cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.present.add(who)
+            else:
+                self.present.discard(who)
+                if (
+                    self.running
+                    and who in ("I", "II")
+                    and who not in self.done
+                    and self.abort_reason is None
+                ):
+                    self.abort_reason = f"lost node {who} (it stopped answering)"
+            self.cond.notify_all()
+
+    # ------------------------------------------------------------ processes
+
+    def _node_command(self, role: w.Role, listen: str, connect: list[str]) -> list[str]:
+        cmd = [self.python, "-m", "console.cli", "node", role.name, "--listen", listen]
+        for ep in connect:
+            cmd += ["--connect", ep]
+        cmd += ["--wait", f"{self.placement.appear_timeout_s + 60:g}"]
+        tls = self.placement.tls
+        if tls is not None and tls.root_ca is not None:
+            cmd += ["--tls-root-ca", str(tls.root_ca)]
+        return cmd
+
+    def _spawn(self, role: w.Role, listen: str, connect: list[str]) -> None:
+        log = open(self.log_dir / f"node-{role.name}.log", "wb")  # noqa: SIM115 - lives with proc
+        proc = subprocess.Popen(
+            self._node_command(role, listen, connect),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
+        log.close()
+        self.procs[role.name] = proc
+        self.on_event("info", f"started node {role.name} (pid {proc.pid}) on {listen}")
+
+    def _proc_failure(self) -> str | None:
+        for name, proc in self.procs.items():
+            code = proc.poll()
+            if code is not None and name not in self.done:
+                tail = (self.log_dir / f"node-{name}.log").read_bytes().decode(errors="replace")
+                last = tail.strip().splitlines()[-1] if tail.strip() else "no output"
+                return f"node {name} exited with status {code}: {last}"
+        return None
+
+    # ------------------------------------------------------------ run
+
+    def _ctl(self, session: zenoh.Session, kind: w.Kind, body: Any = "") -> None:
+        self.seq += 1
+        rid = self.setup.run_id
+        now = time.time_ns()
+        if kind == w.Kind.START:
+            data = w.encode_start(rid, self.seq, now, int(body))
+        else:
+            data = w.encode_text(kind, rid, self.seq, 0, now, str(body))
+        session.put(
+            keys.run_ctl(rid, "ctl"), data, congestion_control=zenoh.CongestionControl.BLOCK
+        )
+
+    def _wait(self, pred: Callable[[], bool], timeout_s: float) -> bool:
+        """Wait for ``pred`` (under ``cond``); also stops on a fault or a dead process."""
+        deadline = time.monotonic() + timeout_s
+        with self.cond:
+            while not pred():
+                if self.abort_reason is not None:
+                    return False
+                failure = self._proc_failure()
+                if failure is not None:
+                    self.abort_reason = failure
+                    return False
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self.cond.wait(min(left, 0.1))
+        return True
+
+    def run(self) -> ControllerResult:
+        rid = self.setup.run_id
+        pl = self.placement
+        e0 = local_endpoint()
+        remote = pl.remote_endpoint
+        connect = (remote,) if remote else ()
+        session = open_session(SessionOptions(listen=(e0,), connect=connect, tls=pl.tls))
+        t0 = time.perf_counter()
+        status, reason = "complete", None
+        try:
+            token = session.liveliness().declare_token(keys.run_alive(rid, "ctl"))
+            subs = [
+                session.declare_subscriber(f"xil/{rid}/data/**", self._on_data),
+                session.declare_subscriber(keys.run_ctl(rid, "*"), self._on_ctl),
+                session.liveliness().declare_subscriber(
+                    "xil/alive/node/*", self._on_alive, history=True
+                ),
+                session.liveliness().declare_subscriber(
+                    keys.run_alive(rid, "*"), self._on_alive, history=True
+                ),
+            ]
+            try:
+                self._start_nodes(e0)
+                self._handshake(session)
+                self._ctl(session, w.Kind.START, time.time_ns() + self._start_margin_ns())
+                with self.cond:
+                    self.running = True
+                self.on_event("info", f"run {rid} started ({self.setup.mode})")
+                self._follow(session)
+            finally:
+                if self.abort_reason is not None:
+                    status, reason = "aborted", self.abort_reason
+                    self._ctl(session, w.Kind.ABORT, self.abort_reason)
+                    # Let a surviving node publish what it has.
+                    self._wait(
+                        lambda: all(
+                            r in self.done or r in self.aborted or r not in self.present
+                            for r in ("I", "II")
+                        ),
+                        3.0,
+                    )
+                self._ctl(session, w.Kind.STOP, "end of run")
+                self._reap()
+                token.undeclare()
+                for sub in subs:
+                    sub.undeclare()
+        finally:
+            session.close()
+        with self.cond:
+            col = self.collector
+            signals = _merge_signals(
+                col.frame(w.Table.SIGNALS, w.Role.I), col.frame(w.Table.SIGNALS, w.Role.II)
+            )
+            link = col.frame(w.Table.LINK, w.Role.I)
+            health = _health(col)
+            nodes = {r: {**self.ready.get(r, {}), **self.done.get(r, {})} for r in ("I", "II")}
+            bad = self.bad_messages
+        return ControllerResult(
+            status, reason, signals, link, health, nodes, bad, time.perf_counter() - t0
+        )
+
+    def _start_margin_ns(self) -> int:
+        return 500_000_000 if self.setup.mode == "realtime" else 0
+
+    def _start_nodes(self, e0: str) -> None:
+        pl = self.placement
+        local = [r for r in (w.Role.II, w.Role.I) if r != pl.remote_role]
+        listen = {r: local_endpoint() for r in local}
+        for role in local:
+            connect = [e0]
+            if role == w.Role.I:
+                connect.append(pl.remote_endpoint if pl.remote_role else listen[w.Role.II])
+            elif pl.remote_role == w.Role.I and pl.remote_endpoint:
+                connect.append(pl.remote_endpoint)
+            self._spawn(role, listen[role], connect)
+        for role in (w.Role.I, w.Role.II):
+            where = (
+                pl.remote_endpoint if role == pl.remote_role else listen.get(role, "local")
+            )
+            if not self._wait(lambda r=role: r.name in self.present, pl.appear_timeout_s):
+                raise LinkError(
+                    self.abort_reason
+                    or f"node {role.name} did not appear at {where} within "
+                    f"{pl.appear_timeout_s:g} s"
+                )
+
+    def _handshake(self, session: zenoh.Session) -> None:
+        hello = {
+            r: w.encode_json(w.Kind.HELLO, self.setup.run_id, 0, time.time_ns(),
+                             self.setup.to_json())
+            for r in ("I", "II")
+        }
+        deadline = time.monotonic() + self.placement.appear_timeout_s + 60.0
+        while True:
+            with self.cond:
+                missing = [r for r in ("I", "II") if r not in self.ready]
+            if not missing:
+                return
+            for r in missing:
+                session.put(keys.hello(r), hello[r])
+            if time.monotonic() > deadline:
+                raise LinkError(f"node(s) {', '.join(missing)} never got ready")
+            if not self._wait(lambda m=missing: any(r in self.ready for r in m), 0.25):
+                if self.abort_reason is not None:
+                    raise LinkError(self.abort_reason)
+
+    def _follow(self, session: zenoh.Session) -> None:
+        stop_sent = False
+        while True:
+            if self._wait(lambda: len(self.done) == 2, 0.2):
+                break
+            if self.abort_reason is not None:
+                return
+            if self.stop_event.is_set() and not stop_sent:
+                self._ctl(session, w.Kind.STOP, "stopped by the operator")
+                self.on_event("warning", "stop requested: stopping the nodes")
+                stop_sent = True
+        # DONE says how many rows each node published; wait (briefly) until all are here.
+        def complete() -> bool:
+            for role, info in self.done.items():
+                for table, n in info.get("rows", {}).items():
+                    key = (w.Table[table.upper()], w.Role[role])
+                    if self.collector.rows.get(key, 0) < n:
+                        return False
+            return True
+
+        self._wait(complete, 5.0)
+        if stop_sent:
+            with self.cond:
+                self.abort_reason = self.abort_reason or "stopped by the operator"
+
+    def _reap(self) -> None:
+        for name, proc in self.procs.items():
+            try:
+                proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=5.0)
+                self.on_event("warning", f"node {name} did not exit; killed")
+
+
+def _merge_signals(one: pd.DataFrame, two: pd.DataFrame) -> pd.DataFrame:
+    if one.empty or two.empty:
+        return one if two.empty else two
+    dup = [c for c in two.columns if c in one.columns and c != "time_s"]
+    two = two.drop(columns=dup)
+    return one.merge(two, on="time_s", how="outer").sort_values("time_s").reset_index(drop=True)
+
+
+def _health(col: _Collector) -> pd.DataFrame:
+    frames = []
+    for role in (w.Role.I, w.Role.II):
+        df = col.frame(w.Table.HEALTH, role)
+        if not df.empty:
+            df.insert(0, "node", role.name)
+            frames.append(df)
+    if not frames:
+        return pd.DataFrame(
+            {"node": pd.Series(dtype=str), "step": pd.Series(dtype=np.int64),
+             "lateness_s": pd.Series(dtype=float), "period_s": pd.Series(dtype=float),
+             "compute_s": pd.Series(dtype=float), "late": pd.Series(dtype=bool),
+             "overrun": pd.Series(dtype=bool)}
+        )
+    out = pd.concat(frames, ignore_index=True)
+    out["step"] = out["step"].astype(np.int64)
+    out["late"] = out["late"].astype(bool)
+    out["overrun"] = out["overrun"].astype(bool)
+    return out

@@ -1,0 +1,305 @@
+"""Link delay and loss models, one draw per exchange and direction, seeded.
+
+A configuration's ``link`` field selects the model (``link/configs.toml``):
+
+* ``none``               — no delay, no loss;
+* ``fixed:<s>``          — a fixed one-way delay in each direction (``fixed:0.2`` is A2's 0.4 s
+                           roundtrip); ``fixed:<fwd>,<back>`` for an asymmetric link;
+* ``profile:<name>``     — a statistical roundtrip profile, ``link/profiles/<name>.toml`` or a
+                           ``.toml`` path (fitted to the paper's Table 9, see ``fit_profile``);
+* ``replay:<path>``      — the roundtrip series of an earlier run (its folder or its
+                           ``link.parquet``), repeated from the start if the run is longer.
+
+Each model draws a *roundtrip* per exchange k and splits it into the two one-way delays of that
+exchange (forward I → II and backward II → I; a symmetric path, half each, in whole
+nanoseconds so that forward + backward is exactly the roundtrip). The coupling message of
+exchange k and the echo that rides back with it share that exchange's draw. The node that
+*receives* a direction applies its delay; both nodes draw the same series from the same seed,
+so the run is deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim.errors import ConfigError
+
+NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class LinkDraw:
+    """One run's delays per exchange: ``forward_ns[k]`` (I → II), ``backward_ns[k]`` (II → I)
+    in ns; ``lost_*[k]`` is True where that direction drops exchange k's packet."""
+
+    forward_ns: np.ndarray
+    backward_ns: np.ndarray
+    lost_forward: np.ndarray
+    lost_backward: np.ndarray
+
+    @property
+    def roundtrip_s(self) -> np.ndarray:
+        return (self.forward_ns + self.backward_ns) / NS
+
+    def min_one_way_ns(self) -> int:
+        return int(min(self.forward_ns.min(initial=0), self.backward_ns.min(initial=0)))
+
+
+def _split(rtt_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    fwd = rtt_ns // 2
+    return fwd, rtt_ns - fwd
+
+
+@dataclass(frozen=True)
+class NoDelay:
+    """``none``: zero delay, nothing lost."""
+
+    spec: str = "none"
+
+    def draw(self, n: int, seed: int) -> LinkDraw:
+        z = np.zeros(n, dtype=np.int64)
+        f = np.zeros(n, dtype=bool)
+        return LinkDraw(z, z.copy(), f, f.copy())
+
+
+@dataclass(frozen=True)
+class FixedDelay:
+    """``fixed:<s>``: a fixed one-way delay per direction [s]."""
+
+    forward_s: float
+    backward_s: float
+    spec: str = "fixed"
+
+    def draw(self, n: int, seed: int) -> LinkDraw:
+        fwd = np.full(n, round(self.forward_s * NS), dtype=np.int64)
+        back = np.full(n, round(self.backward_s * NS), dtype=np.int64)
+        f = np.zeros(n, dtype=bool)
+        return LinkDraw(fwd, back, f, f.copy())
+
+
+@dataclass(frozen=True)
+class ProfileDelay:
+    """A statistical roundtrip profile: ``min_s`` + a gamma body, plus rare uniform spikes in
+    [``spike_min_s``, ``max_s``], clipped to [``min_s``, ``max_s``]; packets lost at
+    ``loss_rate`` in each direction independently."""
+
+    name: str
+    min_s: float
+    body_mean_s: float
+    """Mean of the body (without spikes) [s], ``min_s`` included."""
+    body_sd_s: float
+    spike_prob: float
+    spike_min_s: float
+    max_s: float
+    loss_rate: float
+    target_mean_s: float
+    target_sd_s: float
+    spec: str = "profile"
+
+    def draw(self, n: int, seed: int) -> LinkDraw:
+        # A separate stream per purpose so that adding loss does not change the delays.
+        ss = np.random.SeedSequence([seed, 0x11AC])
+        r_body, r_spike, r_loss = (np.random.default_rng(s) for s in ss.spawn(3))
+        excess = self.body_mean_s - self.min_s
+        shape = (excess / self.body_sd_s) ** 2
+        scale = self.body_sd_s**2 / excess
+        rtt = self.min_s + r_body.gamma(shape, scale, n)
+        spikes = r_spike.random(n) < self.spike_prob
+        rtt[spikes] = r_spike.uniform(self.spike_min_s, self.max_s, int(spikes.sum()))
+        rtt = np.clip(rtt, self.min_s, self.max_s)
+        fwd, back = _split(np.round(rtt * NS).astype(np.int64))
+        lost_f = r_loss.random(n) < self.loss_rate
+        lost_b = r_loss.random(n) < self.loss_rate
+        return LinkDraw(fwd, back, lost_f, lost_b)
+
+
+@dataclass(frozen=True)
+class ReplayDelay:
+    """``replay:<path>``: the recorded roundtrip series (and its losses), from the start."""
+
+    source: Path
+    rtt_ns: np.ndarray
+    lost: np.ndarray
+    spec: str = "replay"
+
+    def draw(self, n: int, seed: int) -> LinkDraw:
+        idx = np.arange(n) % len(self.rtt_ns)
+        fwd, back = _split(self.rtt_ns[idx])
+        lost = self.lost[idx]
+        return LinkDraw(fwd, back, lost, np.zeros(n, dtype=bool))
+
+
+DelayModel = NoDelay | FixedDelay | ProfileDelay | ReplayDelay
+
+
+def fit_profile(
+    mean_s: float, sd_s: float, max_s: float, spike_prob: float, spike_min_s: float, min_s: float
+) -> tuple[float, float]:
+    """Body mean and sd [s] such that the mixture (body, spikes) has ``mean_s`` and ``sd_s``.
+
+    Moment matching: spikes ~ U(spike_min, max) with probability p have mean m_s and variance
+    v_s, so the body needs m_b = (m − p·m_s)/(1 − p) and
+    E_b[X²] = (sd² + m² − p·(v_s + m_s²))/(1 − p). Clipping at ``max_s`` is ignored (the gamma
+    body's tail beyond a few seconds is far below 1e-6).
+    """
+    p = spike_prob
+    m_s = 0.5 * (spike_min_s + max_s)
+    v_s = (max_s - spike_min_s) ** 2 / 12.0
+    m_b = (mean_s - p * m_s) / (1.0 - p)
+    e2_b = (sd_s**2 + mean_s**2 - p * (v_s + m_s**2)) / (1.0 - p)
+    var_b = e2_b - m_b**2
+    if not (m_b > min_s and var_b > 0):
+        raise ValueError("spikes too large for this mean/sd")
+    return m_b, math.sqrt(var_b)
+
+
+_PROFILE_KEYS = {
+    "description": str,
+    "source": str,
+    "mean_s": float,
+    "sd_s": float,
+    "min_s": float,
+    "max_s": float,
+    "spike_prob": float,
+    "spike_min_s": float,
+    "loss_rate": float,
+}
+
+
+def load_profile(ref: str) -> ProfileDelay:
+    """A shipped profile by name (``campus-ethernet``) or a ``.toml`` file path."""
+    if ref.endswith(".toml"):
+        path = Path(ref)
+        try:
+            text = path.read_text()
+        except OSError as err:
+            raise ConfigError(f"{path}: cannot read delay profile: {err.strerror}") from err
+        source = str(path)
+    else:
+        res = resources.files("link").joinpath("profiles", f"{ref}.toml")
+        if not res.is_file():
+            shipped = sorted(
+                p.name.removesuffix(".toml")
+                for p in resources.files("link").joinpath("profiles").iterdir()
+                if p.name.endswith(".toml")
+            )
+            raise ConfigError(f"unknown delay profile {ref!r}; shipped: {', '.join(shipped)}")
+        text = res.read_text()
+        source = f"link/profiles/{ref}.toml"
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{source}: {err}") from err
+    table = data.get("profile")
+    if not isinstance(table, dict):
+        raise ConfigError(f"{source}: missing table [profile]")
+    return _profile_from_table(source, ref, table)
+
+
+def _profile_from_table(source: str, name: str, table: dict[str, Any]) -> ProfileDelay:
+    vals: dict[str, Any] = {}
+    for key in sorted(set(table) - set(_PROFILE_KEYS)):
+        raise ConfigError(f"{source}: [profile] unknown key {key!r}")
+    for key, typ in _PROFILE_KEYS.items():
+        if key not in table:
+            raise ConfigError(f"{source}: [profile] missing key {key!r}")
+        v = table[key]
+        if typ is float:
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ConfigError(f"{source}: [profile].{key} must be a finite number")
+            v = float(v)
+            if v < 0:
+                raise ConfigError(f"{source}: [profile].{key} must be ≥ 0")
+        elif not isinstance(v, str):
+            raise ConfigError(f"{source}: [profile].{key} must be a string")
+        vals[key] = v
+    for key in ("spike_prob", "loss_rate"):
+        if vals[key] >= 1:
+            raise ConfigError(f"{source}: [profile].{key} must be < 1")
+    if not vals["min_s"] < vals["mean_s"] < vals["max_s"]:
+        raise ConfigError(f"{source}: [profile] needs min_s < mean_s < max_s")
+    if not vals["min_s"] <= vals["spike_min_s"] <= vals["max_s"]:
+        raise ConfigError(f"{source}: [profile].spike_min_s must lie in [min_s, max_s]")
+    if vals["sd_s"] <= 0:
+        raise ConfigError(f"{source}: [profile].sd_s must be > 0")
+    try:
+        m_b, s_b = fit_profile(
+            vals["mean_s"],
+            vals["sd_s"],
+            vals["max_s"],
+            vals["spike_prob"],
+            vals["spike_min_s"],
+            vals["min_s"],
+        )
+    except ValueError as err:
+        raise ConfigError(f"{source}: [profile].spike_prob: {err}") from err
+    return ProfileDelay(
+        name=name,
+        min_s=vals["min_s"],
+        body_mean_s=m_b,
+        body_sd_s=s_b,
+        spike_prob=vals["spike_prob"],
+        spike_min_s=vals["spike_min_s"],
+        max_s=vals["max_s"],
+        loss_rate=vals["loss_rate"],
+        target_mean_s=vals["mean_s"],
+        target_sd_s=vals["sd_s"],
+    )
+
+
+def load_replay(ref: str) -> ReplayDelay:
+    """The ``rtt_s`` (and ``lost``) columns of a run folder's or a file's ``link.parquet``."""
+    import pyarrow.parquet as pq
+
+    path = Path(ref)
+    if path.is_dir():
+        path = path / "link.parquet"
+    try:
+        table = pq.read_table(path)
+    except (OSError, ValueError) as err:
+        raise ConfigError(f"{path}: cannot read a link table to replay: {err}") from err
+    if "rtt_s" not in table.column_names:
+        raise ConfigError(f"{path}: no column 'rtt_s' to replay")
+    rtt = np.asarray(table.column("rtt_s").to_numpy(zero_copy_only=False), dtype=np.float64)
+    if "lost" in table.column_names:
+        lost = np.asarray(table.column("lost").to_numpy(zero_copy_only=False), dtype=bool)
+    else:
+        lost = np.zeros(len(rtt), dtype=bool)
+    lost = lost | ~np.isfinite(rtt)
+    if len(rtt) == 0 or lost.all():
+        raise ConfigError(f"{path}: column 'rtt_s' has no roundtrip to replay")
+    if (rtt[~lost] < 0).any():
+        raise ConfigError(f"{path}: column 'rtt_s' has negative roundtrips")
+    rtt_ns = np.where(lost, 0, np.round(np.nan_to_num(rtt) * NS)).astype(np.int64)
+    return ReplayDelay(source=path, rtt_ns=rtt_ns, lost=lost)
+
+
+def parse_link_spec(spec: str, where: str = "link") -> DelayModel:
+    """The model named by a configuration's ``link`` field; ``where`` names it in errors."""
+    kind, _, arg = spec.partition(":")
+    kind = kind.strip()
+    if kind == "none" and not arg:
+        return NoDelay()
+    if kind == "fixed":
+        try:
+            parts = [float(x) for x in arg.split(",")]
+        except ValueError as err:
+            raise ConfigError(f"{where} = {spec!r}: fixed needs seconds, e.g. fixed:0.2") from err
+        if len(parts) not in (1, 2) or any(not math.isfinite(p) or p < 0 for p in parts):
+            raise ConfigError(f"{where} = {spec!r}: fixed:<s> or fixed:<fwd s>,<back s>, ≥ 0")
+        fwd, back = (parts[0], parts[0]) if len(parts) == 1 else (parts[0], parts[1])
+        return FixedDelay(fwd, back, spec=spec)
+    if kind == "profile" and arg:
+        return load_profile(arg)
+    if kind == "replay" and arg:
+        return load_replay(arg)
+    raise ConfigError(
+        f"{where} = {spec!r}: expected none, fixed:<s>, profile:<name> or replay:<path>"
+    )

@@ -1,0 +1,73 @@
+"""The link and loop-health tables of a networked run and their run.json summaries."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+LINK_COLUMNS = ("seq", "sent_s", "received_s", "rtt_s", "lost", "late")
+
+
+def link_table(raw: pd.DataFrame, packets: int) -> pd.DataFrame:
+    """One row per demand packet 0 .. packets−1; packets without an echo are ``lost``."""
+    out = pd.DataFrame({"seq": np.arange(packets, dtype=np.int64)})
+    if raw.empty:
+        for col in ("sent_s", "received_s", "rtt_s"):
+            out[col] = np.nan
+        out["late"] = False
+    else:
+        r = raw.copy()
+        r["seq"] = r["seq"].astype(np.int64)
+        r = r.drop_duplicates("seq").set_index("seq")
+        for col in ("sent_s", "received_s", "rtt_s"):
+            out[col] = r[col].reindex(out["seq"]).to_numpy()
+        out["late"] = r["late"].reindex(out["seq"]).fillna(0).to_numpy().astype(bool)
+    out["lost"] = ~np.isfinite(out["rtt_s"].to_numpy(dtype=float))
+    sent = np.arange(packets) * 0.01
+    out["sent_s"] = out["sent_s"].fillna(pd.Series(sent))
+    return out[list(LINK_COLUMNS)]
+
+
+def link_summary(link: pd.DataFrame) -> dict[str, Any]:
+    """Table 9's columns (packets, min, max, average, sd of the roundtrip [s]) and counts."""
+    rtt = link["rtt_s"].to_numpy(dtype=float)
+    got = rtt[np.isfinite(rtt)]
+    stats: dict[str, Any] = {
+        "packets": len(link),
+        "received": len(got),
+        "lost": int(link["lost"].sum()),
+        "late": int(link["late"].sum()),
+    }
+    if len(got):
+        stats |= {
+            "rtt_min_s": float(got.min()),
+            "rtt_max_s": float(got.max()),
+            "rtt_mean_s": float(got.mean()),
+            "rtt_sd_s": float(got.std(ddof=1)) if len(got) > 1 else 0.0,
+            "rtt_median_s": float(np.median(got)),
+            "rtt_p99_s": float(np.quantile(got, 0.99)),
+        }
+    return stats
+
+
+def health_summary(health: pd.DataFrame) -> dict[str, Any]:
+    """Per node: exchanges, late steps, overruns, worst and p99 lateness, mean loop period."""
+    out: dict[str, Any] = {}
+    if health.empty:
+        return out
+    for node, df in health.groupby("node"):
+        lat = df["lateness_s"].to_numpy(dtype=float)
+        per = df["period_s"].to_numpy(dtype=float)
+        per = per[np.isfinite(per)]
+        out[str(node)] = {
+            "steps": len(df),
+            "late_steps": int(df["late"].sum()),
+            "late_fraction": float(df["late"].mean()),
+            "overruns": int(df["overrun"].sum()),
+            "worst_lateness_s": float(lat.max()),
+            "p99_lateness_s": float(np.quantile(lat, 0.99)),
+            "mean_period_s": float(per.mean()) if len(per) else None,
+        }
+    return out
