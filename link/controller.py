@@ -14,6 +14,7 @@ node's endpoint replaces E2 (both the controller and the local node connect to i
 
 from __future__ import annotations
 
+import functools
 import subprocess
 import sys
 import threading
@@ -99,7 +100,8 @@ class _Collector:
             rest = {n: c[hi:] for n, c in cols.items()}
             self._pending[role] = (
                 [w.TableBatch(w.Table.SIGNALS, role, avail, rest)]
-                if len(next(iter(rest.values()))) else []
+                if len(next(iter(rest.values())))
+                else []
             )
         self._emitted = avail
         if time_s is not None:
@@ -227,7 +229,7 @@ class Controller:
         return cmd
 
     def _spawn(self, role: w.Role, listen: str, connect: list[str]) -> None:
-        log = open(self.log_dir / f"node-{role.name}.log", "wb")  # noqa: SIM115 - lives with proc
+        log = open(self.log_dir / f"node-{role.name}.log", "wb")
         proc = subprocess.Popen(
             self._node_command(role, listen, connect),
             stdout=log,
@@ -349,25 +351,30 @@ class Controller:
         for role in local:
             connect = [e0]
             if role == w.Role.I:
-                connect.append(pl.remote_endpoint if pl.remote_role else listen[w.Role.II])
+                connect.append(pl.remote_endpoint if pl.remote_endpoint else listen[w.Role.II])
             elif pl.remote_role == w.Role.I and pl.remote_endpoint:
                 connect.append(pl.remote_endpoint)
             self._spawn(role, listen[role], connect)
         for role in (w.Role.I, w.Role.II):
-            where = (
-                pl.remote_endpoint if role == pl.remote_role else listen.get(role, "local")
-            )
-            if not self._wait(lambda r=role: r.name in self.present, pl.appear_timeout_s):
+            where = pl.remote_endpoint if role == pl.remote_role else listen.get(role, "local")
+            if not self._wait(functools.partial(self._is_present, role.name), pl.appear_timeout_s):
                 raise LinkError(
                     self.abort_reason
                     or f"node {role.name} did not appear at {where} within "
                     f"{pl.appear_timeout_s:g} s"
                 )
 
+    def _is_present(self, name: str) -> bool:
+        return name in self.present
+
+    def _any_ready(self, names: tuple[str, ...]) -> bool:
+        return any(r in self.ready for r in names)
+
     def _handshake(self, session: zenoh.Session) -> None:
         hello = {
-            r: w.encode_json(w.Kind.HELLO, self.setup.run_id, 0, time.time_ns(),
-                             self.setup.to_json())
+            r: w.encode_json(
+                w.Kind.HELLO, self.setup.run_id, 0, time.time_ns(), self.setup.to_json()
+            )
             for r in ("I", "II")
         }
         deadline = time.monotonic() + self.placement.appear_timeout_s + 60.0
@@ -380,7 +387,7 @@ class Controller:
                 session.put(keys.hello(r), hello[r])
             if time.monotonic() > deadline:
                 raise LinkError(f"node(s) {', '.join(missing)} never got ready")
-            if not self._wait(lambda m=missing: any(r in self.ready for r in m), 0.25):
+            if not self._wait(functools.partial(self._any_ready, tuple(missing)), 0.25):
                 if self.abort_reason is not None:
                     raise LinkError(self.abort_reason)
 
@@ -395,6 +402,7 @@ class Controller:
                 self._ctl(session, w.Kind.STOP, "stopped by the operator")
                 self.on_event("warning", "stop requested: stopping the nodes")
                 stop_sent = True
+
         # DONE says how many rows each node published; wait (briefly) until all are here.
         def complete() -> bool:
             for role, info in self.done.items():
@@ -410,9 +418,13 @@ class Controller:
                 self.abort_reason = self.abort_reason or "stopped by the operator"
 
     def _reap(self) -> None:
+        # A node that lost its peer exits at once; one that is hung never will.
+        timeout = 5.0 if self.abort_reason is None else 1.5
         for name, proc in self.procs.items():
+            if not self.running and proc.poll() is None:
+                proc.terminate()  # still waiting for a HELLO that will never come
             try:
-                proc.wait(timeout=5.0)
+                proc.wait(timeout=timeout)
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(timeout=5.0)
@@ -436,10 +448,15 @@ def _health(col: _Collector) -> pd.DataFrame:
             frames.append(df)
     if not frames:
         return pd.DataFrame(
-            {"node": pd.Series(dtype=str), "step": pd.Series(dtype=np.int64),
-             "lateness_s": pd.Series(dtype=float), "period_s": pd.Series(dtype=float),
-             "compute_s": pd.Series(dtype=float), "late": pd.Series(dtype=bool),
-             "overrun": pd.Series(dtype=bool)}
+            {
+                "node": pd.Series(dtype=str),
+                "step": pd.Series(dtype=np.int64),
+                "lateness_s": pd.Series(dtype=float),
+                "period_s": pd.Series(dtype=float),
+                "compute_s": pd.Series(dtype=float),
+                "late": pd.Series(dtype=bool),
+                "overrun": pd.Series(dtype=bool),
+            }
         )
     out = pd.concat(frames, ignore_index=True)
     out["step"] = out["step"].astype(np.int64)

@@ -140,7 +140,7 @@ DelayModel = NoDelay | FixedDelay | ProfileDelay | ReplayDelay
 
 
 def fit_profile(
-    mean_s: float, sd_s: float, max_s: float, spike_prob: float, spike_min_s: float, min_s: float
+    *, mean_s: float, sd_s: float, max_s: float, spike_prob: float, spike_min_s: float, min_s: float
 ) -> tuple[float, float]:
     """Body mean and sd [s] such that the mixture (body, spikes) has ``mean_s`` and ``sd_s``.
 
@@ -231,12 +231,12 @@ def _profile_from_table(source: str, name: str, table: dict[str, Any]) -> Profil
         raise ConfigError(f"{source}: [profile].sd_s must be > 0")
     try:
         m_b, s_b = fit_profile(
-            vals["mean_s"],
-            vals["sd_s"],
-            vals["max_s"],
-            vals["spike_prob"],
-            vals["spike_min_s"],
-            vals["min_s"],
+            mean_s=vals["mean_s"],
+            sd_s=vals["sd_s"],
+            max_s=vals["max_s"],
+            spike_prob=vals["spike_prob"],
+            spike_min_s=vals["spike_min_s"],
+            min_s=vals["min_s"],
         )
     except ValueError as err:
         raise ConfigError(f"{source}: [profile].spike_prob: {err}") from err

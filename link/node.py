@@ -27,6 +27,7 @@ and dropped; older-than-newest packets are counted as late, repeated ones as dup
 
 from __future__ import annotations
 
+import functools
 import heapq
 import os
 import sys
@@ -64,10 +65,11 @@ class Stepper(Protocol):
 
 class _SimI:
     def __init__(self, setup: RunSetup) -> None:
-        from sim.coupling import VehicleFeedback
-        from sim.cycles import load_cycle
         from sim.modules import ModuleI
         from sim.presets import load_preset
+
+        from sim.coupling import VehicleFeedback
+        from sim.cycles import load_cycle
 
         self._fb = VehicleFeedback
         self.m = ModuleI(load_preset(setup.preset), load_cycle(setup.cycle))
@@ -85,9 +87,10 @@ class _SimI:
 
 class _SimII:
     def __init__(self, setup: RunSetup) -> None:
-        from sim.coupling import TorqueDemand
         from sim.modules import ModelDrivetrain, ModuleII
         from sim.presets import load_preset
+
+        from sim.coupling import TorqueDemand
 
         self._dem = TorqueDemand
         preset = load_preset(setup.preset)
@@ -401,7 +404,7 @@ class _Run:
                     if d <= 0:  # no emulated delay: deliver (and echo) from this thread
                         self._deliver(r)
                     else:
-                        self._schedule(now + d, lambda r=r: self._deliver(r))
+                        self._schedule(now + d, functools.partial(self._deliver, r))
             if self._pending_echo:
                 echoes, self._pending_echo = self._pending_echo, []
             self.cond.notify_all()
@@ -474,8 +477,11 @@ class _Run:
                 elif d <= 0:
                     self._echo_arrived(e, now)
                 else:
-                    self._schedule(now + d, lambda e=e: self._echo_arrived(e, self.node.clock()))
+                    self._schedule(now + d, functools.partial(self._echo_arrived_now, e))
             self.cond.notify_all()
+
+    def _echo_arrived_now(self, e: w.EchoRecord) -> None:
+        self._echo_arrived(e, self.node.clock())
 
     def _echo_arrived(self, e: w.EchoRecord, arrival_ns: int) -> None:
         """Module I: echo of demand ``e.seq`` arrived at ``arrival_ns`` (its own clock)."""
@@ -541,13 +547,18 @@ class _Run:
         self.stepper = build_stepper(self.role, self.setup)
         out_key = "demand" if self.role == w.Role.I else "feedback"
         in_key = "feedback" if self.role == w.Role.I else "demand"
-        qos = {
-            "congestion_control": zenoh.CongestionControl.BLOCK,
-            "priority": zenoh.Priority.REAL_TIME,
-            "express": True,
-        }
-        self.pub_out = s.declare_publisher(keys.coupling(rid, out_key), **qos)
-        self.pub_echo = s.declare_publisher(keys.coupling(rid, "echo"), **qos)
+
+        # BLOCK, not DROP: the accelerated loop is deterministic only if nothing is dropped.
+        def publisher(key: str) -> zenoh.Publisher:
+            return s.declare_publisher(
+                key,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                priority=zenoh.Priority.REAL_TIME,
+                express=True,
+            )
+
+        self.pub_out = publisher(keys.coupling(rid, out_key))
+        self.pub_echo = publisher(keys.coupling(rid, "echo"))
         subs = [
             s.declare_subscriber(keys.coupling(rid, in_key), self._on_coupling),
             s.declare_subscriber(keys.run_ctl(rid, "ctl"), self._on_ctl),
@@ -678,7 +689,11 @@ class _Run:
         if first is not None:
             self.pub_out.put(
                 w.encode_coupling(
-                    kind, self.rid, self._next_seq(), 0, clock(),
+                    kind,
+                    self.rid,
+                    self._next_seq(),
+                    0,
+                    clock(),
                     [w.CouplingRecord(0, 0, clock(), *first)],
                 )
             )
@@ -703,7 +718,11 @@ class _Run:
             sent = clock()
             self.pub_out.put(
                 w.encode_coupling(
-                    kind, self.rid, self._next_seq(), k, sent,
+                    kind,
+                    self.rid,
+                    self._next_seq(),
+                    k,
+                    sent,
                     [w.CouplingRecord(seq, k, sent, a, b)],
                 )
             )
@@ -747,8 +766,9 @@ class _Run:
             return bool(self.in_got.all())
         expected = self.n
         if self.setup.emulate:
-            expected -= int((self.draw.lost_forward[: self.n] | self.draw.lost_backward[: self.n])
-                            .sum())
+            expected -= int(
+                (self.draw.lost_forward[: self.n] | self.draw.lost_backward[: self.n]).sum()
+            )
         return self.c.echoes >= expected
 
     def _flush_all(self) -> None:

@@ -14,9 +14,12 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal, Protocol
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from link.configs import TestConfiguration
 
 Mode = Literal["accelerated", "realtime"]
 
@@ -88,4 +91,32 @@ def execute_run(
     stop: threading.Event | None = None,
 ) -> Path:
     """Run ``request`` and return the committed run folder (status complete or aborted)."""
-    raise NotImplementedError  # filled in by the simulation issue (A1) and the link issue
+    from link.configs import get_configuration
+
+    cfg = get_configuration(request.config, request.config_file)
+    obs: RunObserver = observer or NullObserver()
+    if cfg.coupling == "network":
+        from link.netrun import execute_network_run
+
+        return execute_network_run(request, cfg, obs, stop, base_meta(request, cfg))
+    raise NotImplementedError  # A1 (direct coupling): the simulation issue
+
+
+def base_meta(request: RunRequest, cfg: TestConfiguration) -> dict[str, Any]:
+    """The part of ``run.json`` that every run has, whatever its coupling."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    versions: dict[str, str | None] = {}
+    for dist in ("xilbench", "eclipse-zenoh", "numpy"):
+        try:
+            versions[dist] = version(dist)
+        except PackageNotFoundError:
+            versions[dist] = None
+    return {
+        "config": cfg.as_dict(),
+        "cycle": request.cycle,
+        "preset": request.preset,
+        "duration_s": request.duration_s,
+        "options": dict(request.options),
+        "software": versions,
+    }

@@ -41,13 +41,15 @@ def link_summary(link: pd.DataFrame) -> dict[str, Any]:
         "late": int(link["late"].sum()),
     }
     if len(got):
+        # Rounded to the nanosecond the delays are drawn in, so that 180,001 identical
+        # roundtrips of 0.4 s give a mean of exactly 0.4 and a standard deviation of 0.
         stats |= {
-            "rtt_min_s": float(got.min()),
-            "rtt_max_s": float(got.max()),
-            "rtt_mean_s": float(got.mean()),
-            "rtt_sd_s": float(got.std(ddof=1)) if len(got) > 1 else 0.0,
-            "rtt_median_s": float(np.median(got)),
-            "rtt_p99_s": float(np.quantile(got, 0.99)),
+            "rtt_min_s": round(float(got.min()), 9),
+            "rtt_max_s": round(float(got.max()), 9),
+            "rtt_mean_s": round(float(got.mean()), 9),
+            "rtt_sd_s": round(float(got.std(ddof=1)), 9) if len(got) > 1 else 0.0,
+            "rtt_median_s": round(float(np.median(got)), 9),
+            "rtt_p99_s": round(float(np.quantile(got, 0.99)), 9),
         }
     return stats
 

@@ -22,8 +22,11 @@ class ToyI:
         ref = min(t, 10.0)
         torque = 800.0 * (ref - speed)
         self.k += 1
-        self.row = {"vehicle_speed_ref_mps": ref, "toy_torque_demand_nm": torque,
-                    "toy_power_seen_w": power}
+        self.row = {
+            "vehicle_speed_ref_mps": ref,
+            "toy_torque_demand_nm": torque,
+            "toy_power_seen_w": power,
+        }
         return torque, 0.0
 
     def signals(self) -> dict[str, float]:
@@ -45,8 +48,11 @@ class ToyII:
         for _ in range(10):  # 1 ms model steps
             self.v = max(0.0, self.v + 0.001 * (torque / 0.3 - 20.0 * self.v) / 1000.0)
         power = torque * self.v / 0.3
-        self.row = {"vehicle_speed_mps": self.v, "motor_torque_nm": torque / 4.0,
-                    "motor_power_w": power}
+        self.row = {
+            "vehicle_speed_mps": self.v,
+            "motor_torque_nm": torque / 4.0,
+            "motor_power_w": power,
+        }
         return self.v, power
 
     def signals(self) -> dict[str, float]:

@@ -162,7 +162,7 @@ def _header(kind: Kind, run_id: str, seq: int, step: int, sent_ns: int) -> bytes
     )
 
 
-def encode_coupling(
+def encode_coupling(  # noqa: PLR0917 - the header's fields, in wire order
     kind: Kind, run_id: str, seq: int, step: int, sent_ns: int, records: list[CouplingRecord]
 ) -> bytes:
     if kind not in _COUPLING_KINDS:
@@ -175,9 +175,7 @@ def encode_coupling(
     return b"".join(parts)
 
 
-def encode_echo(
-    run_id: str, seq: int, step: int, sent_ns: int, records: list[EchoRecord]
-) -> bytes:
+def encode_echo(run_id: str, seq: int, step: int, sent_ns: int, records: list[EchoRecord]) -> bytes:
     if not 0 < len(records) <= MAX_RECORDS:
         raise ValueError("an echo message holds 1..65535 records")
     parts = [_header(Kind.ECHO, run_id, seq, step, sent_ns), _COUNT.pack(len(records))]
@@ -197,7 +195,9 @@ def encode_start(run_id: str, seq: int, sent_ns: int, start_wall_ns: int) -> byt
     return _header(Kind.START, run_id, seq, 0, sent_ns) + _START.pack(start_wall_ns)
 
 
-def encode_text(kind: Kind, run_id: str, seq: int, step: int, sent_ns: int, text: str) -> bytes:
+def encode_text(  # noqa: PLR0917 - the header's fields, in wire order
+    kind: Kind, run_id: str, seq: int, step: int, sent_ns: int, text: str
+) -> bytes:
     if kind not in _TEXT_KINDS:
         raise ValueError(f"{kind!r} does not carry text")
     data = text.encode()[:65535]
@@ -311,8 +311,7 @@ def decode(buf: bytes, run_id: str | None = None) -> Message:
         if len(set(names)) != ncols:
             raise DecodeError("duplicate column names")
         cols = {
-            name: np.frombuffer(r.take(8 * rows), dtype="<f8").astype(np.float64)
-            for name in names
+            name: np.frombuffer(r.take(8 * rows), dtype="<f8").astype(np.float64) for name in names
         }
         body = TableBatch(table, role, first, cols)
     r.finish()

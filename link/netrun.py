@@ -1,0 +1,205 @@
+"""``execute_run`` for networked configurations (coupling = "network"): two node processes.
+
+Options (``RunRequest.options``):
+
+``endpoint``      a remote node's endpoint (``tcp/host:port`` or ``tls/host:port``); without it
+                  both nodes run on this machine and the configuration's link is emulated
+``remote``        which module sits at the remote site, ``I`` or ``II`` (default ``II``)
+``tls_root_ca``   CA certificate to trust for ``tls/`` endpoints (``tls_cert``/``tls_key``
+                  for mutual TLS)
+``appear_timeout_s``  how long to wait for a node to appear (default 20, remote 120)
+``peer_timeout_s``    give up when a peer shows no progress for this long (default 10)
+``model``         ``fcev`` (default) or ``toy`` (a trivial stand-in, for link tests)
+
+With a remote node in real time the real network is the link (no emulation); in accelerated
+mode the configured link model is applied in simulated time in any case (the network then only
+costs speed).
+"""
+
+from __future__ import annotations
+
+import threading
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from analysis.runstore import RunWriter, new_run_id
+from link.configs import TestConfiguration
+from link.controller import Controller, NodePlacement
+from link.delay import parse_link_spec
+from link.session import TlsOptions, check_endpoint
+from link.setup import EXCHANGE_NS, RunSetup
+from link.summary import health_summary, link_summary, link_table
+from link.wire import Role
+from sim.errors import ConfigError, LinkError
+
+if TYPE_CHECKING:
+    from link.run import RunObserver, RunRequest
+
+OPTIONS = (
+    "endpoint",
+    "remote",
+    "tls_root_ca",
+    "tls_cert",
+    "tls_key",
+    "appear_timeout_s",
+    "peer_timeout_s",
+    "model",
+)
+
+
+def _float_option(opts: dict[str, str], key: str, default: float) -> float:
+    if key not in opts:
+        return default
+    try:
+        value = float(opts[key])
+    except ValueError as err:
+        raise ConfigError(f"option {key}={opts[key]!r}: expected seconds") from err
+    if not value > 0:
+        raise ConfigError(f"option {key}={opts[key]!r}: must be > 0")
+    return value
+
+
+def n_exchanges(request: RunRequest, model: str) -> int:
+    """Exchanges of the run: duration / 10 ms + 1 (the paper's 180,001 for 1800 s)."""
+    duration = request.duration_s
+    if duration is None:
+        if model == "toy":
+            raise ConfigError("the toy model needs --duration")
+        from sim.cycles import load_cycle
+
+        duration = float(load_cycle(request.cycle).duration_s)
+    if not duration > 0:
+        raise ConfigError(f"--duration {duration}: must be > 0")
+    return round(duration * 1e9 / EXCHANGE_NS) + 1
+
+
+def placement_from_options(opts: dict[str, str]) -> NodePlacement:
+    unknown = sorted(set(opts) - set(OPTIONS))
+    if unknown:
+        raise ConfigError(f"unknown option {unknown[0]!r}; known: {', '.join(OPTIONS)}")
+    tls = None
+    if any(k in opts for k in ("tls_root_ca", "tls_cert", "tls_key")):
+        tls = TlsOptions(
+            root_ca=Path(opts["tls_root_ca"]) if "tls_root_ca" in opts else None,
+            certificate=Path(opts["tls_cert"]) if "tls_cert" in opts else None,
+            private_key=Path(opts["tls_key"]) if "tls_key" in opts else None,
+            mutual="tls_cert" in opts,
+        )
+        tls.check()
+    endpoint = opts.get("endpoint")
+    remote_role = None
+    if endpoint is not None:
+        check_endpoint(endpoint)
+        name = opts.get("remote", "II")
+        if name not in ("I", "II"):
+            raise ConfigError(f"option remote={name!r}: expected I or II")
+        remote_role = Role[name]
+    elif "remote" in opts:
+        raise ConfigError("option remote needs option endpoint (the remote node's endpoint)")
+    default_appear = 120.0 if endpoint else 20.0
+    return NodePlacement(
+        remote_role=remote_role,
+        remote_endpoint=endpoint,
+        tls=tls,
+        appear_timeout_s=_float_option(opts, "appear_timeout_s", default_appear),
+    )
+
+
+def execute_network_run(
+    request: RunRequest,
+    cfg: TestConfiguration,
+    observer: RunObserver,
+    stop: threading.Event | None,
+    base_meta: dict[str, Any],
+) -> Path:
+    """Run ``cfg`` with two nodes; returns the committed run folder (complete or aborted)."""
+    from link.run import SampleBatch
+
+    opts = dict(request.options)
+    placement = placement_from_options(opts)
+    model = opts.get("model", "fcev")
+    if model not in ("fcev", "toy"):
+        raise ConfigError(f"option model={model!r}: expected fcev or toy")
+    if cfg.drivetrain == "bench":
+        raise ConfigError(f"configuration {cfg.name}: the MiniHiL bench is not wired in yet")
+    parse_link_spec(cfg.link, where=f"configuration {cfg.name}: link")  # fail before starting
+    n = n_exchanges(request, model)
+    remote = placement.remote_role is not None
+    run_id = new_run_id(cfg.name)
+    setup = RunSetup(
+        run_id=run_id,
+        mode=request.mode,
+        n_exchanges=n,
+        link=cfg.link,
+        emulate=not (remote and request.mode == "realtime"),
+        seed=request.seed,
+        model=model,  # type: ignore[arg-type]
+        preset=request.preset,
+        cycle=request.cycle,
+        peer_timeout_s=_float_option(opts, "peer_timeout_s", 10.0),
+    )
+    writer = RunWriter(request.runs_dir, run_id)
+    started = datetime.now(UTC)
+    observer.on_start(run_id, writer.dir, (n - 1) * EXCHANGE_NS / 1e9)
+
+    def on_signals(time_s: np.ndarray, cols: dict[str, np.ndarray]) -> None:
+        observer.on_samples(SampleBatch(time_s=time_s, columns=cols))
+
+    ctl = Controller(
+        setup,
+        placement,
+        writer.dir,
+        stop=stop,
+        on_signals=on_signals,
+        on_event=observer.on_event,  # type: ignore[arg-type]
+    )
+    try:
+        result = ctl.run()
+    except LinkError:
+        observer.on_finish("failed", None)
+        writer.discard()
+        raise
+    packets = int(result.nodes.get("I", {}).get("steps", len(result.signals)))
+    link = link_table(result.link, packets)
+    writer.write_table("signals", result.signals)
+    writer.write_table("link", link)
+    writer.write_table("health", result.health)
+    meta = dict(base_meta)
+    meta |= {
+        "run_id": run_id,
+        "status": result.status,
+        "reason": result.reason,
+        "mode": request.mode,
+        "seed": request.seed,
+        "started": started,
+        "ended": datetime.now(UTC),
+        "wall_s": result.wall_s,
+        "speed_factor": ((n - 1) * EXCHANGE_NS / 1e9) / result.wall_s if result.wall_s else None,
+        "link": {
+            "model": cfg.link if setup.emulate else "real network",
+            **link_summary(link),
+            "bad_messages": result.bad_messages
+            + sum(int(v.get("bad_messages", 0)) for v in result.nodes.values()),
+        },
+        "health": health_summary(result.health),
+        "nodes": {
+            role: {
+                "site": "remote"
+                if placement.remote_role and placement.remote_role.name == role
+                else "local",
+                "endpoint": placement.remote_endpoint
+                if placement.remote_role and placement.remote_role.name == role
+                else None,
+                **info,
+            }
+            for role, info in result.nodes.items()
+        },
+    }
+    if result.status != "complete":
+        observer.on_event("error", f"run aborted: {result.reason}")
+    observer.on_finish(result.status, result.reason)
+    writer.write_meta(meta)
+    return writer.commit()

@@ -1,0 +1,177 @@
+"""Networked runs with real node processes over Zenoh on loopback (toy modules: the link only).
+
+The paper's model runs are in ``test_link_fcev.py``; these use ``link.toy`` so that they test
+the loop, the clocks, the link emulation and the faults in a few seconds each.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import threading
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import zenoh
+
+from analysis.runstore import load_run
+from link.run import RunRequest, execute_run
+from link.session import SessionOptions, free_port, open_session
+from sim.errors import LinkError
+from tests.linkhelp import Recorder, configs_file
+
+pytestmark = pytest.mark.slow
+TOY = {"model": "toy"}
+
+
+def run(
+    tmp: Path,
+    config: str,
+    duration: float,
+    *,
+    mode: str = "accelerated",
+    seed: int = 0,
+    options: dict[str, str] | None = None,
+    obs: Recorder | None = None,
+    stop: threading.Event | None = None,
+    configs: Path | None = None,
+) -> Path:
+    req = RunRequest(
+        config=config,
+        duration_s=duration,
+        mode=mode,
+        seed=seed,  # type: ignore[arg-type]
+        runs_dir=tmp / "runs",
+        options={**TOY, **(options or {})},
+        config_file=configs or configs_file(tmp),
+    )
+    return execute_run(req, obs, stop)
+
+
+def test_fixed_delay_gives_exact_roundtrips_and_lags_the_undelayed_run(tmp_path: Path) -> None:
+    base = load_run(run(tmp_path, "N0", 20.0))
+    a2 = load_run(run(tmp_path, "A2", 20.0))
+    assert base.status == a2.status == "complete"
+    assert len(a2.signals) == len(a2.link) == 2001
+    summary = a2.meta["link"]
+    assert summary["packets"] == 2001 and summary["lost"] == 0
+    assert summary["rtt_min_s"] == summary["rtt_max_s"] == summary["rtt_mean_s"] == 0.4
+    assert summary["rtt_sd_s"] == 0.0
+    assert (a2.link["rtt_s"].to_numpy() == 0.4).all()
+    assert base.meta["link"]["rtt_max_s"] == 0.0
+    # The delayed speed trace lags: the first demand reaches Module II 0.2 s later.
+    v0, v2 = base.signals["vehicle_speed_mps"], a2.signals["vehicle_speed_mps"]
+    t_move = lambda v: float(a2.signals["time_s"][np.argmax(v.to_numpy() > 0)])  # noqa: E731
+    assert t_move(v2) == pytest.approx(t_move(v0) + 0.2)
+    assert not np.allclose(v0, v2)
+
+
+def test_accelerated_runs_are_deterministic(tmp_path: Path) -> None:
+    one = load_run(run(tmp_path, "A4", 10.0, seed=4))
+    two = load_run(run(tmp_path, "A4", 10.0, seed=4))
+    other = load_run(run(tmp_path, "A4", 10.0, seed=5))
+    pd.testing.assert_frame_equal(one.signals, two.signals)
+    pd.testing.assert_frame_equal(
+        one.link[["seq", "rtt_s", "lost", "late"]], two.link[["seq", "rtt_s", "lost", "late"]]
+    )
+    assert not one.signals.equals(other.signals)
+
+
+def test_emulated_internet_profile_matches_table_9(tmp_path: Path) -> None:
+    a4 = load_run(run(tmp_path, "A4", 40.0, seed=1))
+    s = a4.meta["link"]
+    assert s["packets"] == 4001 and s["received"] == 4001
+    assert s["rtt_mean_s"] == pytest.approx(0.5205, rel=0.10)
+    assert s["rtt_sd_s"] == pytest.approx(0.2513, rel=0.10)
+    assert s["late"] > 0  # packets overtaken by newer ones are flagged, not used
+
+
+def test_replay_of_a_recorded_series(tmp_path: Path) -> None:
+    first = load_run(run(tmp_path, "A3", 5.0, seed=2))
+    configs = configs_file(tmp_path, replay=first.path)
+    again = load_run(run(tmp_path, "R1", 5.0, configs=configs))
+    np.testing.assert_allclose(again.link["rtt_s"], first.link["rtt_s"], atol=2e-9)
+    pd.testing.assert_frame_equal(again.signals, first.signals)
+
+
+def test_short_real_time_run_records_loop_health(tmp_path: Path) -> None:
+    rt = load_run(run(tmp_path, "A2", 2.0, mode="realtime"))
+    assert rt.status == "complete"
+    assert len(rt.signals) == 201
+    h = rt.health
+    assert set(h["node"]) == {"I", "II"} and len(h) == 402
+    assert {"lateness_s", "period_s", "late", "overrun"} <= set(h.columns)
+    assert rt.meta["health"]["I"]["steps"] == 201
+    # Real-time roundtrips: the emulated 0.4 s plus the real loopback stack.
+    rtt = rt.link["rtt_s"].dropna()
+    assert len(rtt) >= 195 and (rtt >= 0.4).all() and (rtt < 0.6).all()
+
+
+@pytest.mark.parametrize("how", ["kill", "hang"])
+def test_lost_node_aborts_the_run_and_keeps_the_data(tmp_path: Path, how: str) -> None:
+    obs = Recorder()
+    result: list[Path] = []
+    th = threading.Thread(
+        target=lambda: result.append(run(tmp_path, "A2", 60.0, mode="realtime", obs=obs))
+    )
+    th.start()
+    try:
+        assert obs.samples.wait(30), obs.events
+        pid = obs.pid("II")
+        os.kill(pid, signal.SIGKILL if how == "kill" else signal.SIGSTOP)
+        th.join(30)
+        assert not th.is_alive()
+    finally:
+        if how == "hang":  # the controller kills a node that does not exit; make sure
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(obs.pid("II"), signal.SIGKILL)
+        th.join(10)
+    stored = load_run(result[0])
+    assert stored.status == "aborted"
+    assert "node II" in stored.meta["reason"]
+    assert 100 <= len(stored.signals) < 6001
+    assert len(stored.link) > 0 and stored.meta["link"]["received"] > 0
+
+
+def test_peer_that_never_appears_names_the_endpoint(tmp_path: Path) -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    with pytest.raises(LinkError, match=f"node II did not appear at {ep}"):
+        run(tmp_path, "A4", 1.0, options={"endpoint": ep, "appear_timeout_s": "1.5"})
+    assert not any((tmp_path / "runs").iterdir())
+
+
+def test_garbage_on_the_run_key_space_is_counted_and_ignored(tmp_path: Path) -> None:
+    obs = Recorder()
+    result: list[Path] = []
+    th = threading.Thread(
+        target=lambda: result.append(run(tmp_path, "A2", 3.0, mode="realtime", obs=obs))
+    )
+    th.start()
+    assert obs.started.wait(30), obs.events
+    fuzz = open_session(SessionOptions(connect=tuple(obs.endpoints())))
+    rng = np.random.default_rng(0)
+    rid = obs.run_id
+    try:
+        for i in range(300):
+            key = [
+                f"xil/{rid}/c/demand",
+                f"xil/{rid}/c/feedback",
+                f"xil/{rid}/c/echo",
+                f"xil/{rid}/data/I/signals",
+                f"xil/{rid}/ctl/II",
+            ][i % 5]
+            fuzz.put(
+                key,
+                rng.bytes(int(rng.integers(0, 60))),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+            )
+        th.join(30)
+    finally:
+        fuzz.close()
+    stored = load_run(result[0])
+    assert stored.status == "complete"
+    assert stored.meta["link"]["bad_messages"] >= 100
+    assert len(stored.signals) == 301
