@@ -36,6 +36,7 @@ from sim.errors import LinkError
 
 SignalsCallback = Callable[[np.ndarray, dict[str, np.ndarray]], None]
 EventCallback = Callable[[str, str], None]
+LOCAL_START_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -357,11 +358,13 @@ class Controller:
             self._spawn(role, listen[role], connect)
         for role in (w.Role.I, w.Role.II):
             where = pl.remote_endpoint if role == pl.remote_role else listen.get(role, "local")
-            if not self._wait(functools.partial(self._is_present, role.name), pl.appear_timeout_s):
+            # A local node only needs to start (a crash is seen at once); a remote one may be
+            # waited for as long as the operator said.
+            timeout = pl.appear_timeout_s if role == pl.remote_role else LOCAL_START_S
+            if not self._wait(functools.partial(self._is_present, role.name), timeout):
                 raise LinkError(
                     self.abort_reason
-                    or f"node {role.name} did not appear at {where} within "
-                    f"{pl.appear_timeout_s:g} s"
+                    or f"node {role.name} did not appear at {where} within {timeout:g} s"
                 )
 
     def _is_present(self, name: str) -> bool:

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    pass
+    from link.session import SessionMode, SessionOptions
 
 
 def add_session_options(p: argparse.ArgumentParser) -> None:
@@ -48,7 +48,7 @@ def add_session_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def session_options(args: argparse.Namespace, mode: str | None = None):
+def session_options(args: argparse.Namespace, mode: SessionMode | None = None) -> SessionOptions:
     from link.session import SessionOptions, TlsOptions, check_endpoint
 
     tls = None
