@@ -1,0 +1,104 @@
+"""Drive cycles: the shipped WLTC classes and a user's CSV (``time_s,speed_kmh``)."""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from sim.errors import ConfigError
+
+SHIPPED = {
+    "wltc-class1": "wltc_class1.csv",
+    "wltc-class2": "wltc_class2.csv",
+    "wltc-class3a": "wltc_class3a.csv",
+    "wltc-class3b": "wltc_class3b.csv",
+}
+
+
+@dataclass(frozen=True)
+class DriveCycle:
+    """A speed trace over time."""
+
+    name: str
+    source: str
+    time_s: np.ndarray
+    """Strictly increasing, starting at 0 [s]."""
+    speed_mps: np.ndarray
+    """Speed at ``time_s`` [m/s], ≥ 0."""
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_s[-1])
+
+    @property
+    def speed_kmh(self) -> np.ndarray:
+        return self.speed_mps * 3.6
+
+    def distance_m(self) -> float:
+        """Distance of the trace (trapezoids; the data README's sum of speeds for 1 s steps)."""
+        return float(np.trapezoid(self.speed_mps, self.time_s))
+
+    def speed_at(self, t: np.ndarray) -> np.ndarray:
+        """Reference speed at times ``t`` (linear between points) [m/s]."""
+        return np.interp(t, self.time_s, self.speed_mps)
+
+    def accel_at(self, t: np.ndarray) -> np.ndarray:
+        """Reference acceleration at ``t``: the slope of the segment ``t`` falls in [m/s²]."""
+        slopes = np.diff(self.speed_mps) / np.diff(self.time_s)
+        idx = np.clip(np.searchsorted(self.time_s, t, side="right") - 1, 0, len(slopes) - 1)
+        return slopes[idx]
+
+
+def _parse_csv(source: str, text: str) -> tuple[np.ndarray, np.ndarray]:
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    if header is None or [h.strip() for h in header] != ["time_s", "speed_kmh"]:
+        raise ConfigError(f"{source}: header must be 'time_s,speed_kmh', got {header}")
+    times: list[float] = []
+    speeds: list[float] = []
+    for lineno, row in enumerate(reader, start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != 2:
+            raise ConfigError(f"{source}: line {lineno}: expected 2 columns, got {len(row)}")
+        try:
+            t, v = float(row[0]), float(row[1])
+        except ValueError as err:
+            raise ConfigError(f"{source}: line {lineno}: not a number: {row}") from err
+        if not (np.isfinite(t) and np.isfinite(v)):
+            raise ConfigError(f"{source}: line {lineno}: value is not finite")
+        if v < 0:
+            raise ConfigError(f"{source}: line {lineno}: negative speed {v}")
+        if times and t <= times[-1]:
+            raise ConfigError(f"{source}: line {lineno}: time {t} is not after {times[-1]}")
+        times.append(t)
+        speeds.append(v)
+    if len(times) < 2:
+        raise ConfigError(f"{source}: a cycle needs at least two points")
+    if times[0] != 0.0:
+        raise ConfigError(f"{source}: the cycle must start at time_s = 0, got {times[0]}")
+    return np.asarray(times), np.asarray(speeds) / 3.6
+
+
+def load_cycle(ref: str = "wltc-class3b") -> DriveCycle:
+    """A shipped cycle by name (``wltc-class1`` .. ``wltc-class3b``) or a CSV file by path."""
+    if ref in SHIPPED:
+        source = f"sim/cycles/{SHIPPED[ref]}"
+        text = resources.files("sim").joinpath("cycles", SHIPPED[ref]).read_text()
+        name = ref
+    else:
+        path = Path(ref)
+        if path.suffix.lower() != ".csv":
+            raise ConfigError(f"unknown cycle {ref!r}; shipped: {', '.join(SHIPPED)}, or a .csv")
+        source, name = str(path), path.stem
+        try:
+            text = path.read_text()
+        except OSError as err:
+            raise ConfigError(f"{source}: cannot read cycle: {err.strerror}") from err
+    t, v = _parse_csv(source, text)
+    return DriveCycle(name=name, source=source, time_s=t, speed_mps=v)

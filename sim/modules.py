@@ -1,0 +1,247 @@
+"""Module I and Module II: the two halves of the powertrain, joined only by coupling signals.
+
+Module I (site A): driver, ECU, energy management, fuel cell, battery. Module II (site B):
+drivetrain (the in-wheel motor model, or the MiniHiL bench through the same protocol) and the
+vehicle. They exchange ``TorqueDemand`` and ``VehicleFeedback`` every ``EXCHANGE_DT``; between
+exchanges each integrates its own plant at ``MODEL_DT`` with the last received signals held.
+
+Exchange ``k`` covers [k·EXCHANGE_DT, (k+1)·EXCHANGE_DT). ``advance`` records the sample at
+the start of the interval (``sample()`` / ``signals()`` return it) and integrates to its end.
+Time is always ``k · EXCHANGE_DT`` from the integer exchange count, never a running sum.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from sim import driver, ecu, ems, fuelcell, motor, powersources, vehicle
+from sim.coupling import (
+    Drivetrain,
+    DrivetrainCommand,
+    DrivetrainState,
+    TorqueDemand,
+    VehicleFeedback,
+)
+from sim.cycles import DriveCycle
+from sim.params import Preset
+
+MODEL_DT = 0.001
+"""Model step [s] (fixed-step ode3, as in the paper)."""
+EXCHANGE_DT = 0.01
+"""Coupling exchange period [s] (100 Hz: 180,001 packets for an 1800 s cycle)."""
+STEPS_PER_EXCHANGE = 10
+
+
+class ModelDrivetrain:
+    """The four in-wheel motors as a quasi-steady model (implements ``Drivetrain``)."""
+
+    def __init__(self, preset: Preset) -> None:
+        self.motor = preset.motor
+        self.gear_ratio = preset.vehicle.gear_ratio
+
+    def exchange(self, command: DrivetrainCommand) -> DrivetrainState:
+        p = self.motor
+        omega = command.wheel_speed_radps * self.gear_ratio
+        torque, power = motor.operate(
+            command.wheel_torque_nm / (self.gear_ratio * p.n_motors), omega, p
+        )
+        return DrivetrainState(
+            wheel_torque_nm=torque * p.n_motors * self.gear_ratio,
+            electrical_power_w=p.n_motors * power,
+            motor_speed_rpm=omega * motor.RPM_PER_RADPS,
+        )
+
+    def close(self) -> None:
+        """A model has nothing to make safe."""
+
+
+@njit(cache=True)
+def _module_i_exchange(
+    y: np.ndarray,
+    ctrl: np.ndarray,
+    row: np.ndarray,
+    v_ref: float,
+    a_ref: float,
+    v: float,
+    motor_power_w: float,
+    params: tuple,
+) -> tuple[float, float]:
+    """One exchange of Module I: controllers at the start, then the plant over the interval.
+
+    Fused into one compiled call because unpacking the parameter tuples costs microseconds
+    per call from Python, and this runs 180,001 times per cycle. Writes the sample into
+    ``row`` (``ModuleI.SIGNALS`` order) and returns (drive torque, brake force).
+    """
+    veh, mot, fc, bat, drv, em = params
+    force, ctrl[0] = driver.force_demand(v_ref, a_ref, v, ctrl[0], EXCHANGE_DT, drv, veh)
+    bus_demand = motor_power_w + em.auxiliary_power_w
+    i_fc, u_fc, p_fc, i_b, u_b, p_b = powersources.outputs(y, bus_demand, fc, bat)
+    drive, brake = ecu.command(
+        force, v, u_b, fc.dcdc_efficiency * p_fc, em.auxiliary_power_w, veh, mot, bat
+    )
+    soc = y[powersources.SOC]
+    target = ems.fuel_cell_target(bus_demand, soc, em, fc)
+    row[0], row[1], row[2], row[3] = v_ref, drive, brake, bus_demand
+    row[4], row[5], row[6], row[7] = p_fc, target, i_fc, u_fc
+    row[8] = u_fc / fc.cells / fuelcell.LHV_VOLTAGE_V if i_fc > 0.0 else 0.0
+    row[9], row[10], row[11], row[12] = y[powersources.H2_G], p_b, i_b, u_b
+    row[13], row[14] = soc * 100.0, y[powersources.TEMP_C]
+    powersources.advance(y, bus_demand, target, fc, bat, MODEL_DT, STEPS_PER_EXCHANGE)
+    ctrl[1] += motor_power_w * EXCHANGE_DT
+    return drive, brake
+
+
+class ModuleI:
+    """Driver, ECU, EMS, fuel cell and battery."""
+
+    SIGNALS = (
+        "vehicle_speed_ref_mps",
+        "torque_demand_nm",
+        "brake_force_n",
+        "bus_demand_w",
+        "fc_power_w",
+        "fc_power_target_w",
+        "fc_current_a",
+        "fc_voltage_v",
+        "fc_efficiency",
+        "h2_consumed_g",
+        "battery_power_w",
+        "battery_current_a",
+        "battery_voltage_v",
+        "battery_soc_pct",
+        "battery_temp_c",
+    )
+
+    def __init__(self, preset: Preset, cycle: DriveCycle, duration_s: float | None = None) -> None:
+        self.preset = preset
+        self.cycle = cycle
+        duration = cycle.duration_s if duration_s is None else duration_s
+        times = np.arange(round(duration / EXCHANGE_DT) + 2) * EXCHANGE_DT
+        self._v_ref = cycle.speed_at(times)
+        self._a_ref = cycle.accel_at(times)
+        self._a_ref[times >= cycle.duration_s] = 0.0
+        self.k = 0
+        self.y = powersources.initial_state(preset.fuel_cell, preset.battery)
+        self._ctrl = np.zeros(2)  # driver integral [m], motor energy drawn from the bus [J]
+        self._row = np.zeros(len(self.SIGNALS))
+        p = preset
+        self._params = (p.vehicle, p.motor, p.fuel_cell, p.battery, p.driver, p.ems)
+
+    @property
+    def time_s(self) -> float:
+        return self.k * EXCHANGE_DT
+
+    def advance(self, feedback: VehicleFeedback) -> TorqueDemand:
+        k = min(self.k, len(self._v_ref) - 1)
+        drive, brake = _module_i_exchange(
+            self.y,
+            self._ctrl,
+            self._row,
+            self._v_ref[k],
+            self._a_ref[k],
+            feedback.vehicle_speed_mps,
+            feedback.motor_power_w,
+            self._params,
+        )
+        self.k += 1
+        return TorqueDemand(wheel_torque_nm=drive, brake_force_n=brake)
+
+    def sample(self) -> np.ndarray:
+        """The last recorded sample, in ``SIGNALS`` order (a view: copy to keep it)."""
+        return self._row
+
+    def signals(self) -> dict[str, float]:
+        return dict(zip(self.SIGNALS, self._row.tolist(), strict=True))
+
+    def energy(self) -> dict[str, float]:
+        """Energy integrals since the start [J] (for the run's energy balance)."""
+        y, p = self.y, self.preset
+        e_fc = float(y[powersources.E_FC_J])
+        return {
+            "fc_stack_j": e_fc,
+            "battery_j": float(y[powersources.E_BATT_J]),
+            "dcdc_loss_j": (1.0 - p.fuel_cell.dcdc_efficiency) * e_fc,
+            "auxiliary_j": p.ems.auxiliary_power_w * self.time_s,
+            "unmet_j": float(y[powersources.E_UNMET_J]),
+            "motor_bus_j": float(self._ctrl[1]),
+            "h2_g": float(y[powersources.H2_G]),
+        }
+
+
+class ModuleII:
+    """The drivetrain (model or bench) and the vehicle's longitudinal dynamics."""
+
+    SIGNALS = (
+        "vehicle_speed_mps",
+        "distance_m",
+        "motor_torque_nm",
+        "motor_speed_rpm",
+        "motor_power_w",
+        "road_load_n",
+    )
+
+    def __init__(self, preset: Preset, drivetrain: Drivetrain | None = None) -> None:
+        self.preset = preset
+        self.drivetrain: Drivetrain = drivetrain or ModelDrivetrain(preset)
+        self.k = 0
+        self.y = np.zeros(5)  # v, x, W_traction, W_road, W_brake (see sim.vehicle.advance)
+        self._motor_energy_j = 0.0
+        self._motor_mech_j = 0.0
+        self._power_w = 0.0
+        self._row: tuple[float, ...] = ()
+
+    @property
+    def time_s(self) -> float:
+        return self.k * EXCHANGE_DT
+
+    def feedback(self) -> VehicleFeedback:
+        return VehicleFeedback(vehicle_speed_mps=float(self.y[0]), motor_power_w=self._power_w)
+
+    def advance(self, demand: TorqueDemand) -> VehicleFeedback:
+        veh = self.preset.vehicle
+        v = float(self.y[0])
+        omega = v / veh.tyre_radius_m
+        road = vehicle.road_load(v, veh)
+        state = self.drivetrain.exchange(
+            DrivetrainCommand(
+                wheel_torque_nm=demand.wheel_torque_nm,
+                wheel_speed_radps=omega,
+                road_load_nm=road * veh.tyre_radius_m,
+                interval_s=EXCHANGE_DT,
+            )
+        )
+        self._power_w = state.electrical_power_w
+        self._row = (
+            v,
+            float(self.y[1]),
+            state.wheel_torque_nm / veh.gear_ratio,
+            state.motor_speed_rpm,
+            state.electrical_power_w,
+            road,
+        )
+        self._motor_energy_j += state.electrical_power_w * EXCHANGE_DT
+        self._motor_mech_j += state.wheel_torque_nm * omega * EXCHANGE_DT
+        vehicle.advance(
+            self.y, state.wheel_torque_nm, demand.brake_force_n, veh, MODEL_DT, STEPS_PER_EXCHANGE
+        )
+        self.k += 1
+        return self.feedback()
+
+    def sample(self) -> tuple[float, ...]:
+        return self._row
+
+    def signals(self) -> dict[str, float]:
+        return dict(zip(self.SIGNALS, self._row, strict=True))
+
+    def energy(self) -> dict[str, float]:
+        veh = self.preset.vehicle
+        v = float(self.y[0])
+        return {
+            "motor_electrical_j": self._motor_energy_j,
+            "motor_mechanical_j": self._motor_mech_j,
+            "traction_wheel_j": float(self.y[2]),
+            "road_load_j": float(self.y[3]),
+            "brake_j": float(self.y[4]),
+            "kinetic_j": 0.5 * veh.rotating_mass_factor * veh.mass_kg * v * v,
+        }

@@ -1,0 +1,168 @@
+"""Parameter presets: TOML files validated into ``sim.params.Preset``.
+
+Every key is checked at load time: a missing, unknown (misspelled) or mistyped key is a
+``ConfigError`` that names the file and the key. A preset may ``extends = "<name>"`` another
+shipped preset and list only what it changes.
+"""
+
+from __future__ import annotations
+
+import tomllib
+import typing
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim.errors import ConfigError
+from sim.params import (
+    BatteryParams,
+    DriverParams,
+    EmsParams,
+    FuelCellParams,
+    MotorParams,
+    Preset,
+    VehicleParams,
+)
+
+SECTIONS: dict[str, Any] = {
+    "vehicle": VehicleParams,
+    "motor": MotorParams,
+    "fuel_cell": FuelCellParams,
+    "battery": BatteryParams,
+    "driver": DriverParams,
+    "ems": EmsParams,
+}
+_TOP_KEYS = {"name", "notes", "extends", *SECTIONS}
+
+
+def shipped_presets() -> list[str]:
+    return sorted(
+        p.name.removesuffix(".toml")
+        for p in resources.files("sim.presets").iterdir()
+        if p.name.endswith(".toml")
+    )
+
+
+def _read(ref: str) -> tuple[str, dict[str, Any]]:
+    """(source name, raw table) for a shipped preset name or a file path."""
+    if ref in shipped_presets():
+        source = f"sim/presets/{ref}.toml"
+        text = resources.files("sim.presets").joinpath(f"{ref}.toml").read_text()
+    else:
+        path = Path(ref)
+        if path.suffix != ".toml" and not path.exists():
+            known = ", ".join(shipped_presets())
+            raise ConfigError(f"unknown preset {ref!r}; shipped: {known}, or give a .toml file")
+        source = str(path)
+        try:
+            text = path.read_text()
+        except OSError as err:
+            raise ConfigError(f"{source}: cannot read preset: {err.strerror}") from err
+    try:
+        return source, tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{source}: {err}") from err
+
+
+def _resolve(ref: str, seen: tuple[str, ...] = ()) -> tuple[str, dict[str, Any]]:
+    source, table = _read(ref)
+    unknown = sorted(set(table) - _TOP_KEYS)
+    if unknown:
+        raise ConfigError(f"{source}: unknown key {unknown[0]!r}")
+    base_ref = table.pop("extends", None)
+    if base_ref is None:
+        return source, table
+    if not isinstance(base_ref, str) or base_ref in seen:
+        raise ConfigError(f"{source}: 'extends' must name another preset (no cycles)")
+    _, merged = _resolve(base_ref, (*seen, ref))
+    for key, value in table.items():
+        if key in SECTIONS:
+            if not isinstance(value, dict):
+                raise ConfigError(f"{source}: [{key}] must be a table")
+            merged[key] = {**merged.get(key, {}), **value}
+        else:
+            merged[key] = value
+    return source, merged
+
+
+def _field_value(source: str, key: str, value: Any, kind: Any) -> Any:
+    if kind is np.ndarray:
+        ok = isinstance(value, list) and all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in value
+        )
+        if not ok or len(value) < 2:
+            raise ConfigError(f"{source}: {key} must be a list of at least two numbers")
+        return np.asarray(value, dtype=np.float64)
+    if kind is int:
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ConfigError(f"{source}: {key} must be an integer, got {value!r}")
+        return value
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        raise ConfigError(f"{source}: {key} must be a number, got {value!r}")
+    return float(value)
+
+
+def _section(source: str, name: str, raw: Any, cls: Any) -> Any:
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{source}: missing section [{name}]")
+    hints = typing.get_type_hints(cls)
+    unknown = sorted(set(raw) - set(hints))
+    if unknown:
+        raise ConfigError(f"{source}: unknown key {name}.{unknown[0]}")
+    values = {}
+    for field, kind in hints.items():
+        if field not in raw:
+            raise ConfigError(f"{source}: missing key {name}.{field}")
+        values[field] = _field_value(source, f"{name}.{field}", raw[field], kind)
+    return cls(**values)
+
+
+def _check_ranges(source: str, p: Preset) -> None:
+    positive = {
+        "vehicle.mass_kg": p.vehicle.mass_kg,
+        "vehicle.tyre_radius_m": p.vehicle.tyre_radius_m,
+        "motor.peak_power_w": p.motor.peak_power_w,
+        "motor.peak_torque_nm": p.motor.peak_torque_nm,
+        "fuel_cell.cells": p.fuel_cell.cells,
+        "fuel_cell.equivalent_capacitance_f": p.fuel_cell.equivalent_capacitance_f,
+        "battery.series": p.battery.series,
+        "battery.parallel": p.battery.parallel,
+        "battery.cell_capacity_as": p.battery.cell_capacity_as,
+    }
+    for key, value in positive.items():
+        if value <= 0:
+            raise ConfigError(f"{source}: {key} must be > 0, got {value}")
+    fractions = {
+        "vehicle.transmission_efficiency": p.vehicle.transmission_efficiency,
+        "fuel_cell.dcdc_efficiency": p.fuel_cell.dcdc_efficiency,
+        "battery.initial_soc": p.battery.initial_soc,
+    }
+    for key, value in fractions.items():
+        if not 0 < value <= 1:
+            raise ConfigError(f"{source}: {key} must be in (0, 1], got {value}")
+    soc = p.battery.ocv_soc
+    if soc.shape != p.battery.ocv_v.shape or np.any(np.diff(soc) <= 0):
+        raise ConfigError(f"{source}: battery.ocv_soc must increase and match battery.ocv_v")
+    if p.battery.max_charge_a >= 0:
+        raise ConfigError(f"{source}: battery.max_charge_a must be negative (charging)")
+    if not p.ems.soc_low < p.ems.soc_target < p.ems.soc_high:
+        raise ConfigError(f"{source}: need ems.soc_low < ems.soc_target < ems.soc_high")
+
+
+def load_preset(ref: str = "default") -> Preset:
+    """Load a shipped preset by name, or a TOML file by path."""
+    source, raw = _resolve(ref)
+    for key in ("name", "notes"):
+        if not isinstance(raw.get(key, ""), str):
+            raise ConfigError(f"{source}: {key} must be a string")
+    sections = {name: _section(source, name, raw.get(name), cls) for name, cls in SECTIONS.items()}
+    preset = Preset(
+        name=str(raw.get("name", Path(ref).stem)),
+        source=source,
+        notes=str(raw.get("notes", "")),
+        **sections,
+    )
+    _check_ranges(source, preset)
+    return preset
