@@ -31,4 +31,8 @@ class AnalysisError(XilbenchError):
 
 
 class RunAbortedError(XilbenchError):
-    """A run stopped before its end; the data recorded so far was kept."""
+    """A run stopped before its end; the data recorded so far was kept in ``run_dir``."""
+
+    def __init__(self, message: str, run_dir: object = None) -> None:
+        super().__init__(message)
+        self.run_dir = run_dir

@@ -3,15 +3,87 @@
 from __future__ import annotations
 
 import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Literal
 
-from sim.errors import XilbenchError
+from console.recording import RerunRecorder
+from link.run import FanOut, RunRequest, SampleBatch, execute_run
+from sim.errors import ConfigError, RunAbortedError
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("run", help="run one test configuration headless")
-    p.add_argument("config")
+    p.add_argument("config", help="configuration name, e.g. A1 (see 'xilbench configs')")
+    p.add_argument("--cycle", default="wltc-class3b", help="cycle name or a time_s,speed_kmh CSV")
+    p.add_argument("--duration", type=float, help="simulated seconds (default: the whole cycle)")
+    p.add_argument("--mode", choices=("accelerated", "realtime"), default="accelerated")
+    p.add_argument("--preset", default="default", help="preset name (default, paper) or a TOML")
+    p.add_argument("--runs-dir", type=Path, default=Path("runs"))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rrd", type=Path, help="also write the recording to this file")
+    p.add_argument("--viewer", default="none", help="Rerun viewer URL to stream to, or 'none'")
+    p.add_argument("--configs-file", type=Path, help="a TOML file with more configurations")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
 
 
+class ProgressBar:
+    """A one-line progress bar on stderr (only on a terminal); warnings are printed above it."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.duration = 0.0
+        self.t0 = time.monotonic()
+
+    def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
+        self.duration = duration_s
+        self.t0 = time.monotonic()
+
+    def on_samples(self, batch: SampleBatch) -> None:
+        if not self.enabled or self.duration <= 0:
+            return
+        t = float(batch.time_s[-1])
+        frac = t / self.duration
+        wall = time.monotonic() - self.t0
+        bar = "#" * int(frac * 30)
+        rtf = t / wall if wall > 0 else 0.0
+        sys.stderr.write(f"\r[{bar:<30}] {frac:6.1%}  {t:7.1f} s  {rtf:6.0f}x real time")
+        sys.stderr.flush()
+
+    def on_event(self, level: Literal["info", "warning", "error"], text: str) -> None:
+        if level != "info" and self.enabled:
+            sys.stderr.write(f"\r\033[K{level}: {text}\n")
+
+    def on_finish(self, status: str, reason: str | None) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
 def main(args: argparse.Namespace) -> int:
-    raise XilbenchError("'xilbench run' is being built")
+    if args.duration is not None and args.duration <= 0:
+        raise ConfigError(f"--duration must be positive, got {args.duration:g}")
+    viewer = None if args.viewer in ("", "none") else args.viewer
+    request = RunRequest(
+        config=args.config,
+        cycle=args.cycle,
+        duration_s=args.duration,
+        mode=args.mode,
+        preset=args.preset,
+        runs_dir=args.runs_dir,
+        seed=args.seed,
+        rrd=args.rrd,
+        viewer=viewer,
+        config_file=args.configs_file,
+    )
+    progress = ProgressBar(enabled=sys.stderr.isatty() and not args.quiet)
+    observer = FanOut(RerunRecorder(viewer_url=viewer, extra_rrd=args.rrd), progress)
+    try:
+        path = execute_run(request, observer)
+    except RunAbortedError as err:
+        if err.run_dir is not None:
+            print(err.run_dir)
+        raise
+    print(path)
+    return 0

@@ -1,0 +1,119 @@
+"""What every run writes about itself: run.json's fields, the link summary (Table 9), versions.
+
+Shared by the direct (A1) and the networked runs so that all run folders look alike.
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+from datetime import UTC, datetime
+from importlib import metadata
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from link.configs import TestConfiguration
+from sim.cycles import DriveCycle
+from sim.params import Preset
+from sim.wltp import TraceCheck, check_trace
+
+_VERSIONED = (
+    "xilbench",
+    "numpy",
+    "numba",
+    "scipy",
+    "pandas",
+    "pyarrow",
+    "eclipse-zenoh",
+    "python-can",
+    "cantools",
+    "rerun-sdk",
+    "textual",
+)
+
+
+def software_versions() -> dict[str, str]:
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for name in _VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def now_iso() -> str:
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
+
+
+def link_summary(link: pd.DataFrame) -> dict[str, Any]:
+    """Table 9's columns over the packets that came back, plus loss and lateness."""
+    rtt = link["rtt_s"].to_numpy(dtype=float)
+    lost = link["lost"].to_numpy(dtype=bool) if "lost" in link else np.zeros(len(rtt), bool)
+    late = link["late"].to_numpy(dtype=bool) if "late" in link else np.zeros(len(rtt), bool)
+    ok = rtt[~lost & np.isfinite(rtt)]
+    stats = (
+        {
+            "min_s": float(ok.min()),
+            "max_s": float(ok.max()),
+            "mean_s": float(ok.mean()),
+            "std_s": float(ok.std(ddof=1)) if len(ok) > 1 else 0.0,
+            "p50_s": float(np.percentile(ok, 50)),
+            "p99_s": float(np.percentile(ok, 99)),
+        }
+        if len(ok)
+        else dict.fromkeys(("min_s", "max_s", "mean_s", "std_s", "p50_s", "p99_s"))
+    )
+    return {
+        "packets": len(rtt),
+        "received": len(ok),
+        "lost": int(lost.sum()),
+        "late": int(late.sum()),
+        **stats,
+    }
+
+
+def trace_check(signals: pd.DataFrame) -> TraceCheck:
+    return check_trace(
+        signals["time_s"].to_numpy(),
+        signals["vehicle_speed_mps"].to_numpy() * 3.6,
+        signals["vehicle_speed_ref_mps"].to_numpy() * 3.6,
+    )
+
+
+def cycle_info(cycle: DriveCycle) -> dict[str, Any]:
+    return {
+        "name": cycle.name,
+        "source": cycle.source,
+        "duration_s": cycle.duration_s,
+        "distance_m": cycle.distance_m(),
+        "speed_sum_kmh": round(float(cycle.speed_kmh.sum()), 3),
+    }
+
+
+def base_meta(
+    run_id: str,
+    cfg: TestConfiguration,
+    cycle: DriveCycle,
+    preset: Preset,
+    *,
+    mode: str,
+    seed: int,
+    duration_s: float,
+) -> dict[str, Any]:
+    """The part of run.json known before the first sample."""
+    return {
+        "run_id": run_id,
+        "status": "running",
+        "reason": None,
+        "config": cfg.as_dict(),
+        "cycle": cycle_info(cycle),
+        "preset": preset.as_dict(),
+        "mode": mode,
+        "seed": seed,
+        "duration_s": duration_s,
+        "started_at": now_iso(),
+        "software": software_versions(),
+    }
