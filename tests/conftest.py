@@ -1,0 +1,45 @@
+"""Shared fixtures: runs made once per session through the real CLI entry point."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("RERUN_ANALYTICS", "0")
+
+
+def xilbench(
+    *args: str | Path, check: bool = True, timeout: float = 300
+) -> subprocess.CompletedProcess[str]:
+    """Run the real ``xilbench`` command (as a user would) and capture its output."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "console.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+    if check and proc.returncode != 0:
+        raise AssertionError(f"xilbench {args} failed ({proc.returncode}): {proc.stderr}")
+    return proc
+
+
+def run_folder(proc: subprocess.CompletedProcess[str]) -> Path:
+    return Path(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="session")
+def full_a1_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A1 over the whole WLTC class 3b with the default preset (180,001 samples)."""
+    runs = tmp_path_factory.mktemp("full")
+    return run_folder(xilbench("run", "A1", "--runs-dir", runs, "--quiet"))
+
+
+@pytest.fixture(scope="session")
+def short_a1_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    runs = tmp_path_factory.mktemp("short")
+    return run_folder(xilbench("run", "A1", "--duration", "30", "--runs-dir", runs))
