@@ -19,21 +19,21 @@ costs speed).
 from __future__ import annotations
 
 import threading
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from analysis.runstore import RunWriter, new_run_id
+from analysis.runstore import RunWriter
 from link.configs import TestConfiguration
 from link.controller import Controller, NodePlacement
 from link.delay import parse_link_spec
+from link.record import link_summary, now_iso, trace_check
 from link.session import TlsOptions, check_endpoint
 from link.setup import EXCHANGE_NS, RunSetup
-from link.summary import health_summary, link_summary, link_table
+from link.summary import health_summary, link_table
 from link.wire import Role
-from sim.errors import ConfigError, LinkError
+from sim.errors import ConfigError, LinkError, RunAbortedError
 
 if TYPE_CHECKING:
     from link.run import RunObserver, RunRequest
@@ -60,20 +60,6 @@ def _float_option(opts: dict[str, str], key: str, default: float) -> float:
     if not value > 0:
         raise ConfigError(f"option {key}={opts[key]!r}: must be > 0")
     return value
-
-
-def n_exchanges(request: RunRequest, model: str) -> int:
-    """Exchanges of the run: duration / 10 ms + 1 (the paper's 180,001 for 1800 s)."""
-    duration = request.duration_s
-    if duration is None:
-        if model == "toy":
-            raise ConfigError("the toy model needs --duration")
-        from sim.cycles import load_cycle
-
-        duration = float(load_cycle(request.cycle).duration_s)
-    if not duration > 0:
-        raise ConfigError(f"--duration {duration}: must be > 0")
-    return round(duration * 1e9 / EXCHANGE_NS) + 1
 
 
 def placement_from_options(opts: dict[str, str]) -> NodePlacement:
@@ -108,27 +94,40 @@ def placement_from_options(opts: dict[str, str]) -> NodePlacement:
     )
 
 
-def execute_network_run(
+def run_network(
     request: RunRequest,
     cfg: TestConfiguration,
     observer: RunObserver,
-    stop: threading.Event | None,
-    base_meta: dict[str, Any],
+    stop: threading.Event,
+    *,
+    writer: RunWriter,
+    meta: dict[str, Any],
+    duration_s: float,
 ) -> Path:
-    """Run ``cfg`` with two nodes; returns the committed run folder (complete or aborted)."""
+    """Run ``cfg`` with two node processes; returns the committed run folder.
+
+    Like the direct run: an aborted run is committed with its reason and all data received
+    up to the fault, then ``RunAbortedError`` carries the folder. A run that never started
+    (a node did not appear) leaves no folder and raises ``LinkError``.
+    """
     from link.run import SampleBatch
 
     opts = dict(request.options)
-    placement = placement_from_options(opts)
-    model = opts.get("model", "fcev")
-    if model not in ("fcev", "toy"):
-        raise ConfigError(f"option model={model!r}: expected fcev or toy")
-    if cfg.drivetrain == "bench":
-        raise ConfigError(f"configuration {cfg.name}: the MiniHiL bench is not wired in yet")
-    parse_link_spec(cfg.link, where=f"configuration {cfg.name}: link")  # fail before starting
-    n = n_exchanges(request, model)
+    try:
+        placement = placement_from_options(opts)
+        model = opts.get("model", "fcev")
+        if model not in ("fcev", "toy"):
+            raise ConfigError(f"option model={model!r}: expected fcev or toy")
+        if cfg.drivetrain == "bench":
+            raise ConfigError(f"configuration {cfg.name}: the MiniHiL bench is not wired in yet")
+        parse_link_spec(cfg.link, where=f"configuration {cfg.name}: link")
+        peer_timeout = _float_option(opts, "peer_timeout_s", 10.0)
+    except ConfigError:
+        writer.discard()
+        raise
+    n = round(duration_s * 1e9 / EXCHANGE_NS) + 1
     remote = placement.remote_role is not None
-    run_id = new_run_id(cfg.name)
+    run_id = writer.run_id
     setup = RunSetup(
         run_id=run_id,
         mode=request.mode,
@@ -139,11 +138,10 @@ def execute_network_run(
         model=model,  # type: ignore[arg-type]
         preset=request.preset,
         cycle=request.cycle,
-        peer_timeout_s=_float_option(opts, "peer_timeout_s", 10.0),
+        peer_timeout_s=peer_timeout,
     )
-    writer = RunWriter(request.runs_dir, run_id)
-    started = datetime.now(UTC)
-    observer.on_start(run_id, writer.dir, (n - 1) * EXCHANGE_NS / 1e9)
+    observer.on_start(run_id, writer.dir, duration_s)
+    observer.on_event("info", f"run {run_id}: {cfg.name} over two nodes, {duration_s:g} s")
 
     def on_signals(time_s: np.ndarray, cols: dict[str, np.ndarray]) -> None:
         observer.on_samples(SampleBatch(time_s=time_s, columns=cols))
@@ -162,31 +160,37 @@ def execute_network_run(
         observer.on_finish("failed", None)
         writer.discard()
         raise
+    status, reason = result.status, result.reason
+    if status != "complete" and stop.is_set() and reason == "stopped by the operator":
+        reason = getattr(stop, "reason", reason)
     packets = int(result.nodes.get("I", {}).get("steps", len(result.signals)))
     link = link_table(result.link, packets)
-    writer.write_table("signals", result.signals)
+    signals = result.signals
+    if not signals.empty:
+        # The roundtrip of the demand sent at each exchange, as A1's rtt_s column.
+        signals["rtt_s"] = link["rtt_s"].reindex(range(len(signals))).to_numpy()
+    writer.write_table("signals", signals)
     writer.write_table("link", link)
     writer.write_table("health", result.health)
-    meta = dict(base_meta)
-    meta |= {
-        "run_id": run_id,
-        "status": result.status,
-        "reason": result.reason,
-        "mode": request.mode,
-        "seed": request.seed,
-        "started": started,
-        "ended": datetime.now(UTC),
-        "wall_s": result.wall_s,
-        "speed_factor": ((n - 1) * EXCHANGE_NS / 1e9) / result.wall_s if result.wall_s else None,
-        "link": {
+    simulated = float(signals["time_s"].iloc[-1]) if len(signals) else 0.0
+    bad = result.bad_messages + sum(int(v.get("bad_messages", 0)) for v in result.nodes.values())
+    meta.update(
+        status=status,
+        reason=reason,
+        ended_at=now_iso(),
+        samples=len(signals),
+        simulated_s=simulated,
+        wall_time_s=result.wall_s,
+        realtime_factor=simulated / result.wall_s if result.wall_s > 0 else None,
+        link={
             "model": cfg.link if setup.emulate else "real network",
             **link_summary(link),
-            "bad_messages": result.bad_messages
-            + sum(int(v.get("bad_messages", 0)) for v in result.nodes.values()),
+            "bad_messages": bad,
         },
-        "health": health_summary(result.health),
-        "nodes": {
-            role: {
+        health=health_summary(result.health),
+        sites=[
+            {
+                "module": role,
                 "site": "remote"
                 if placement.remote_role and placement.remote_role.name == role
                 else "local",
@@ -196,10 +200,17 @@ def execute_network_run(
                 **info,
             }
             for role, info in result.nodes.items()
-        },
-    }
-    if result.status != "complete":
-        observer.on_event("error", f"run aborted: {result.reason}")
-    observer.on_finish(result.status, result.reason)
+        ],
+    )
+    if len(signals) and "vehicle_speed_ref_mps" in signals and "vehicle_speed_mps" in signals:
+        meta["wltp"] = trace_check(signals.dropna()).as_dict()
+    observer.on_event(
+        "info" if status == "complete" else "error",
+        f"run {status}" + (f": {reason}" if reason else ""),
+    )
+    observer.on_finish(status, reason)
     writer.write_meta(meta)
-    return writer.commit()
+    path = writer.commit()
+    if status != "complete":
+        raise RunAbortedError(f"run {run_id} aborted: {reason}; data kept in {path}", path)
+    return path

@@ -65,14 +65,14 @@ class Stepper(Protocol):
 
 class _SimI:
     def __init__(self, setup: RunSetup) -> None:
+        from sim.coupling import VehicleFeedback
+        from sim.cycles import load_cycle
         from sim.modules import ModuleI
         from sim.presets import load_preset
 
-        from sim.coupling import VehicleFeedback
-        from sim.cycles import load_cycle
-
         self._fb = VehicleFeedback
-        self.m = ModuleI(load_preset(setup.preset), load_cycle(setup.cycle))
+        duration = (setup.n_exchanges - 1) * EXCHANGE_NS / 1e9
+        self.m = ModuleI(load_preset(setup.preset), load_cycle(setup.cycle), duration)
 
     def initial_output(self) -> tuple[float, float] | None:
         return None
@@ -87,10 +87,9 @@ class _SimI:
 
 class _SimII:
     def __init__(self, setup: RunSetup) -> None:
+        from sim.coupling import TorqueDemand
         from sim.modules import ModelDrivetrain, ModuleII
         from sim.presets import load_preset
-
-        from sim.coupling import TorqueDemand
 
         self._dem = TorqueDemand
         preset = load_preset(setup.preset)

@@ -30,30 +30,6 @@ def link_table(raw: pd.DataFrame, packets: int) -> pd.DataFrame:
     return out[list(LINK_COLUMNS)]
 
 
-def link_summary(link: pd.DataFrame) -> dict[str, Any]:
-    """Table 9's columns (packets, min, max, average, sd of the roundtrip [s]) and counts."""
-    rtt = link["rtt_s"].to_numpy(dtype=float)
-    got = rtt[np.isfinite(rtt)]
-    stats: dict[str, Any] = {
-        "packets": len(link),
-        "received": len(got),
-        "lost": int(link["lost"].sum()),
-        "late": int(link["late"].sum()),
-    }
-    if len(got):
-        # Rounded to the nanosecond the delays are drawn in, so that 180,001 identical
-        # roundtrips of 0.4 s give a mean of exactly 0.4 and a standard deviation of 0.
-        stats |= {
-            "rtt_min_s": round(float(got.min()), 9),
-            "rtt_max_s": round(float(got.max()), 9),
-            "rtt_mean_s": round(float(got.mean()), 9),
-            "rtt_sd_s": round(float(got.std(ddof=1)), 9) if len(got) > 1 else 0.0,
-            "rtt_median_s": round(float(np.median(got)), 9),
-            "rtt_p99_s": round(float(np.quantile(got, 0.99)), 9),
-        }
-    return stats
-
-
 def health_summary(health: pd.DataFrame) -> dict[str, Any]:
     """Per node: exchanges, late steps, overruns, worst and p99 lateness, mean loop period."""
     out: dict[str, Any] = {}

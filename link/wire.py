@@ -162,7 +162,7 @@ def _header(kind: Kind, run_id: str, seq: int, step: int, sent_ns: int) -> bytes
     )
 
 
-def encode_coupling(  # noqa: PLR0917 - the header's fields, in wire order
+def encode_coupling(
     kind: Kind, run_id: str, seq: int, step: int, sent_ns: int, records: list[CouplingRecord]
 ) -> bytes:
     if kind not in _COUPLING_KINDS:
@@ -195,9 +195,7 @@ def encode_start(run_id: str, seq: int, sent_ns: int, start_wall_ns: int) -> byt
     return _header(Kind.START, run_id, seq, 0, sent_ns) + _START.pack(start_wall_ns)
 
 
-def encode_text(  # noqa: PLR0917 - the header's fields, in wire order
-    kind: Kind, run_id: str, seq: int, step: int, sent_ns: int, text: str
-) -> bytes:
+def encode_text(kind: Kind, run_id: str, seq: int, step: int, sent_ns: int, text: str) -> bytes:
     if kind not in _TEXT_KINDS:
         raise ValueError(f"{kind!r} does not carry text")
     data = text.encode()[:65535]

@@ -20,7 +20,7 @@ import zenoh
 from analysis.runstore import load_run
 from link.run import RunRequest, execute_run
 from link.session import SessionOptions, free_port, open_session
-from sim.errors import LinkError
+from sim.errors import LinkError, RunAbortedError
 from tests.linkhelp import Recorder, configs_file
 
 pytestmark = pytest.mark.slow
@@ -58,10 +58,10 @@ def test_fixed_delay_gives_exact_roundtrips_and_lags_the_undelayed_run(tmp_path:
     assert len(a2.signals) == len(a2.link) == 2001
     summary = a2.meta["link"]
     assert summary["packets"] == 2001 and summary["lost"] == 0
-    assert summary["rtt_min_s"] == summary["rtt_max_s"] == summary["rtt_mean_s"] == 0.4
-    assert summary["rtt_sd_s"] == 0.0
+    assert summary["min_s"] == summary["max_s"] == summary["mean_s"] == 0.4
+    assert summary["std_s"] == 0.0
     assert (a2.link["rtt_s"].to_numpy() == 0.4).all()
-    assert base.meta["link"]["rtt_max_s"] == 0.0
+    assert base.meta["link"]["max_s"] == 0.0
     # The delayed speed trace lags: the first demand reaches Module II 0.2 s later.
     v0, v2 = base.signals["vehicle_speed_mps"], a2.signals["vehicle_speed_mps"]
     t_move = lambda v: float(a2.signals["time_s"][np.argmax(v.to_numpy() > 0)])  # noqa: E731
@@ -84,8 +84,8 @@ def test_emulated_internet_profile_matches_table_9(tmp_path: Path) -> None:
     a4 = load_run(run(tmp_path, "A4", 40.0, seed=1))
     s = a4.meta["link"]
     assert s["packets"] == 4001 and s["received"] == 4001
-    assert s["rtt_mean_s"] == pytest.approx(0.5205, rel=0.10)
-    assert s["rtt_sd_s"] == pytest.approx(0.2513, rel=0.10)
+    assert s["mean_s"] == pytest.approx(0.5205, rel=0.10)
+    assert s["std_s"] == pytest.approx(0.2513, rel=0.10)
     assert s["late"] > 0  # packets overtaken by newer ones are flagged, not used
 
 
@@ -113,10 +113,15 @@ def test_short_real_time_run_records_loop_health(tmp_path: Path) -> None:
 @pytest.mark.parametrize("how", ["kill", "hang"])
 def test_lost_node_aborts_the_run_and_keeps_the_data(tmp_path: Path, how: str) -> None:
     obs = Recorder()
-    result: list[Path] = []
-    th = threading.Thread(
-        target=lambda: result.append(run(tmp_path, "A2", 60.0, mode="realtime", obs=obs))
-    )
+    errors: list[RunAbortedError] = []
+
+    def target() -> None:
+        try:
+            run(tmp_path, "A2", 60.0, mode="realtime", obs=obs)
+        except RunAbortedError as err:
+            errors.append(err)
+
+    th = threading.Thread(target=target)
     th.start()
     try:
         assert obs.samples.wait(30), obs.events
@@ -129,7 +134,9 @@ def test_lost_node_aborts_the_run_and_keeps_the_data(tmp_path: Path, how: str) -
             with contextlib.suppress(ProcessLookupError):
                 os.kill(obs.pid("II"), signal.SIGKILL)
         th.join(10)
-    stored = load_run(result[0])
+    assert errors, "the run should end with RunAbortedError"
+    assert "node II" in str(errors[0])
+    stored = load_run(errors[0].run_dir)  # type: ignore[arg-type]
     assert stored.status == "aborted"
     assert "node II" in stored.meta["reason"]
     assert 100 <= len(stored.signals) < 6001
