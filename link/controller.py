@@ -1,7 +1,7 @@
 """The run controller of a networked configuration (A2–A4, B1–B3).
 
-It starts the local node processes (``python -m console.cli node ...``, the same command a
-remote site runs by hand), waits for the nodes to appear (liveliness), sends each the run setup
+It starts the local node processes (``python -m console.commands.node ...``: the
+``xilbench node`` command a remote site runs by hand, without the rest of the console), waits for the nodes to appear (liveliness), sends each the run setup
 (HELLO, repeated until READY), gives a common start time (START), follows the run (liveliness
 and ABORT for faults; TABLE batches under ``xil/<run_id>/data/**`` for the data) and stops the
 nodes (STOP). It returns the collected tables; ``link.run`` writes them into the run folder.
@@ -220,7 +220,7 @@ class Controller:
     # ------------------------------------------------------------ processes
 
     def _node_command(self, role: w.Role, listen: str, connect: list[str]) -> list[str]:
-        cmd = [self.python, "-m", "console.cli", "node", role.name, "--listen", listen]
+        cmd = [self.python, "-m", "console.commands.node", role.name, "--listen", listen]
         for ep in connect:
             cmd += ["--connect", ep]
         cmd += ["--wait", f"{self.placement.appear_timeout_s + 60:g}"]

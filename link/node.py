@@ -48,6 +48,8 @@ from link.setup import EXCHANGE_NS, RunSetup
 from sim.errors import LinkError, RunAbortedError, XilbenchError
 
 DT_NS = EXCHANGE_NS
+EXCHANGE_S = 0.01
+"""Exchange period [s]; sample times are ``k * EXCHANGE_S`` exactly as in the direct run."""
 LATE_NS = 1_000_000
 """A real-time exchange that starts more than one model step (1 ms) after its due time is late."""
 FLUSH_RECORDS = 256
@@ -196,7 +198,11 @@ class Node:
         self.clock = clock
         self.wall = wall
         self.sleep = sleep
-        self.log = log or (lambda text: print(f"node {role.name}: {text}", file=sys.stderr))
+        self.log = log or (
+            lambda text: print(
+                f"{time.strftime('%H:%M:%S')} node {role.name}: {text}", file=sys.stderr, flush=True
+            )
+        )
         self.counters = Counters()
         self._cond = threading.Condition()
         self._seq = 0
@@ -543,7 +549,13 @@ class _Run:
 
     def execute(self) -> dict[str, Any]:
         s, rid = self.s, self.rid
+        log = self.node.log
+        log(f"run {rid}: building the module ({self.setup.model})")
+        # One throwaway step on a second instance loads the compiled kernels (about 1.5 s)
+        # before READY, so the run's first exchange does not stall the peer.
+        build_stepper(self.role, self.setup).step(INITIAL_INCOMING)
         self.stepper = build_stepper(self.role, self.setup)
+        log("module built")
         out_key = "demand" if self.role == w.Role.I else "feedback"
         in_key = "feedback" if self.role == w.Role.I else "demand"
 
@@ -577,6 +589,7 @@ class _Run:
                 if not self.cond.wait_for(lambda: self.peer_seen or self.abort_reason, timeout):
                     raise LinkError(f"node {self.peer.name} of run {rid} never appeared")
             self._ctl(w.Kind.READY, {"role": self.role.name, "pid": os.getpid()})
+            log("ready")
             with self.cond:
                 if not self.cond.wait_for(
                     lambda: self.start_wall_ns is not None or self.abort_reason, timeout
@@ -587,6 +600,7 @@ class _Run:
                 delivery = threading.Thread(target=self._delivery_loop, daemon=True)
                 delivery.start()
             t0 = time.perf_counter()
+            log(f"started ({self.setup.mode})")
             steps = self._loop_accelerated() if self.accel else self._loop_realtime()
             self._finish()
             summary = {
@@ -601,6 +615,7 @@ class _Run:
                 **self.c.as_dict(),
             }
             self._ctl(w.Kind.DONE, summary)
+            log(f"done: {steps} exchanges in {summary['wall_s']:.2f} s")
             # Stay until the controller has everything (its STOP) or is gone.
             with self.cond:
                 self.cond.wait_for(lambda: self.stop_requested or self.abort_reason, 30.0)
@@ -627,7 +642,7 @@ class _Run:
             raise RunAbortedError(self.abort_reason)
 
     def _record(self, k: int) -> None:
-        row = {"time_s": k * DT_NS / 1e9, **self.stepper.signals()}
+        row = {"time_s": k * EXCHANGE_S, **self.stepper.signals()}  # as A1: k * 0.01
         self.signals.add(k, row)
         self._publish_table(self.signals)
 

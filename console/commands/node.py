@@ -93,3 +93,22 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError("node: give --listen and/or --connect endpoints")
     node = Node(Role[args.role], session_options(args))
     return node.serve(hello_timeout_s=args.wait, runs=args.runs)
+
+
+if __name__ == "__main__":
+    # ``python -m console.commands.node I ...``: the same command without importing the whole
+    # console (pandas, rerun) — the run controller starts its local nodes this way.
+    import sys
+
+    from sim.errors import XilbenchError
+
+    parser = argparse.ArgumentParser(prog="xilbench")
+    register(parser.add_subparsers(dest="command"))
+    ns = parser.parse_args(["node", *sys.argv[1:]])
+    try:
+        sys.exit(main(ns))
+    except XilbenchError as err:
+        print(f"xilbench: error: {err}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        sys.exit(130)

@@ -1,0 +1,48 @@
+"""The paper's modules over the link: A2 against A1 in accelerated mode (two real processes)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.runstore import load_run
+from link.run import RunRequest, execute_run
+
+pytestmark = pytest.mark.slow
+
+
+def test_a2_reproduces_the_fixed_roundtrip_and_lags_a1(tmp_path: Path) -> None:
+    runs = tmp_path / "runs"
+    a1 = load_run(execute_run(RunRequest(config="A1", duration_s=30.0, runs_dir=runs)))
+    a2 = load_run(execute_run(RunRequest(config="A2", duration_s=30.0, runs_dir=runs)))
+    assert a2.status == "complete" and len(a2.signals) == len(a1.signals) == 3001
+    s = a2.meta["link"]
+    assert s["packets"] == 3001 and s["received"] == 3001
+    assert s["min_s"] == s["max_s"] == s["mean_s"] == 0.4 and s["std_s"] == 0.0
+    assert set(a1.signals.columns) == set(a2.signals.columns)
+    # The speed trace of A2 lags A1's: the first torque demand of the drive-away reaches the
+    # wheels 0.2 s later (the driver then makes up for it, so the traces meet again).
+    v1 = a1.signals["vehicle_speed_mps"].to_numpy()
+    v2 = a2.signals["vehicle_speed_mps"].to_numpy()
+    lag_s = (np.argmax(v2 > 0.01) - np.argmax(v1 > 0.01)) * 0.01
+    assert 0.15 <= lag_s <= 0.4
+    assert v2[1100:1200].mean() < v1[1100:1200].mean()  # behind while it drives away
+    assert not np.allclose(v1, v2)
+
+
+def test_networked_run_without_delay_reproduces_a1_exactly(tmp_path: Path) -> None:
+    from tests.linkhelp import configs_file
+
+    runs = tmp_path / "runs"
+    a1 = load_run(execute_run(RunRequest(config="A1", duration_s=10.0, runs_dir=runs)))
+    n0 = load_run(
+        execute_run(
+            RunRequest(
+                config="N0", duration_s=10.0, runs_dir=runs, config_file=configs_file(tmp_path)
+            )
+        )
+    )
+    cols = [c for c in a1.signals.columns if c != "rtt_s"]
+    np.testing.assert_array_equal(a1.signals[cols].to_numpy(), n0.signals[cols].to_numpy())
