@@ -1,10 +1,11 @@
 """The run controller of a networked configuration (A2–A4, B1–B3).
 
 It starts the local node processes (``python -m console.commands.node ...``: the
-``xilbench node`` command a remote site runs by hand, without the rest of the console), waits for the nodes to appear (liveliness), sends each the run setup
-(HELLO, repeated until READY), gives a common start time (START), follows the run (liveliness
-and ABORT for faults; TABLE batches under ``xil/<run_id>/data/**`` for the data) and stops the
-nodes (STOP). It returns the collected tables; ``link.run`` writes them into the run folder.
+``xilbench node`` command a remote site runs by hand, without importing the rest of the
+console), waits for the nodes to appear (liveliness), sends each the run setup (HELLO,
+repeated until READY), gives a common start time (START), follows the run (liveliness and
+ABORT for faults; TABLE batches under ``xil/<run_id>/data/**`` for the data) and stops the
+nodes (STOP). It returns the collected tables; ``link.netrun`` writes them into the run folder.
 
 Topology on one machine: the controller listens on E0; node II listens on E2 and connects to
 E0; node I listens on E1 and connects to E0 and E2 — a full mesh of direct peer links, so the
