@@ -46,6 +46,9 @@ class NodePlacement:
 
     remote_role: w.Role | None = None
     remote_endpoint: str | None = None
+    router: str | None = None
+    """A Zenoh router's endpoint: then every session (controller, local nodes) is a client of
+    it and all traffic goes through it (sites that cannot reach each other directly)."""
     tls: TlsOptions | None = None
     appear_timeout_s: float = 20.0
     """How long to wait for a node to show up (local ones start in about a second)."""
@@ -220,8 +223,12 @@ class Controller:
 
     # ------------------------------------------------------------ processes
 
-    def _node_command(self, role: w.Role, listen: str, connect: list[str]) -> list[str]:
-        cmd = [self.python, "-m", "console.commands.node", role.name, "--listen", listen]
+    def _node_command(self, role: w.Role, listen: str | None, connect: list[str]) -> list[str]:
+        cmd = [self.python, "-m", "console.commands.node", role.name]
+        if listen is None:
+            cmd += ["--mode", "client"]
+        else:
+            cmd += ["--listen", listen]
         for ep in connect:
             cmd += ["--connect", ep]
         cmd += ["--wait", f"{self.placement.appear_timeout_s + 60:g}"]
@@ -230,7 +237,7 @@ class Controller:
             cmd += ["--tls-root-ca", str(tls.root_ca)]
         return cmd
 
-    def _spawn(self, role: w.Role, listen: str, connect: list[str]) -> None:
+    def _spawn(self, role: w.Role, listen: str | None, connect: list[str]) -> None:
         log = open(self.log_dir / f"node-{role.name}.log", "wb")
         proc = subprocess.Popen(
             self._node_command(role, listen, connect),
@@ -240,7 +247,8 @@ class Controller:
         )
         log.close()
         self.procs[role.name] = proc
-        self.on_event("info", f"started node {role.name} (pid {proc.pid}) on {listen}")
+        where = listen or f"router {connect[0]}"
+        self.on_event("info", f"started node {role.name} (pid {proc.pid}) on {where}")
 
     def _proc_failure(self) -> str | None:
         for name, proc in self.procs.items():
@@ -285,10 +293,14 @@ class Controller:
     def run(self) -> ControllerResult:
         rid = self.setup.run_id
         pl = self.placement
-        e0 = local_endpoint()
-        remote = pl.remote_endpoint
-        connect = (remote,) if remote else ()
-        session = open_session(SessionOptions(listen=(e0,), connect=connect, tls=pl.tls))
+        if pl.router:
+            e0 = pl.router
+            opts = SessionOptions(mode="client", connect=(pl.router,), tls=pl.tls)
+        else:
+            e0 = local_endpoint()
+            connect = (pl.remote_endpoint,) if pl.remote_endpoint else ()
+            opts = SessionOptions(listen=(e0,), connect=connect, tls=pl.tls)
+        session = open_session(opts)
         t0 = time.perf_counter()
         status, reason = "complete", None
         try:
@@ -349,16 +361,25 @@ class Controller:
     def _start_nodes(self, e0: str) -> None:
         pl = self.placement
         local = [r for r in (w.Role.II, w.Role.I) if r != pl.remote_role]
-        listen = {r: local_endpoint() for r in local}
+        listen: dict[w.Role, str | None] = {
+            r: None if pl.router else local_endpoint() for r in local
+        }
         for role in local:
             connect = [e0]
+            if pl.router:
+                self._spawn(role, None, connect)
+                continue
             if role == w.Role.I:
-                connect.append(pl.remote_endpoint if pl.remote_endpoint else listen[w.Role.II])
+                connect.append(pl.remote_endpoint or str(listen[w.Role.II]))
             elif pl.remote_role == w.Role.I and pl.remote_endpoint:
                 connect.append(pl.remote_endpoint)
             self._spawn(role, listen[role], connect)
         for role in (w.Role.I, w.Role.II):
-            where = pl.remote_endpoint if role == pl.remote_role else listen.get(role, "local")
+            where = (
+                (pl.remote_endpoint or pl.router)
+                if role == pl.remote_role
+                else (listen.get(role) or pl.router)
+            )
             # A local node only needs to start (a crash is seen at once); a remote one may be
             # waited for as long as the operator said.
             timeout = pl.appear_timeout_s if role == pl.remote_role else LOCAL_START_S

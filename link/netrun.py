@@ -4,6 +4,8 @@ Options (``RunRequest.options``):
 
 ``endpoint``      a remote node's endpoint (``tcp/host:port`` or ``tls/host:port``); without it
                   both nodes run on this machine and the configuration's link is emulated
+``router``        a Zenoh router's endpoint (``xilbench router``): all sessions go through it;
+                  with ``remote`` the remote node is expected there too
 ``remote``        which module sits at the remote site, ``I`` or ``II`` (default ``II``)
 ``tls_root_ca``   CA certificate to trust for ``tls/`` endpoints (``tls_cert``/``tls_key``
                   for mutual TLS)
@@ -47,6 +49,7 @@ OPTIONS = (
     "appear_timeout_s",
     "peer_timeout_s",
     "model",
+    "router",
 )
 
 
@@ -76,19 +79,25 @@ def placement_from_options(opts: dict[str, str]) -> NodePlacement:
         )
         tls.check()
     endpoint = opts.get("endpoint")
+    router = opts.get("router")
+    if endpoint is not None and router is not None:
+        raise ConfigError("options endpoint and router exclude each other")
+    for ep in (endpoint, router):
+        if ep is not None:
+            check_endpoint(ep)
     remote_role = None
-    if endpoint is not None:
-        check_endpoint(endpoint)
+    if endpoint is not None or "remote" in opts:
         name = opts.get("remote", "II")
         if name not in ("I", "II"):
             raise ConfigError(f"option remote={name!r}: expected I or II")
+        if endpoint is None and router is None:
+            raise ConfigError("option remote needs option endpoint or router")
         remote_role = Role[name]
-    elif "remote" in opts:
-        raise ConfigError("option remote needs option endpoint (the remote node's endpoint)")
-    default_appear = 120.0 if endpoint else 20.0
+    default_appear = 120.0 if remote_role else 20.0
     return NodePlacement(
         remote_role=remote_role,
         remote_endpoint=endpoint,
+        router=router,
         tls=tls,
         appear_timeout_s=_float_option(opts, "appear_timeout_s", default_appear),
     )

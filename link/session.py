@@ -60,6 +60,8 @@ class SessionOptions:
     tls: TlsOptions | None = None
     extra: dict[str, Any] = field(default_factory=dict)
     """More configuration keys (``insert_json5`` path → JSON value)."""
+    client_wait_s: float = 15.0
+    """A client needs its router at once; retry this long for one that is starting."""
 
     def endpoints(self) -> str:
         return ", ".join((*self.listen, *self.connect)) or "(none)"
@@ -109,11 +111,17 @@ def make_config(opts: SessionOptions) -> zenoh.Config:
 
 def open_session(opts: SessionOptions) -> zenoh.Session:
     """Open a session; failures (port taken, bad certificate) name the endpoints."""
-    cfg = make_config(opts)
-    try:
-        return zenoh.open(cfg)
-    except zenoh.ZError as err:
-        raise LinkError(f"cannot open Zenoh {opts.mode} on {opts.endpoints()}: {err}") from err
+    import time
+
+    deadline = time.monotonic() + (opts.client_wait_s if opts.mode == "client" else 0.0)
+    while True:
+        try:
+            return zenoh.open(make_config(opts))
+        except zenoh.ZError as err:
+            if time.monotonic() < deadline:
+                time.sleep(0.2)
+                continue
+            raise LinkError(f"cannot open Zenoh {opts.mode} on {opts.endpoints()}: {err}") from err
 
 
 def free_port() -> int:

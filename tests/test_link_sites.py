@@ -1,0 +1,123 @@
+"""Two sites on loopback: a node started by hand (the remote site's command), TLS with a test
+CA made on the fly by openssl, a router between the sites, and the CLI's one-line errors."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from analysis.runstore import load_run
+from link.run import RunRequest, execute_run
+from link.session import free_port
+from tests.linkhelp import configs_file
+
+pytestmark = pytest.mark.slow
+
+
+def _openssl(*args: str, cwd: Path) -> None:
+    subprocess.run(["openssl", *args], cwd=cwd, check=True, capture_output=True)
+
+
+@pytest.fixture(scope="module")
+def test_ca(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A CA and a leaf certificate for localhost / 127.0.0.1 (the commands of link/TLS.md)."""
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl is not installed")
+    d = tmp_path_factory.mktemp("ca")
+    _openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2",
+             "-keyout", "ca.key", "-out", "ca.pem", "-subj", "/CN=xilbench test CA", cwd=d)
+    _openssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "node.key",
+             "-out", "node.csr", "-subj", "/CN=localhost", cwd=d)
+    (d / "ext.cnf").write_text(
+        "subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\n"
+    )
+    _openssl("x509", "-req", "-in", "node.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+             "-CAcreateserial", "-days", "2", "-out", "node.pem", "-extfile", "ext.cnf", cwd=d)
+    return d
+
+
+def _start(*args: str) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "console.cli", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+@pytest.fixture
+def procs() -> Iterator[list[subprocess.Popen[bytes]]]:
+    started: list[subprocess.Popen[bytes]] = []
+    yield started
+    for p in started:
+        if p.poll() is None:
+            p.terminate()
+        p.wait(10)
+
+
+def test_remote_node_over_tls(tmp_path: Path, test_ca: Path, procs: list) -> None:
+    ep = f"tls/localhost:{free_port()}"
+    procs.append(_start("node", "II", "--listen", ep, "--tls-cert", str(test_ca / "node.pem"),
+                        "--tls-key", str(test_ca / "node.key"), "--wait", "60"))
+    req = RunRequest(
+        config="A4", duration_s=5.0, runs_dir=tmp_path / "runs",
+        options={"model": "toy", "endpoint": ep, "tls_root_ca": str(test_ca / "ca.pem")},
+    )
+    run = load_run(execute_run(req))
+    assert run.status == "complete" and len(run.signals) == 501
+    sites = {s["module"]: s for s in run.meta["sites"]}
+    assert sites["II"]["site"] == "remote" and sites["II"]["endpoint"] == ep
+    assert run.meta["link"]["received"] == 501
+    assert procs[0].wait(15) == 0  # the remote node ran its one run and left
+
+
+def test_tls_without_the_ca_does_not_connect(tmp_path: Path, test_ca: Path, procs: list) -> None:
+    ep = f"tls/localhost:{free_port()}"
+    procs.append(_start("node", "II", "--listen", ep, "--tls-cert", str(test_ca / "node.pem"),
+                        "--tls-key", str(test_ca / "node.key"), "--wait", "30"))
+    out = subprocess.run(
+        [sys.executable, "-m", "console.cli", "run", "A4", "--duration", "1", "--quiet",
+         "--runs-dir", str(tmp_path), "--option", "model=toy", "--option", f"endpoint={ep}",
+         "--option", "appear_timeout_s=2"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert out.returncode != 0
+    lines = out.stderr.strip().splitlines()
+    assert lines[-1].startswith("xilbench: error:") and ep in lines[-1]
+    assert "Traceback" not in out.stderr
+
+
+def test_run_through_a_router_with_the_remote_node_at_it(tmp_path: Path, procs: list) -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    procs.append(_start("router", "--listen", ep))
+    procs.append(_start("node", "I", "--mode", "client", "--connect", ep, "--wait", "60"))
+    req = RunRequest(
+        config="N0", duration_s=3.0, runs_dir=tmp_path / "runs", config_file=configs_file(tmp_path),
+        options={"model": "toy", "router": ep, "remote": "I"},
+    )
+    run = load_run(execute_run(req))
+    assert run.status == "complete" and len(run.signals) == 301
+    assert run.meta["link"]["received"] == 301
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["node", "I"], "give --listen and/or --connect"),
+        (["node", "II", "--listen", "127.0.0.1:7447"], "expected <proto>/<host>:<port>"),
+        (["node", "II", "--connect", "tcp/127.0.0.1:1", "--wait", "0.5"], "no run controller"),
+        (["router", "--listen", "tcp/127.0.0.1:1", "--tls-cert", "/no/such.pem",
+          "--tls-key", "/no/such.key"], "/no/such.pem"),
+        (["run", "A2", "--option", "bogus=1"], "unknown option 'bogus'"),
+    ],
+)
+def test_cli_errors_are_one_line(args: list[str], needle: str) -> None:
+    out = subprocess.run([sys.executable, "-m", "console.cli", *args],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stderr
+    assert needle in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 or "waiting for a run" in out.stderr
