@@ -14,6 +14,7 @@ import pytest
 from analysis.runstore import load_run
 from link.run import RunRequest, execute_run
 from link.session import free_port
+from sim.errors import LinkError
 from tests.linkhelp import configs_file
 
 pytestmark = pytest.mark.slow
@@ -29,21 +30,67 @@ def test_ca(tmp_path_factory: pytest.TempPathFactory) -> Path:
     if shutil.which("openssl") is None:
         pytest.skip("openssl is not installed")
     d = tmp_path_factory.mktemp("ca")
-    _openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2",
-             "-keyout", "ca.key", "-out", "ca.pem", "-subj", "/CN=xilbench test CA", cwd=d)
-    _openssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "node.key",
-             "-out", "node.csr", "-subj", "/CN=localhost", cwd=d)
+    _openssl(
+        "req",
+        "-x509",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-days",
+        "2",
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.pem",
+        "-subj",
+        "/CN=xilbench test CA",
+        cwd=d,
+    )
+    _openssl(
+        "req",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "node.key",
+        "-out",
+        "node.csr",
+        "-subj",
+        "/CN=localhost",
+        cwd=d,
+    )
     (d / "ext.cnf").write_text(
         "subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\n"
     )
-    _openssl("x509", "-req", "-in", "node.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
-             "-CAcreateserial", "-days", "2", "-out", "node.pem", "-extfile", "ext.cnf", cwd=d)
+    _openssl(
+        "x509",
+        "-req",
+        "-in",
+        "node.csr",
+        "-CA",
+        "ca.pem",
+        "-CAkey",
+        "ca.key",
+        "-CAcreateserial",
+        "-days",
+        "2",
+        "-out",
+        "node.pem",
+        "-extfile",
+        "ext.cnf",
+        cwd=d,
+    )
     return d
+
+
+def _cmd(*args: str) -> list[str]:
+    """The quick-starting form of ``xilbench node|router ...`` (same parser, same main)."""
+    return [sys.executable, "-m", f"console.commands.{args[0]}", *args[1:]]
 
 
 def _start(*args: str) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
-        [sys.executable, "-m", "console.cli", *args],
+        _cmd(*args),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
@@ -61,10 +108,24 @@ def procs() -> Iterator[list[subprocess.Popen[bytes]]]:
 
 def test_remote_node_over_tls(tmp_path: Path, test_ca: Path, procs: list) -> None:
     ep = f"tls/localhost:{free_port()}"
-    procs.append(_start("node", "II", "--listen", ep, "--tls-cert", str(test_ca / "node.pem"),
-                        "--tls-key", str(test_ca / "node.key"), "--wait", "60"))
+    procs.append(
+        _start(
+            "node",
+            "II",
+            "--listen",
+            ep,
+            "--tls-cert",
+            str(test_ca / "node.pem"),
+            "--tls-key",
+            str(test_ca / "node.key"),
+            "--wait",
+            "60",
+        )
+    )
     req = RunRequest(
-        config="A4", duration_s=5.0, runs_dir=tmp_path / "runs",
+        config="A4",
+        duration_s=5.0,
+        runs_dir=tmp_path / "runs",
         options={"model": "toy", "endpoint": ep, "tls_root_ca": str(test_ca / "ca.pem")},
     )
     run = load_run(execute_run(req))
@@ -77,18 +138,28 @@ def test_remote_node_over_tls(tmp_path: Path, test_ca: Path, procs: list) -> Non
 
 def test_tls_without_the_ca_does_not_connect(tmp_path: Path, test_ca: Path, procs: list) -> None:
     ep = f"tls/localhost:{free_port()}"
-    procs.append(_start("node", "II", "--listen", ep, "--tls-cert", str(test_ca / "node.pem"),
-                        "--tls-key", str(test_ca / "node.key"), "--wait", "30"))
-    out = subprocess.run(
-        [sys.executable, "-m", "console.cli", "run", "A4", "--duration", "1", "--quiet",
-         "--runs-dir", str(tmp_path), "--option", "model=toy", "--option", f"endpoint={ep}",
-         "--option", "appear_timeout_s=2"],
-        capture_output=True, text=True, timeout=120,
+    procs.append(
+        _start(
+            "node",
+            "II",
+            "--listen",
+            ep,
+            "--tls-cert",
+            str(test_ca / "node.pem"),
+            "--tls-key",
+            str(test_ca / "node.key"),
+            "--wait",
+            "30",
+        )
     )
-    assert out.returncode != 0
-    lines = out.stderr.strip().splitlines()
-    assert lines[-1].startswith("xilbench: error:") and ep in lines[-1]
-    assert "Traceback" not in out.stderr
+    req = RunRequest(
+        config="A4",
+        duration_s=1.0,
+        runs_dir=tmp_path / "runs",
+        options={"model": "toy", "endpoint": ep, "appear_timeout_s": "2"},
+    )
+    with pytest.raises(LinkError, match=f"node II did not appear at {ep}"):
+        execute_run(req)
 
 
 def test_run_through_a_router_with_the_remote_node_at_it(tmp_path: Path, procs: list) -> None:
@@ -96,7 +167,10 @@ def test_run_through_a_router_with_the_remote_node_at_it(tmp_path: Path, procs: 
     procs.append(_start("router", "--listen", ep))
     procs.append(_start("node", "I", "--mode", "client", "--connect", ep, "--wait", "60"))
     req = RunRequest(
-        config="N0", duration_s=3.0, runs_dir=tmp_path / "runs", config_file=configs_file(tmp_path),
+        config="N0",
+        duration_s=3.0,
+        runs_dir=tmp_path / "runs",
+        config_file=configs_file(tmp_path),
         options={"model": "toy", "router": ep, "remote": "I"},
     )
     run = load_run(execute_run(req))
@@ -110,14 +184,36 @@ def test_run_through_a_router_with_the_remote_node_at_it(tmp_path: Path, procs: 
         (["node", "I"], "give --listen and/or --connect"),
         (["node", "II", "--listen", "127.0.0.1:7447"], "expected <proto>/<host>:<port>"),
         (["node", "II", "--connect", "tcp/127.0.0.1:1", "--wait", "0.5"], "no run controller"),
-        (["router", "--listen", "tcp/127.0.0.1:1", "--tls-cert", "/no/such.pem",
-          "--tls-key", "/no/such.key"], "/no/such.pem"),
-        (["run", "A2", "--option", "bogus=1"], "unknown option 'bogus'"),
+        (
+            [
+                "router",
+                "--listen",
+                "tcp/127.0.0.1:1",
+                "--tls-cert",
+                "/no/such.pem",
+                "--tls-key",
+                "/no/such.key",
+            ],
+            "/no/such.pem",
+        ),
     ],
 )
 def test_cli_errors_are_one_line(args: list[str], needle: str) -> None:
-    out = subprocess.run([sys.executable, "-m", "console.cli", *args],
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(_cmd(*args), capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 2, out.stderr
     assert needle in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1 or "waiting for a run" in out.stderr
+
+
+def test_xilbench_run_rejects_an_unknown_option() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "console.cli", "run", "A2", "--option", "bogus=1"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "xilbench: error: unknown option 'bogus'; known: endpoint, remote, tls_root_ca, "
+        "tls_cert, tls_key, appear_timeout_s, peer_timeout_s, model, router"
+    ]

@@ -8,6 +8,7 @@ exits (``--runs N`` for several). Exit status 0: complete; 3: the run was aborte
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -95,20 +96,27 @@ def main(args: argparse.Namespace) -> int:
     return node.serve(hello_timeout_s=args.wait, runs=args.runs)
 
 
-if __name__ == "__main__":
-    # ``python -m console.commands.node I ...``: the same command without importing the whole
-    # console (pandas, rerun) — the run controller starts its local nodes this way.
+def run_alone(name: str, module_main: Callable[[argparse.Namespace], int]) -> None:
+    """``python -m console.commands.<name> ...``: one command without importing the rest of the
+    console (pandas, rerun) — quick to start; the run controller starts its nodes this way."""
     import sys
 
     from sim.errors import XilbenchError
 
     parser = argparse.ArgumentParser(prog="xilbench")
-    register(parser.add_subparsers(dest="command"))
-    ns = parser.parse_args(["node", *sys.argv[1:]])
+    sys.modules[f"console.commands.{name}"].register(parser.add_subparsers(dest="command"))
+    ns = parser.parse_args([name, *sys.argv[1:]])
     try:
-        sys.exit(main(ns))
+        sys.exit(module_main(ns))
     except XilbenchError as err:
         print(f"xilbench: error: {err}", file=sys.stderr)
         sys.exit(2)
     except KeyboardInterrupt:
         sys.exit(130)
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.modules["console.commands.node"] = sys.modules["__main__"]
+    run_alone("node", main)

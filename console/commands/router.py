@@ -33,3 +33,12 @@ def main(args: argparse.Namespace) -> int:
     finally:
         session.close()
     return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    from console.commands.node import run_alone
+
+    sys.modules["console.commands.router"] = sys.modules["__main__"]
+    run_alone("router", main)
