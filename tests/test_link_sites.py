@@ -211,6 +211,7 @@ def test_xilbench_run_rejects_an_unknown_option() -> None:
         capture_output=True,
         text=True,
         timeout=60,
+        check=False,
     )
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [
