@@ -9,16 +9,18 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
-from sim.params import BatteryParams
+from sim.params import OCV_POINTS, BatteryParams
 
 
 @njit(cache=True)
 def cell_ocv(soc: float, p: BatteryParams) -> float:
-    """Open-circuit voltage of one cell [V] (linear between the preset's breakpoints)."""
-    return np.interp(soc, p.ocv_soc, p.ocv_v)
+    """Open-circuit voltage of one cell [V], linear between the 5 % grid points."""
+    x = min(max(soc, 0.0), 1.0) * (OCV_POINTS - 1)
+    i = min(int(x), OCV_POINTS - 2)
+    w = x - i
+    return p.ocv_v[i] + w * (p.ocv_v[i + 1] - p.ocv_v[i])
 
 
 @njit(cache=True)

@@ -24,7 +24,7 @@ from sim.coupling import (
     VehicleFeedback,
 )
 from sim.cycles import DriveCycle
-from sim.params import Preset
+from sim.params import Preset, pack, unpack
 
 MODEL_DT = 0.001
 """Model step [s] (fixed-step ode3, as in the paper)."""
@@ -33,18 +33,34 @@ EXCHANGE_DT = 0.01
 STEPS_PER_EXCHANGE = 10
 
 
+@njit(cache=True)
+def _motor_operate(torque_cmd: float, omega: float, packed: np.ndarray) -> tuple[float, float]:
+    return motor.operate(torque_cmd, omega, unpack(packed)[1])
+
+
+@njit(cache=True)
+def _road_load(v: float, packed: np.ndarray) -> float:
+    return vehicle.road_load(v, unpack(packed)[0])
+
+
+@njit(cache=True)
+def _vehicle_advance(y: np.ndarray, drive_nm: float, brake_n: float, packed: np.ndarray) -> None:
+    vehicle.advance(y, drive_nm, brake_n, unpack(packed)[0], MODEL_DT, STEPS_PER_EXCHANGE)
+
+
 class ModelDrivetrain:
     """The four in-wheel motors as a quasi-steady model (implements ``Drivetrain``)."""
 
     def __init__(self, preset: Preset) -> None:
         self.motor = preset.motor
         self.gear_ratio = preset.vehicle.gear_ratio
+        self._packed = pack(preset)
 
     def exchange(self, command: DrivetrainCommand) -> DrivetrainState:
         p = self.motor
         omega = command.wheel_speed_radps * self.gear_ratio
-        torque, power = motor.operate(
-            command.wheel_torque_nm / (self.gear_ratio * p.n_motors), omega, p
+        torque, power = _motor_operate(
+            command.wheel_torque_nm / (self.gear_ratio * p.n_motors), omega, self._packed
         )
         return DrivetrainState(
             wheel_torque_nm=torque * p.n_motors * self.gear_ratio,
@@ -65,15 +81,16 @@ def _module_i_exchange(
     a_ref: float,
     v: float,
     motor_power_w: float,
-    params: tuple,
+    packed: np.ndarray,
 ) -> tuple[float, float]:
     """One exchange of Module I: controllers at the start, then the plant over the interval.
 
-    Fused into one compiled call because unpacking the parameter tuples costs microseconds
-    per call from Python, and this runs 180,001 times per cycle. Writes the sample into
-    ``row`` (``ModuleI.SIGNALS`` order) and returns (drive torque, brake force).
+    One compiled call per exchange, parameters as one packed vector (``sim.params.pack``):
+    each call from Python costs far more than the work, and this runs 180,001 times per
+    cycle. Writes the sample into ``row`` (``ModuleI.SIGNALS`` order) and returns
+    (drive torque, brake force).
     """
-    veh, mot, fc, bat, drv, em = params
+    veh, mot, fc, bat, drv, em = unpack(packed)
     force, ctrl[0] = driver.force_demand(v_ref, a_ref, v, ctrl[0], EXCHANGE_DT, drv, veh)
     bus_demand = motor_power_w + em.auxiliary_power_w
     i_fc, u_fc, p_fc, i_b, u_b, p_b = powersources.outputs(y, bus_demand, fc, bat)
@@ -125,8 +142,7 @@ class ModuleI:
         self.y = powersources.initial_state(preset.fuel_cell, preset.battery)
         self._ctrl = np.zeros(2)  # driver integral [m], motor energy drawn from the bus [J]
         self._row = np.zeros(len(self.SIGNALS))
-        p = preset
-        self._params = (p.vehicle, p.motor, p.fuel_cell, p.battery, p.driver, p.ems)
+        self._params = pack(preset)
 
     @property
     def time_s(self) -> float:
@@ -184,6 +200,7 @@ class ModuleII:
     def __init__(self, preset: Preset, drivetrain: Drivetrain | None = None) -> None:
         self.preset = preset
         self.drivetrain: Drivetrain = drivetrain or ModelDrivetrain(preset)
+        self._packed = pack(preset)
         self.k = 0
         self.y = np.zeros(5)  # v, x, W_traction, W_road, W_brake (see sim.vehicle.advance)
         self._motor_energy_j = 0.0
@@ -202,7 +219,7 @@ class ModuleII:
         veh = self.preset.vehicle
         v = float(self.y[0])
         omega = v / veh.tyre_radius_m
-        road = vehicle.road_load(v, veh)
+        road = _road_load(v, self._packed)
         state = self.drivetrain.exchange(
             DrivetrainCommand(
                 wheel_torque_nm=demand.wheel_torque_nm,
@@ -222,9 +239,7 @@ class ModuleII:
         )
         self._motor_energy_j += state.electrical_power_w * EXCHANGE_DT
         self._motor_mech_j += state.wheel_torque_nm * omega * EXCHANGE_DT
-        vehicle.advance(
-            self.y, state.wheel_torque_nm, demand.brake_force_n, veh, MODEL_DT, STEPS_PER_EXCHANGE
-        )
+        _vehicle_advance(self.y, state.wheel_torque_nm, demand.brake_force_n, self._packed)
         self.k += 1
         return self.feedback()
 

@@ -11,12 +11,15 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 GRAVITY_MPS2 = 9.81
 FARADAY_C_PER_MOL = 96485.33212
 H2_MOLAR_MASS_G_PER_MOL = 2.01588
 H2_LHV_J_PER_G = 119_960.0
 """Lower heating value of hydrogen, 119.96 MJ/kg."""
+OCV_POINTS = 21
+"""The battery's OCV curve is given on a uniform 5 % SOC grid."""
 
 
 class VehicleParams(NamedTuple):
@@ -105,10 +108,9 @@ class BatteryParams(NamedTuple):
     """Largest pack discharge current [A]."""
     max_charge_a: float
     """Largest pack charge current [A], negative."""
-    ocv_soc: np.ndarray
-    """SOC breakpoints of the OCV curve [-], 0..1, increasing."""
-    ocv_v: np.ndarray
-    """Cell open-circuit voltage at the breakpoints [V]."""
+    ocv_v: tuple[float, ...]
+    """Cell open-circuit voltage at SOC = 0, 0.05, …, 1 (``OCV_POINTS`` values) [V]. A fixed
+    grid in a tuple, not arrays: numba handles a record holding arrays ten times slower."""
     cell_radius_m: float
     """Cell radius [m] (thermal model geometry)."""
     cell_height_m: float
@@ -172,7 +174,83 @@ class Preset:
         out: dict[str, object] = {"name": self.name, "source": self.source, "notes": self.notes}
         for section in ("vehicle", "motor", "fuel_cell", "battery", "driver", "ems"):
             values = getattr(self, section)._asdict()
-            out[section] = {
-                k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in values.items()
-            }
+            out[section] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in values.items()}
         return out
+
+
+# Flat parameter vectors for the compiled models. From Python, numba takes a float array in
+# half a microsecond but a tuple of these records in fourteen (it inspects every field on
+# every call); the models run 180,001 exchanges per cycle, so each module hands its kernel
+# one array and the kernel rebuilds the records (``unpack``).
+_RECORDS = (VehicleParams, MotorParams, FuelCellParams, BatteryParams, DriverParams, EmsParams)
+
+
+def pack(preset: Preset) -> np.ndarray:
+    """All records of ``preset`` as one float vector, in ``unpack``'s order."""
+    values: list[float] = []
+    for record in (
+        preset.vehicle,
+        preset.motor,
+        preset.fuel_cell,
+        preset.battery,
+        preset.driver,
+        preset.ems,
+    ):
+        for v in record:
+            values.extend(v if isinstance(v, tuple) else (v,))
+    return np.asarray(values, dtype=np.float64)
+
+
+@njit(cache=True)
+def unpack(
+    a: np.ndarray,
+) -> tuple[VehicleParams, MotorParams, FuelCellParams, BatteryParams, DriverParams, EmsParams]:
+    """Rebuild the records from ``pack``'s vector (field order of each class above)."""
+    veh = VehicleParams(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8])
+    mot = MotorParams(int(a[9]), a[10], a[11], a[12], a[13], a[14], a[15], a[16], a[17])
+    fc = FuelCellParams(int(a[18]), a[19], a[20], a[21], a[22], a[23], a[24], a[25], a[26], a[27])
+    o = 34  # first OCV value
+    ocv = (
+        a[o],
+        a[o + 1],
+        a[o + 2],
+        a[o + 3],
+        a[o + 4],
+        a[o + 5],
+        a[o + 6],
+        a[o + 7],
+        a[o + 8],
+        a[o + 9],
+        a[o + 10],
+        a[o + 11],
+        a[o + 12],
+        a[o + 13],
+        a[o + 14],
+        a[o + 15],
+        a[o + 16],
+        a[o + 17],
+        a[o + 18],
+        a[o + 19],
+        a[o + 20],
+    )
+    b = o + OCV_POINTS
+    bat = BatteryParams(
+        int(a[28]),
+        int(a[29]),
+        a[30],
+        a[31],
+        a[32],
+        a[33],
+        ocv,
+        a[b],
+        a[b + 1],
+        a[b + 2],
+        a[b + 3],
+        a[b + 4],
+        a[b + 5],
+        a[b + 6],
+    )
+    d = b + 7
+    drv = DriverParams(a[d], a[d + 1], a[d + 2])
+    em = EmsParams(a[d + 3], a[d + 4], a[d + 5], a[d + 6], a[d + 7])
+    return veh, mot, fc, bat, drv, em

@@ -28,7 +28,7 @@ def test_soc_equals_the_integrated_current() -> None:
 
 def test_terminal_voltage_eq_10() -> None:
     soc, i_pack = 0.6, 100.0
-    ocv = float(np.interp(soc, BAT.ocv_soc, BAT.ocv_v))
+    ocv = float(np.interp(soc, np.linspace(0, 1, 21), BAT.ocv_v))
     expected = (ocv - i_pack / BAT.parallel * BAT.cell_resistance_ohm) * BAT.series
     assert battery.terminal_voltage(i_pack, soc, BAT) == pytest.approx(expected)
     i = battery.current_for_power(30_000.0, soc, BAT)

@@ -110,3 +110,15 @@ def test_bad_preset_names_file_and_key(tmp_path: Path, edit, message: str) -> No
 def test_unknown_preset_name() -> None:
     with pytest.raises(ConfigError, match="unknown preset 'fast'"):
         load_preset("fast")
+
+
+@pytest.mark.parametrize("name", ["paper", "default"])
+def test_packed_parameters_rebuild_every_record(name: str) -> None:
+    from sim.params import pack, unpack
+
+    p = load_preset(name)
+    rebuilt = unpack(pack(p))
+    assert rebuilt == (p.vehicle, p.motor, p.fuel_cell, p.battery, p.driver, p.ems)
+    assert len(pack(p)) == sum(
+        len(r) - 1 + len(r.ocv_v) if hasattr(r, "ocv_v") else len(r) for r in rebuilt
+    )

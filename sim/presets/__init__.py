@@ -17,6 +17,7 @@ import numpy as np
 
 from sim.errors import ConfigError
 from sim.params import (
+    OCV_POINTS,
     BatteryParams,
     DriverParams,
     EmsParams,
@@ -88,13 +89,13 @@ def _resolve(ref: str, seen: tuple[str, ...] = ()) -> tuple[str, dict[str, Any]]
 
 
 def _field_value(source: str, key: str, value: Any, kind: Any) -> Any:
-    if kind is np.ndarray:
+    if kind == tuple[float, ...]:
         ok = isinstance(value, list) and all(
             isinstance(v, int | float) and not isinstance(v, bool) for v in value
         )
-        if not ok or len(value) < 2:
-            raise ConfigError(f"{source}: {key} must be a list of at least two numbers")
-        return np.asarray(value, dtype=np.float64)
+        if not ok or len(value) != OCV_POINTS:
+            raise ConfigError(f"{source}: {key} must be a list of {OCV_POINTS} numbers")
+        return tuple(float(v) for v in value)
     if kind is int:
         if not isinstance(value, int) or isinstance(value, bool):
             raise ConfigError(f"{source}: {key} must be an integer, got {value!r}")
@@ -142,9 +143,8 @@ def _check_ranges(source: str, p: Preset) -> None:
     for key, value in fractions.items():
         if not 0 < value <= 1:
             raise ConfigError(f"{source}: {key} must be in (0, 1], got {value}")
-    soc = p.battery.ocv_soc
-    if soc.shape != p.battery.ocv_v.shape or np.any(np.diff(soc) <= 0):
-        raise ConfigError(f"{source}: battery.ocv_soc must increase and match battery.ocv_v")
+    if np.any(np.diff(p.battery.ocv_v) <= 0):
+        raise ConfigError(f"{source}: battery.ocv_v must increase with SOC")
     if p.battery.max_charge_a >= 0:
         raise ConfigError(f"{source}: battery.max_charge_a must be negative (charging)")
     if not p.ems.soc_low < p.ems.soc_target < p.ems.soc_high:
