@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 BAND_KMH = 2.0
 WINDOW_S = 1.0
@@ -53,10 +52,10 @@ class TraceCheck:
 
 def band(reference_kmh: np.ndarray, sample_dt: float) -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper) tolerance band around a reference sampled every ``sample_dt`` [km/h]."""
-    width = 2 * round(WINDOW_S / sample_dt) + 1
-    upper = maximum_filter1d(reference_kmh, size=width, mode="nearest") + BAND_KMH
-    lower = minimum_filter1d(reference_kmh, size=width, mode="nearest") - BAND_KMH
-    return lower, upper
+    half = round(WINDOW_S / sample_dt)
+    padded = np.pad(reference_kmh, half, mode="edge")
+    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1)
+    return windows.min(axis=1) - BAND_KMH, windows.max(axis=1) + BAND_KMH
 
 
 def check_trace(time_s: np.ndarray, speed_kmh: np.ndarray, reference_kmh: np.ndarray) -> TraceCheck:

@@ -152,3 +152,19 @@ def test_unwritable_runs_folder(tmp_path: Path) -> None:
     proc = xilbench("run", "A1", "--duration", "1", "--runs-dir", blocker / "runs", check=False)
     assert proc.returncode != 0 and "cannot write runs folder" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_wltp_band_is_two_kmh_around_the_extremes_within_one_second() -> None:
+    from sim.wltp import band, check_trace
+
+    t = np.arange(0, 10.001, 0.01)
+    ref = np.where(t < 5, 0.0, 50.0)  # a step at 5 s
+    lower, upper = band(ref, 0.01)
+    assert upper[np.searchsorted(t, 4.0)] == 52.0  # the step is within 1 s ahead
+    assert upper[np.searchsorted(t, 3.9)] == 2.0
+    assert lower[np.searchsorted(t, 5.99)] == -2.0 and lower[np.searchsorted(t, 6.01)] == 48.0
+    late = np.where(t < 6.5, 0.0, 50.0)  # 1.5 s late: outside the band from 6.0 s to 6.5 s
+    check = check_trace(t, late, ref)
+    assert len(check.violations) == 1
+    assert check.violations[0].start_s == pytest.approx(6.01, abs=0.011)
+    assert check.violation_time_s == pytest.approx(0.5, abs=0.02)
