@@ -1,0 +1,98 @@
+"""Synthetic run folders with drive-cycle-like traces, for tests, benchmarks and demos.
+
+Not physics: a smooth speed profile and signals derived from it, so a configuration can be
+given a delay (a shift of the traces) and noise, and the comparison's answers are known.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from analysis.runstore import RunWriter
+
+DT = 0.01
+
+
+def synthetic_signals(
+    n: int, *, delay_s: float = 0.0, noise: float = 0.0, seed: int = 0, offset: float = 0.0
+) -> pd.DataFrame:
+    """``time_s`` and the four analysed signals at 100 Hz; ``delay_s`` shifts them later."""
+    t = np.arange(n) * DT
+    tt = t - delay_s
+    # A few overlapping "trips": speed in m/s, never negative.
+    speed = np.clip(
+        8.0 * np.sin(2 * np.pi * tt / 120.0) ** 2 + 4.0 * np.sin(2 * np.pi * tt / 37.0), 0, None
+    )
+    accel = np.gradient(speed, DT)
+    torque = 40.0 * accel + 2.0 * speed
+    demand = 1500.0 * speed * (accel + 0.3)
+    fc = np.clip(np.round(demand * 0.6 / 50.0) * 50.0, 0, 6500)  # quantised: many ties
+    batt = demand - fc
+    rng = np.random.default_rng(seed)
+    cols = {"vehicle_speed_mps": speed, "fc_power_w": fc, "battery_power_w": batt,
+            "motor_torque_nm": torque}  # fmt: skip
+    scale = {"vehicle_speed_mps": 0.05, "fc_power_w": 50.0, "battery_power_w": 80.0,
+             "motor_torque_nm": 0.5}  # fmt: skip
+    frame = {"time_s": t}
+    for name, v in cols.items():
+        frame[name] = v + offset * scale[name] + noise * scale[name] * rng.standard_normal(n)
+    return pd.DataFrame(frame)
+
+
+def write_synthetic_run(
+    runs_dir: Path,
+    run_id: str,
+    config: str,
+    *,
+    criterion: str = "A1",
+    n: int = 2001,
+    delay_s: float = 0.0,
+    noise: float = 0.0,
+    seed: int = 0,
+    cycle: str = "wltc-class3b",
+    status: str = "complete",
+    rtt_s: float = 0.0,
+    lost: int = 0,
+    signals: pd.DataFrame | None = None,
+    meta_extra: dict[str, Any] | None = None,
+) -> Path:
+    """A committed run folder: run.json, signals.parquet and link.parquet."""
+    w = RunWriter(runs_dir, run_id)
+    frame = signals if signals is not None else synthetic_signals(
+        n, delay_s=delay_s, noise=noise, seed=seed
+    )
+    w.write_table("signals", frame)
+    rng = np.random.default_rng(seed + 7)
+    k = len(frame)
+    rtt = np.full(k, rtt_s) + (0.01 * rng.random(k) if rtt_s > 0 else 0.0)
+    lost_flags = np.zeros(k, dtype=bool)
+    lost_flags[:lost] = True
+    w.write_table(
+        "link",
+        pd.DataFrame(
+            {
+                "seq": np.arange(k),
+                "send_s": frame["time_s"],
+                "recv_s": frame["time_s"] + rtt / 2,
+                "rtt_s": np.where(lost_flags, np.nan, rtt),
+                "lost": lost_flags,
+                "late": np.zeros(k, dtype=bool),
+            }
+        ),
+    )
+    meta: dict[str, Any] = {
+        "run_id": run_id,
+        "config": {"name": config, "criterion": criterion},
+        "cycle": {"name": cycle},
+        "status": status,
+        "duration_s": (k - 1) * DT,
+    }
+    if status != "complete":
+        meta["reason"] = "stopped by test"
+    meta |= meta_extra or {}
+    w.write_meta(meta)
+    return w.commit()
