@@ -22,7 +22,9 @@ from sim.errors import AnalysisError
 Groups = Sequence[np.ndarray]
 
 
-def validate_groups(groups: Groups, *, min_groups: int = 2, what: str = "groups") -> list[np.ndarray]:
+def validate_groups(
+    groups: Groups, *, min_groups: int = 2, what: str = "groups"
+) -> list[np.ndarray]:
     """Float arrays, at least ``min_groups`` of them, none empty, no NaN/inf."""
     out = [np.asarray(g, dtype=np.float64).ravel() for g in groups]
     if len(out) < min_groups:

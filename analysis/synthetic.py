@@ -33,10 +33,18 @@ def synthetic_signals(
     fc = np.clip(np.round(demand * 0.6 / 50.0) * 50.0, 0, 6500)  # quantised: many ties
     batt = demand - fc
     rng = np.random.default_rng(seed)
-    cols = {"vehicle_speed_mps": speed, "fc_power_w": fc, "battery_power_w": batt,
-            "motor_torque_nm": torque}  # fmt: skip
-    scale = {"vehicle_speed_mps": 0.05, "fc_power_w": 50.0, "battery_power_w": 80.0,
-             "motor_torque_nm": 0.5}  # fmt: skip
+    cols = {
+        "vehicle_speed_mps": speed,
+        "fc_power_w": fc,
+        "battery_power_w": batt,
+        "motor_torque_nm": torque,
+    }
+    scale = {
+        "vehicle_speed_mps": 0.05,
+        "fc_power_w": 50.0,
+        "battery_power_w": 80.0,
+        "motor_torque_nm": 0.5,
+    }
     frame = {"time_s": t}
     for name, v in cols.items():
         frame[name] = v + offset * scale[name] + noise * scale[name] * rng.standard_normal(n)
@@ -62,8 +70,10 @@ def write_synthetic_run(
 ) -> Path:
     """A committed run folder: run.json, signals.parquet and link.parquet."""
     w = RunWriter(runs_dir, run_id)
-    frame = signals if signals is not None else synthetic_signals(
-        n, delay_s=delay_s, noise=noise, seed=seed
+    frame = (
+        signals
+        if signals is not None
+        else synthetic_signals(n, delay_s=delay_s, noise=noise, seed=seed)
     )
     w.write_table("signals", frame)
     rng = np.random.default_rng(seed + 7)

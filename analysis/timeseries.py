@@ -61,36 +61,58 @@ class LagResult:
 
 
 class BaselineSpectrum:
-    """The baseline's FFT, computed once and reused for every run compared with it."""
+    """The baseline's FFT and running sums, computed once and reused for every run."""
 
     def __init__(self, b: np.ndarray, max_lag: int) -> None:
         self.b = b
         self.max_lag = max(0, min(max_lag, b.size - 2))
         self.nfft = sfft.next_fast_len(b.size + self.max_lag, real=True)
-        self.bc = b - b.mean()
-        self.spec = sfft.rfft(self.bc, self.nfft)
+        self.mean = float(b.mean())
+        bc = b - self.mean
+        self.spec = sfft.rfft(bc, self.nfft)
+        self.cum = np.concatenate(([0.0], np.cumsum(bc)))
+        self.cum2 = np.concatenate(([0.0], np.cumsum(bc * bc)))
 
 
 def best_lag(x: np.ndarray, base: BaselineSpectrum, dt: float) -> LagResult:
-    """Lag in ±max_lag maximising the normalised cross-correlation (FFT, O(n log n))."""
+    """Lag in ±max_lag maximising the Pearson correlation of the overlapping parts.
+
+    The raw cross-correlation (FFT, O(n log n)) is normalised per lag with the overlap's own
+    means and variances (running sums): a drive-cycle trace is not stationary, and the raw
+    product sum would prefer the lag that best lines up the trend, not the detail.
+    """
     n, m = x.size, base.max_lag
-    xc = x - x.mean()
-    # Circular correlation on a zero-padded length ≥ n + m is the linear one for |lag| ≤ m.
+    # Centre both on the baseline's mean: one offset keeps the sums small, local means fix it.
+    xc = x - base.mean
     cc = sfft.irfft(sfft.rfft(xc, base.nfft) * np.conj(base.spec), base.nfft)
     lags = np.arange(-m, m + 1)
-    vals = np.concatenate((cc[-m:], cc[: m + 1])) if m > 0 else cc[:1]
-    # Normalise by the overlap so a large shift is not favoured by fewer terms.
-    overlap = (n - np.abs(lags)).astype(np.float64)
-    score = vals / overlap
-    best = int(lags[int(np.argmax(score))])
+    sxy = np.concatenate((cc[base.nfft - m :], cc[: m + 1])) if m > 0 else cc[:1]
+    cx = np.concatenate(([0.0], np.cumsum(xc)))
+    cx2 = np.concatenate(([0.0], np.cumsum(xc * xc)))
+    cb, cb2 = base.cum, base.cum2
+    # lag k ≥ 0 pairs x[k:] with b[:n-k]; k < 0 pairs x[:n+k] with b[-k:].
+    k = lags
+    x_lo = np.where(k >= 0, k, 0)
+    x_hi = np.where(k >= 0, n, n + k)
+    b_lo = np.where(k >= 0, 0, -k)
+    b_hi = np.where(k >= 0, n - k, n)
+    cnt = (n - np.abs(k)).astype(np.float64)
+    sx, sx2 = cx[x_hi] - cx[x_lo], cx2[x_hi] - cx2[x_lo]
+    sb, sb2 = cb[b_hi] - cb[b_lo], cb2[b_hi] - cb2[b_lo]
+    cov = sxy - sx * sb / cnt
+    var = np.clip(sx2 - sx * sx / cnt, 0, None) * np.clip(sb2 - sb * sb / cnt, 0, None)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = np.where(var > 0, cov / np.sqrt(var), 0.0)
+    # Ties (e.g. constant traces) resolve to the smallest |lag|.
+    order = np.argsort(np.abs(lags), kind="stable")
+    i = order[int(np.argmax(r[order]))]
+    best = int(lags[i])
     if best >= 0:
         xs, bs = x[best:], base.b[: n - best]
     else:
         xs, bs = x[: n + best], base.b[-best:]
     d = xs - bs
-    sx, sb = float(xs.std()), float(bs.std())
-    corr = float(np.mean((xs - xs.mean()) * (bs - bs.mean())) / (sx * sb)) if sx * sb > 0 else 0.0
-    return LagResult(best, round(best * dt, 9), corr, float(np.sqrt(np.mean(d * d))))
+    return LagResult(best, round(best * dt, 9), float(r[i]), float(np.sqrt(np.mean(d * d))))
 
 
 def autocorrelation(d: np.ndarray) -> np.ndarray:
@@ -165,9 +187,18 @@ def mean_difference_test(
                 0.0, n, float(n), 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1, "traces are identical"
             )
         return MeanDiffTest(
-            mean, n, float(n), math.copysign(math.inf, mean), 0.0, mean, mean, mean, mean, 1,
+            mean,
+            n,
+            float(n),
+            math.copysign(math.inf, mean),
+            0.0,
+            mean,
+            mean,
+            mean,
+            mean,
+            1,
             "difference is a constant offset",
-        )  # fmt: skip
+        )
     n_eff = effective_sample_size(d)
     t = mean / (sd / math.sqrt(n_eff))
     df = max(n_eff - 1.0, 1.0)

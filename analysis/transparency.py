@@ -163,9 +163,7 @@ class ComparisonReport:
 
     def levels(self) -> dict[str, dict[str, Level]]:
         """signal → configuration → transparency level (the Figure 18 matrix)."""
-        return {
-            s: {d.config: d.level for d in r.deviations} for s, r in self.results.items()
-        }
+        return {s: {d.config: d.level for d in r.deviations} for s, r in self.results.items()}
 
     def scalars(self) -> dict[str, float]:
         """Flat ``signal/config/metric`` → number, for logging (e.g. into a Rerun recording)."""
@@ -274,7 +272,13 @@ def _load_signals(
 
 
 def _level(
-    err: ErrorMetrics, lag: LagResult, equivalent: bool, tol: float, floor: float | None, f: float
+    err: ErrorMetrics,
+    lag: LagResult,
+    *,
+    equivalent: bool,
+    tol: float,
+    floor: float | None,
+    f: float,
 ) -> tuple[Level, str]:
     if err.rmse <= tol and equivalent:
         return "high", f"RMSE {err.rmse:.4g} ≤ τ {tol:g} and mean difference equivalent to 0"
@@ -307,8 +311,6 @@ def compare_runs(
     sigs = tuple(signals or DEFAULT_SIGNALS)
     if not sigs:
         raise AnalysisError("no signals to compare")
-    for s in sigs:
-        tol.of(s)
     runs = list(runs)
     if all(r.run_id != baseline.run_id for r in runs):
         runs.insert(0, baseline)
@@ -350,6 +352,8 @@ def compare_runs(
     for r in runs:
         times[r.run_id], data[r.run_id] = _load_signals(r, sigs)
         weaknesses.extend(_run_weaknesses(r))
+    for s in sigs:
+        tol.of(s)
     n_base = times[baseline.run_id].size
     lengths = {rid: t.size for rid, t in times.items()}
     n = min(lengths.values())
@@ -405,7 +409,9 @@ def compare_runs(
                 x - b, alpha=alpha, reps=bootstrap_reps, seed=seed + 1000 * si + ci
             )
             equivalent = -tau < mt.ci_low and mt.ci_high < tau
-            level, reason = _level(err, lag, equivalent, tau, floor, tol.middle_factor)
+            level, reason = _level(
+                err, lag, equivalent=equivalent, tol=tau, floor=floor, f=tol.middle_factor
+            )
             pr = pair_of[(labels[0], c)]
             repeat_sd = tuple(
                 float(np.std(data[r.run_id][s][:n] - b, ddof=1)) for r in by_config[c]
@@ -426,9 +432,7 @@ def compare_runs(
                 )
             )
             if mt.note == "few effectively independent samples":
-                weaknesses.append(
-                    f"{s}, {c}: only {mt.n_eff:.0f} effectively independent samples"
-                )
+                weaknesses.append(f"{s}, {c}: only {mt.n_eff:.0f} effectively independent samples")
         results[s] = SignalResult(
             signal=s,
             unit=unit_of(s),

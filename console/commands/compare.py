@@ -1,16 +1,80 @@
-"""`xilbench compare`: not built yet (see the issue tracker)."""
+"""`xilbench compare RUN... --baseline RUN`: the on-the-spot transparency comparison."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
-from sim.errors import XilbenchError
+from sim.errors import ConfigError
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("compare", help="(not available yet)")
+    p = sub.add_parser(
+        "compare",
+        help="compare runs with a baseline run (transparency, paper Section 4)",
+        description="Compare stored runs with a baseline run, per signal: the paper's tests "
+        "(Levene, ANOVA, Kruskal–Wallis, pairwise), effect sizes, time-aligned errors, "
+        "autocorrelation-aware significance and a transparency level high/middle/low.",
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN", help="run folder, run id or id prefix")
+    p.add_argument("--baseline", required=True, metavar="RUN", help="the criterion run")
+    p.add_argument(
+        "--signals",
+        nargs="+",
+        metavar="SIGNAL",
+        help="signals to compare (default: the paper's four)",
+    )
+    p.add_argument("--format", choices=("table", "md", "json", "csv"), default="table")
+    p.add_argument("--runs-dir", type=Path, default=Path("runs"), metavar="DIR")
+    p.add_argument("--alpha", type=float, default=0.05)
+    p.add_argument(
+        "--tolerance",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="tolerance band for a signal in its unit (repeatable)",
+    )
+    p.add_argument("--tolerances", type=Path, metavar="FILE", help="tolerances TOML file")
+    p.add_argument("--seed", type=int, default=0, help="seed of the block bootstrap")
+    p.add_argument(
+        "--truncate",
+        action="store_true",
+        help="compare the common first span of runs of different lengths",
+    )
+    p.add_argument("--output", type=Path, metavar="FILE", help="write the report to FILE")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
-    raise XilbenchError("'xilbench compare' is not available yet in this version")
+    from analysis.report import render
+    from analysis.runstore import load_run
+    from analysis.tolerances import load_tolerances, parse_override
+    from analysis.transparency import compare_runs
+
+    if not 0 < args.alpha < 0.5:
+        raise ConfigError(f"--alpha {args.alpha}: must be between 0 and 0.5")
+    overrides = dict(parse_override(t) for t in args.tolerance)
+    tol = load_tolerances(args.tolerances, overrides)
+    baseline = load_run(args.baseline, args.runs_dir)
+    runs = [load_run(r, args.runs_dir) for r in args.runs]
+    # The same folder given as a run and as --baseline is one run, not two.
+    runs = [r for r in runs if r.path.resolve() != baseline.path.resolve()]
+    report = compare_runs(
+        runs,
+        baseline,
+        signals=args.signals,
+        alpha=args.alpha,
+        tolerances=tol,
+        seed=args.seed,
+        truncate=args.truncate,
+    )
+    text = render(report, args.format)
+    if args.output is not None:
+        from analysis.files import write_text_atomic
+
+        write_text_atomic(args.output, text)
+        print(args.output)
+    else:
+        sys.stdout.write(text)
+    return 0
