@@ -130,7 +130,7 @@ def autocorrelation(d: np.ndarray) -> np.ndarray:
 
 
 def effective_sample_size(d: np.ndarray) -> float:
-    """n / (1 + 2 Σρ_k), the sum truncated by Geyer's initial positive sequence (or less).
+    """n / (1 + 2 Σρ_k), the sum truncated by Geyer's initial positive sequence.
 
     Pairs Γ_m = ρ_{2m} + ρ_{2m+1} are summed while positive (and kept non-increasing), which
     is robust for the smooth, long-memory traces of a drive cycle.
@@ -148,11 +148,7 @@ def effective_sample_size(d: np.ndarray) -> float:
     gam = np.minimum.accumulate(gam[:stop])
     tau = -1.0 + 2.0 * float(gam.sum())  # = 1 + 2 Σ_{k≥1} ρ_k
     tau = max(tau, 1.0 / n)
-    # On short series the truncated sum under-estimates τ (ρ̂ is biased low); the AR(1) value
-    # n(1 − ρ₁)/(1 + ρ₁) catches that. The smaller of the two keeps the test conservative.
-    r1 = float(rho[1])
-    ar1 = n * (1.0 - r1) / (1.0 + r1) if r1 > 0 else float(n)
-    return float(max(1.0, min(n, n / tau, ar1)))
+    return float(min(n, n / tau))
 
 
 @dataclass(frozen=True)

@@ -14,9 +14,7 @@ from analysis.stats import kruskal_from_ranks, rank_groups
 
 def test_spss_layout_by_hand_without_ties() -> None:
     # Ranks 1..9: mean ranks 2, 5, 8. SE = √(9·10/12 · (1/3 + 1/3)) = √5.
-    rows = pairwise_comparisons(
-        rank_groups([[1, 2, 3], [4, 5, 6], [7, 8, 9]]), ["A", "B", "C"]
-    )
+    rows = pairwise_comparisons(rank_groups([[1, 2, 3], [4, 5, 6], [7, 8, 9]]), ["A", "B", "C"])
     assert [(r.sample1, r.sample2) for r in rows] == [("A", "B"), ("A", "C"), ("B", "C")]
     ab, ac, bc = rows
     assert ab.test_statistic == pytest.approx(-3.0)

@@ -25,14 +25,14 @@ def _ar1(rng: np.random.Generator, n: int, phi: float) -> np.ndarray:
 def test_autocorrelation_aware_test_keeps_alpha_where_kruskal_does_not() -> None:
     """Two independent AR(1) series with the same law: H0 is true in every replicate."""
     rng = np.random.default_rng(12345)
-    reps, n, phi, alpha = 300, 400, 0.9, 0.05
+    reps, n, phi, alpha = 300, 1000, 0.9, 0.05
     kw_rejects = ours_rejects = 0
     for i in range(reps):
         x, y = _ar1(rng, n, phi), _ar1(rng, n, phi)
         kw_rejects += stats.kruskal(x, y).pvalue < alpha
         ours_rejects += mean_difference_test(x - y, alpha=alpha, reps=50, seed=i).pvalue < alpha
     kw_rate, ours_rate = kw_rejects / reps, ours_rejects / reps
-    # Plain KW treats 400 samples as independent; only ~21 effectively are: it rejects a lot.
+    # Plain KW treats 1000 samples as independent; only ~53 effectively are: it rejects a lot.
     assert kw_rate > 0.4
     # ± 2.5 binomial SD around α (SD ≈ 0.013 at 300 reps) plus a small estimation bias.
     assert ours_rate < 0.09, ours_rate

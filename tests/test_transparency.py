@@ -1,0 +1,183 @@
+"""compare_runs on synthetic run folders: verdicts, weaknesses, refusals, renderings."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from analysis.report import render
+from analysis.runstore import load_run
+from analysis.synthetic import synthetic_signals, write_synthetic_run
+from analysis.tolerances import load_tolerances
+from analysis.transparency import compare_runs
+from sim.errors import AnalysisError, ConfigError, RunStoreError
+
+N = 3001  # 30 s at 100 Hz
+SPEED = "vehicle_speed_mps"
+
+
+@pytest.fixture
+def runs(tmp_path: Path) -> dict[str, Path]:
+    base = synthetic_signals(N)
+    offset = base.copy()
+    offset[SPEED] += 1.5  # ~2.7 τ: low
+    mid = base.copy()
+    mid[SPEED] += 0.8  # between τ and 2τ: middle
+    return {
+        "base": write_synthetic_run(tmp_path, "b-A1", "A1", n=N),
+        "repeat": write_synthetic_run(tmp_path, "r-A1", "A1", n=N, noise=0.1, seed=1),
+        "delayed": write_synthetic_run(tmp_path, "d-A2", "A2", n=N, delay_s=0.4, rtt_s=0.4),
+        "offset": write_synthetic_run(tmp_path, "o-A3", "A3", signals=offset),
+        "mid": write_synthetic_run(tmp_path, "m-A4", "A4", signals=mid, lost=4),
+    }
+
+
+def _compare(paths: dict[str, Path], names: list[str], **kw: object) -> object:
+    runs = [load_run(paths[n]) for n in names]
+    return compare_runs(runs, load_run(paths["base"]), **kw)  # type: ignore[arg-type]
+
+
+def test_levels_follow_the_rule(runs: dict[str, Path]) -> None:
+    rep = _compare(runs, ["repeat", "delayed", "offset", "mid"], signals=[SPEED])
+    levels = rep.levels()[SPEED]  # type: ignore[attr-defined]
+    assert levels == {"A2": "high", "A3": "low", "A4": "middle"}
+    res = rep.results[SPEED]  # type: ignore[attr-defined]
+    by = {d.config: d for d in res.deviations}
+    assert by["A2"].lag.lag_s == pytest.approx(0.4)
+    assert by["A3"].errors.mean_diff == pytest.approx(1.5)
+    assert by["A3"].vd_a > 0.5  # shifted up: A3 tends to be larger than A1
+    assert res.noise_floor_rmse is not None and res.noise_floor_runs == 1
+    assert res.labels == ("A1", "A2", "A3", "A4")
+
+
+def test_group_tests_agree_with_scipy_on_the_loaded_runs(runs: dict[str, Path]) -> None:
+    rep = _compare(runs, ["delayed", "offset", "mid"], signals=["fc_power_w"])
+    res = rep.results["fc_power_w"]  # type: ignore[attr-defined]
+    arrays = [load_run(runs[n]).signals["fc_power_w"].to_numpy() for n in
+              ("base", "delayed", "offset", "mid")]  # fmt: skip
+    assert res.kruskal.statistic == pytest.approx(stats.kruskal(*arrays).statistic, rel=1e-9)
+    assert res.levene.statistic == pytest.approx(
+        stats.levene(*arrays, center="mean").statistic, rel=1e-9
+    )
+    assert len(res.pairs) == 6
+
+
+def test_the_delay_is_mostly_a_shift_middle_via_lag(tmp_path: Path) -> None:
+    base = write_synthetic_run(tmp_path, "b-A1", "A1", n=N)
+    late = write_synthetic_run(tmp_path, "l-A2", "A2", n=N, delay_s=2.0)
+    tol = load_tolerances(overrides={"fc_power_w": 60.0})
+    rep = compare_runs([load_run(late)], load_run(base), signals=["fc_power_w"], tolerances=tol)
+    dev = rep.results["fc_power_w"].deviations[0]
+    assert dev.errors.rmse > 2 * 60.0
+    assert dev.lag.lag_s == pytest.approx(2.0)
+    assert dev.level == "middle" and "delay" in dev.reason
+
+
+def test_weaknesses_are_listed(runs: dict[str, Path], tmp_path: Path) -> None:
+    aborted = write_synthetic_run(tmp_path, "x-A2", "A2", n=N, status="aborted")
+    paths = dict(runs, aborted=aborted)
+    rep = _compare(paths, ["mid", "aborted"], signals=[SPEED])
+    text = "\n".join(rep.weaknesses)  # type: ignore[attr-defined]
+    assert "run m-A4 (A4): 4 packets lost" in text
+    assert "run x-A2 (A2) is aborted: stopped by test" in text
+    assert "no repeated A1 runs" in text
+    roles = {i.run_id: i.role for i in rep.runs}  # type: ignore[attr-defined]
+    assert roles == {"b-A1": "baseline", "m-A4": "group", "x-A2": "group"}
+
+
+def test_renderings(runs: dict[str, Path]) -> None:
+    rep = _compare(runs, ["repeat", "delayed", "offset"])
+    table = render(rep, "table")  # type: ignore[arg-type]
+    for word in ("Decision rule", "Bonferroni", "alpha 0.05", "b-A1", "Weaknesses",
+                 "Std. Test Statistic", "Adj. Sig.", "m/s", "HIGH", "LOW"):  # fmt: skip
+        assert word in table, word
+    md = render(rep, "md")  # type: ignore[arg-type]
+    assert "| Sample1–Sample2 |" in md and md.startswith("# Transparency comparison")
+    data = json.loads(render(rep, "json"))  # type: ignore[arg-type]
+    assert data["levels"]["vehicle_speed_mps"]["A3"] == "low"
+    assert data["baseline"]["run_id"] == "b-A1"
+    rows = list(csv.DictReader(io.StringIO(render(rep, "csv"))))  # type: ignore[arg-type]
+    assert {"section", "signal", "unit", "subject", "metric", "value"} == set(rows[0])
+    assert any(r["metric"] == "adj_sig" and r["subject"] == "A1-A3" for r in rows)
+    scalars = rep.scalars()  # type: ignore[attr-defined]
+    assert all(isinstance(v, float) for v in scalars.values())
+    assert scalars["vehicle_speed_mps/A3/level"] == 0.0
+    assert "A3 low" in rep.summary_text()  # type: ignore[attr-defined]
+
+
+def test_refuses_different_cycles(runs: dict[str, Path], tmp_path: Path) -> None:
+    other = write_synthetic_run(tmp_path, "c-A2", "A2", n=N, cycle="wltc-class1")
+    with pytest.raises(AnalysisError, match=r"run c-A2 drove cycle 'wltc-class1'"):
+        compare_runs([load_run(other)], load_run(runs["base"]))
+
+
+def test_refuses_or_truncates_different_lengths(runs: dict[str, Path], tmp_path: Path) -> None:
+    short = write_synthetic_run(tmp_path, "s-A2", "A2", n=N - 500)
+    with pytest.raises(AnalysisError, match=r"run s-A2 has 2501 samples .* different lengths"):
+        compare_runs([load_run(short)], load_run(runs["base"]))
+    rep = compare_runs([load_run(short)], load_run(runs["base"]), truncate=True)
+    assert rep.samples == N - 500
+    assert any("common first 2501 samples" in w for w in rep.weaknesses)
+
+
+def test_refuses_missing_signal(runs: dict[str, Path], tmp_path: Path) -> None:
+    frame = synthetic_signals(N).drop(columns=["motor_torque_nm"])
+    lacking = write_synthetic_run(tmp_path, "n-A2", "A2", signals=frame)
+    with pytest.raises(AnalysisError, match=r"run n-A2 has no signal 'motor_torque_nm'"):
+        compare_runs([load_run(lacking)], load_run(runs["base"]))
+
+
+def test_refuses_nan_signal(runs: dict[str, Path], tmp_path: Path) -> None:
+    frame = synthetic_signals(N)
+    frame.loc[10, "fc_power_w"] = np.nan
+    bad = write_synthetic_run(tmp_path, "nan-A2", "A2", signals=frame)
+    with pytest.raises(AnalysisError, match=r"run nan-A2: signal 'fc_power_w' has NaN"):
+        compare_runs([load_run(bad)], load_run(runs["base"]))
+
+
+def test_refuses_baseline_of_another_group(runs: dict[str, Path], tmp_path: Path) -> None:
+    b2 = write_synthetic_run(tmp_path, "x-B2", "B2", n=N, criterion="B1")
+    with pytest.raises(AnalysisError, match=r"run x-B2 \(B2\) has criterion B1.*not in its group"):
+        compare_runs([load_run(b2)], load_run(runs["base"]))
+
+
+def test_refuses_only_baseline_configuration(runs: dict[str, Path]) -> None:
+    with pytest.raises(AnalysisError, match="need at least one other configuration"):
+        _compare(runs, ["repeat"])
+
+
+def test_refuses_duplicate_runs(runs: dict[str, Path]) -> None:
+    with pytest.raises(AnalysisError, match="given twice"):
+        _compare(runs, ["delayed", "delayed"])
+
+
+def test_corrupt_and_missing_files_name_the_run(runs: dict[str, Path]) -> None:
+    (runs["delayed"] / "signals.parquet").write_bytes(b"not parquet")
+    with pytest.raises(RunStoreError, match=r"run d-A2: signals.parquet is corrupt"):
+        _compare(runs, ["delayed"])
+    (runs["offset"] / "signals.parquet").unlink()
+    with pytest.raises(RunStoreError, match=r"run o-A3: signals.parquet is missing"):
+        _compare(runs, ["offset"])
+    (runs["mid"] / "run.json").write_text("{broken")
+    with pytest.raises(RunStoreError, match=r"run.json is corrupt"):
+        load_run(runs["mid"])
+
+
+def test_tolerance_file_and_overrides(tmp_path: Path) -> None:
+    f = tmp_path / "tol.toml"
+    f.write_text("[tolerances]\nfc_power_w = 123.0\n[rule]\nmiddle_factor = 3\n")
+    tol = load_tolerances(f, {"vehicle_speed_mps": 0.1})
+    assert (tol.of("fc_power_w"), tol.of("vehicle_speed_mps"), tol.middle_factor) == (
+        123.0, 0.1, 3.0,
+    )  # fmt: skip
+    f.write_text("[tolerances]\nfc_power_w = -1\n")
+    with pytest.raises(ConfigError, match=r"tol.toml: tolerances.fc_power_w must be a positive"):
+        load_tolerances(f)
+    with pytest.raises(AnalysisError, match="no tolerance for signal 'x_w'"):
+        load_tolerances().of("x_w")
