@@ -1,4 +1,4 @@
-"""SPSS pairwise layout on hand-checkable data, and the paper's Tables 18–21 as a consistency check."""
+"""SPSS pairwise layout on hand-checkable data; the paper's Tables 18–21 as a consistency check."""
 
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ def test_spss_layout_by_hand_with_ties_and_cap() -> None:
     # Ties t = 2,2,3,2: Σ(t³−t) = 6+6+24+6 = 42; variance term 7.5 − 42/96 = 7.0625.
     r = rank_groups([[1, 1, 2], [2, 3, 3], [3, 4, 4]])
     assert r.tie_sum == 42.0
-    ab, ac, bc = pairwise_comparisons(r, ["A", "B", "C"])
+    ab, _ac, bc = pairwise_comparisons(r, ["A", "B", "C"])
     se = math.sqrt(7.0625 * (2 / 3))
     assert ab.std_error == pytest.approx(se)
     assert ab.test_statistic == pytest.approx(13 / 6 - 31 / 6)
