@@ -102,9 +102,14 @@ def _oneway_sums(groups: list[np.ndarray]) -> tuple[float, float, float]:
     ns = np.array([g.size for g in groups], dtype=np.float64)
     grand = float(np.dot(ns, means) / ns.sum())
     ssb = float(np.dot(ns, (means - grand) ** 2))
-    ssw = float(sum(np.dot(g - m, g - m) for g, m in zip(groups, means, strict=True)))
-    scale = float(sum(np.dot(g, g) for g in groups))
+    ssw = float(sum(_sumsq(g - m) for g, m in zip(groups, means, strict=True)))
+    scale = float(sum(_sumsq(g) for g in groups))
     return ssb, ssw, scale
+
+
+def _sumsq(x: np.ndarray) -> float:
+    """Σx² without BLAS: OpenBLAS threads stall badly on a loaded 2-core machine."""
+    return float(np.einsum("i,i->", x, x))
 
 
 def anova_oneway(groups: Groups) -> AnovaResult:
@@ -123,7 +128,7 @@ def levene_mean(groups: Groups) -> LeveneResult:
     n_total = sum(g.size for g in gs)
     # Deviations are judged against the data's own scale, not their (possibly zero) size.
     ssb, ssw, _ = _oneway_sums(dev)
-    scale = float(sum(np.dot(g, g) for g in gs))
+    scale = float(sum(_sumsq(g) for g in gs))
     f, p, note = _f_from_sums(ssb, ssw, scale, len(gs), n_total)
     if note.startswith("no variation at all"):
         note = "every group has the same spread exactly (deviations from the mean are all equal)"
@@ -142,11 +147,12 @@ class RankedGroups:
     """R_i, sum of mid-ranks per group."""
     tie_sum: float
     """Σ(t³ − t) over the tie blocks of the pooled sample."""
-    sorted_values: np.ndarray
     sorted_groups: np.ndarray
-    """Group index of each sorted value (stable: within a group the order is ascending)."""
-    run_bounds: tuple[np.ndarray, np.ndarray]
-    """Per sorted position: (start, end) index of its tie block, end exclusive."""
+    """Group index of each value of the pooled sample in ascending order."""
+    group_sorted_values: tuple[np.ndarray, ...]
+    """Each group's values in ascending order."""
+    block_starts: np.ndarray
+    """Start index (in the pooled order) of each tie block; one block per distinct value."""
 
     @property
     def n_total(self) -> int:
@@ -158,46 +164,63 @@ class RankedGroups:
 
     def group_sorted(self, i: int) -> np.ndarray:
         """Values of group ``i`` in ascending order."""
-        return self.sorted_values[self.sorted_groups == i]
+        return self.group_sorted_values[i]
 
     def u_matrix(self) -> np.ndarray:
         """U[i, j] = #{(x∈i, y∈j): x > y} + ½ #{x = y}; Vargha–Delaney A = U/(n_i n_j)."""
         k = self.sizes.size
-        start, end = self.run_bounds
+        n = self.sorted_groups.size
+        lab = self.sorted_groups
+        ties = self.block_starts.size < n
+        if ties:
+            starts = self.block_starts
+            ends = np.append(starts[1:], n)
+            lengths = ends - starts
         u = np.empty((k, k))
+        cum = np.zeros(n + 1, dtype=np.int64)
         for j in range(k):
-            # Count of group j values strictly before each position's tie block, and up to its
-            # end: their mean is "less + half the equal ones" for every value in the block.
-            cum = np.concatenate(([0], np.cumsum(self.sorted_groups == j)))
-            mid = 0.5 * (cum[start] + cum[end])
-            u[:, j] = np.bincount(self.sorted_groups, weights=mid, minlength=k)
+            np.cumsum(lab == j, out=cum[1:])
+            if ties:
+                # Count of j values before the tie block, and up to its end: their mean is
+                # "less + half the equal ones" for every value in the block.
+                w = np.repeat(0.5 * (cum[starts] + cum[ends]), lengths)
+            else:
+                w = cum[:-1].astype(np.float64)  # no equal values: just the count before
+                w[lab == j] += 0.5  # the diagonal U[j, j] = n_j²/2, as with ties
+            u[:, j] = np.bincount(lab, weights=w, minlength=k)
         return u
 
 
 def rank_groups(groups: Groups) -> RankedGroups:
-    """Sort the pooled sample once and derive mid-ranks, rank sums and ties from it."""
+    """Sort the pooled sample once and derive mid-ranks, rank sums and ties from it.
+
+    Each group is sorted on its own (fast SIMD sort); the stable argsort of their concatenation
+    then only merges k sorted runs, several times faster than sorting the pooled data afresh.
+    """
     gs = validate_groups(groups, what="ranking")
+    k = len(gs)
     sizes = np.array([g.size for g in gs], dtype=np.int64)
-    pooled = np.concatenate(gs)
-    labels = np.repeat(np.arange(len(gs), dtype=np.intp), sizes)
-    order = np.argsort(pooled, kind="stable")
-    xs = pooled[order]
-    lab = labels[order]
+    sorted_groups = tuple(np.sort(g) for g in gs)
+    runs = np.concatenate(sorted_groups)
+    order = np.argsort(runs, kind="stable")
+    xs = runs[order]
+    lab = np.repeat(np.arange(k, dtype=np.intp), sizes)[order]
     n = xs.size
     new_block = np.empty(n, dtype=bool)
     new_block[0] = True
     np.not_equal(xs[1:], xs[:-1], out=new_block[1:])
     starts = np.flatnonzero(new_block)
-    ends = np.append(starts[1:], n)
-    t = (ends - starts).astype(np.float64)
-    # Mid-rank of a block covering 1-based positions starts+1 .. ends.
-    block_rank = 0.5 * (starts + 1 + ends)
-    ranks = np.repeat(block_rank, ends - starts)
-    rank_sums = np.bincount(lab, weights=ranks, minlength=len(gs))
-    tie_sum = float(np.sum(t**3 - t))
-    start_pos = np.repeat(starts, ends - starts)
-    end_pos = np.repeat(ends, ends - starts)
-    return RankedGroups(sizes, rank_sums, tie_sum, xs, lab, (start_pos, end_pos))
+    if starts.size == n:
+        ranks = np.arange(1.0, n + 1.0)
+        tie_sum = 0.0
+    else:
+        ends = np.append(starts[1:], n)
+        t = (ends - starts).astype(np.float64)
+        # Mid-rank of a block covering 1-based positions starts+1 .. ends.
+        ranks = np.repeat(0.5 * (starts + 1 + ends), ends - starts)
+        tie_sum = float(np.sum(t**3 - t))
+    rank_sums = np.bincount(lab, weights=ranks, minlength=k)
+    return RankedGroups(sizes, rank_sums, tie_sum, lab, sorted_groups, starts)
 
 
 def kruskal_from_ranks(r: RankedGroups) -> KruskalResult:

@@ -100,6 +100,8 @@ def write_synthetic_run(
         "cycle": {"name": cycle},
         "status": status,
         "duration_s": (k - 1) * DT,
+        # The link summary as link/record.py writes it (Table 9's numbers, loss, lateness).
+        "link": {"packets": k, "received": k - lost, "lost": lost, "late": 0},
     }
     if status != "complete":
         meta["reason"] = "stopped by test"

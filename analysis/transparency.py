@@ -15,10 +15,12 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
 
 from analysis.effect import BoxSummary, box_summary
 from analysis.posthoc import PairwiseRow, pairwise_comparisons
-from analysis.runstore import StoredRun
+from analysis.runstore import SIGNALS, StoredRun
 from analysis.stats import (
     AnovaResult,
     KruskalResult,
@@ -38,7 +40,7 @@ from analysis.timeseries import (
     mean_difference_test,
 )
 from analysis.tolerances import Tolerances, load_tolerances
-from sim.errors import AnalysisError
+from sim.errors import AnalysisError, RunStoreError
 
 DEFAULT_SIGNALS = ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torque_nm")
 Level = Literal["high", "middle", "low"]
@@ -227,10 +229,9 @@ def _run_weaknesses(run: StoredRun) -> list[str]:
         out.append(f"{tag} is {run.status}: {reason}")
     link = run.meta.get("link")
     lost = late = None
-    if isinstance(link, dict):
-        lost = link.get("lost") or link.get("lost_packets")
-        late = link.get("late") or link.get("late_packets")
-    if lost is None and run.has("link"):
+    if isinstance(link, dict) and "lost" in link:  # the link summary of link/record.py
+        lost, late = link.get("lost"), link.get("late")
+    elif run.has("link"):
         table = run.link
         if "lost" in table.columns:
             lost = int(table["lost"].sum())
@@ -252,16 +253,33 @@ def _run_weaknesses(run: StoredRun) -> list[str]:
     return out
 
 
+def _read_signal_table(run: StoredRun, columns: list[str]) -> pd.DataFrame:
+    """Only the columns needed (a real run has two dozen); errors name the run and file."""
+    if "signals" in run._tables:  # already read by someone: use it
+        frame = run.signals
+    else:
+        path = run.path / SIGNALS
+        if not path.exists():
+            raise RunStoreError(f"run {run.run_id}: {SIGNALS} is missing")
+        try:
+            names = pq.read_schema(path).names
+            want = [c for c in columns if c in names]
+            frame = pq.read_table(path, columns=want).to_pandas()
+        except Exception as err:  # pyarrow raises several unrelated types
+            first = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise RunStoreError(f"run {run.run_id}: {SIGNALS} is corrupt: {first}") from err
+    return frame
+
+
 def _load_signals(
     run: StoredRun, signals: Sequence[str]
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    frame = run.signals
+    frame = _read_signal_table(run, ["time_s", *signals])
     if "time_s" not in frame.columns:
         raise AnalysisError(f"run {run.run_id}: signals.parquet has no time_s column")
     missing = [s for s in signals if s not in frame.columns]
     if missing:
-        have = ", ".join(c for c in frame.columns if c != "time_s")
-        raise AnalysisError(f"run {run.run_id} has no signal {missing[0]!r} (it has: {have})")
+        raise AnalysisError(f"run {run.run_id} has no signal {missing[0]!r}")
     out = {}
     for s in signals:
         arr = frame[s].to_numpy(dtype=np.float64)
