@@ -27,7 +27,8 @@ def fmt(v: float | None, digits: int = 3) -> str:
         return "inf" if v > 0 else "-inf"
     if math.isnan(v):
         return "undefined"
-    return f"{v:.{digits}f}"
+    text = f"{v:.{digits}f}"
+    return text[1:] if text.startswith("-") and not text.strip("-0.") else text  # no "-0.000"
 
 
 def fmt_p(p: float) -> str:

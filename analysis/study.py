@@ -1,0 +1,202 @@
+"""The paper's whole study from stored runs: Table 9, one comparison per criterion group, Figure 18.
+
+Pure data, like ``analysis.transparency``: making the runs is the console's job
+(``xilbench study``), rendering is ``analysis.report``'s.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from analysis.runstore import StoredRun
+from analysis.tolerances import Tolerances
+from analysis.transparency import ComparisonReport, Level, compare_runs
+from sim.errors import XilbenchError
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A configuration the study could not run or compare, and why."""
+
+    config: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class RoundtripRow:
+    """One row of Table 9, over all runs of a configuration (seconds)."""
+
+    config: str
+    runs: int
+    packets: int
+    """Packets over all runs (the paper: 180,001 per 1800 s run)."""
+    lost: int
+    late: int
+    min_s: float | None
+    max_s: float | None
+    mean_s: float | None
+    std_s: float | None
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class GroupStudy:
+    """The configurations judged against one criterion (A1 or B1 in the paper)."""
+
+    criterion: str
+    configs: tuple[str, ...]
+    report: ComparisonReport | None
+    note: str = ""
+    """Why there is no comparison (criterion not run, nothing to compare with)."""
+
+
+@dataclass(frozen=True)
+class StudyReport:
+    configs: tuple[str, ...]
+    """Configurations asked for, in order."""
+    repeat: int
+    cycle: str
+    duration_s: float | None
+    alpha: float
+    runs: dict[str, tuple[str, ...]]
+    """Configuration → its run ids (Test 1, 2, ...)."""
+    skipped: tuple[Skipped, ...]
+    roundtrip: tuple[RoundtripRow, ...]
+    groups: tuple[GroupStudy, ...]
+
+    def levels(self) -> dict[str, dict[str, Level]]:
+        """Figure 18: signal → configuration → level, over all groups."""
+        out: dict[str, dict[str, Level]] = {}
+        for g in self.groups:
+            if g.report is None:
+                continue
+            for s, row in g.report.levels().items():
+                out.setdefault(s, {}).update(row)
+        return out
+
+    def scalars(self) -> dict[str, float]:
+        """Flat ``group/signal/config/metric`` → number (for a Rerun recording)."""
+        out: dict[str, float] = {}
+        for g in self.groups:
+            if g.report is not None:
+                out |= {f"{g.criterion}/{k}": v for k, v in g.report.scalars().items()}
+        for row in self.roundtrip:
+            if row.mean_s is not None:
+                out[f"rtt/{row.config}/mean_s"] = row.mean_s
+                out[f"rtt/{row.config}/max_s"] = float(row.max_s or 0.0)
+        return out
+
+    def summary_text(self) -> str:
+        lines = [f"Transparency study: {', '.join(self.configs)} × {self.repeat} on {self.cycle}."]
+        for g in self.groups:
+            lines.append(g.report.summary_text() if g.report else f"group {g.criterion}: {g.note}")
+        lines.extend(f"skipped {s.config}: {s.reason}" for s in self.skipped)
+        return "\n".join(lines)
+
+
+def roundtrip_row(config: str, runs: Sequence[StoredRun]) -> RoundtripRow:
+    """Table 9 over the packets that came back (lost ones have no roundtrip time)."""
+    rtts, packets, lost, late, missing = [], 0, 0, 0, 0
+    for r in runs:
+        if not r.has("link"):
+            missing += 1
+            continue
+        table = r.link
+        rtt = table["rtt_s"].to_numpy(dtype=np.float64)
+        lost_flags = (
+            table["lost"].to_numpy(dtype=bool) if "lost" in table else np.zeros(rtt.size, bool)
+        )
+        packets += rtt.size
+        lost += int(lost_flags.sum())
+        late += int(table["late"].sum()) if "late" in table else 0
+        rtts.append(rtt[~lost_flags & np.isfinite(rtt)])
+    ok = np.concatenate(rtts) if rtts else np.empty(0)
+    note = f"{missing} run(s) without link.parquet" if missing else ""
+    if ok.size == 0:
+        return RoundtripRow(
+            config,
+            len(runs),
+            packets,
+            lost,
+            late,
+            None,
+            None,
+            None,
+            None,
+            note or "no packet came back",
+        )
+    return RoundtripRow(
+        config=config,
+        runs=len(runs),
+        packets=packets,
+        lost=lost,
+        late=late,
+        min_s=float(ok.min()),
+        max_s=float(ok.max()),
+        mean_s=float(ok.mean()),
+        std_s=float(ok.std(ddof=1)) if ok.size > 1 else 0.0,
+        note=note,
+    )
+
+
+def build_study(
+    runs_by_config: Mapping[str, Sequence[StoredRun]],
+    criteria: Mapping[str, str],
+    *,
+    configs: Sequence[str],
+    skipped: Sequence[Skipped] = (),
+    repeat: int = 1,
+    cycle: str = "?",
+    duration_s: float | None = None,
+    signals: Sequence[str] | None = None,
+    alpha: float = 0.05,
+    tolerances: Tolerances | None = None,
+    seed: int = 0,
+) -> StudyReport:
+    """Group the configurations by criterion and compare each group with its criterion's Test 1.
+
+    ``criteria`` maps every configuration to its criterion (Table 8: A1 for A1–A4, B1 for B1–B3).
+    """
+    skipped_list = list(skipped)
+    groups: dict[str, list[str]] = {}
+    for c in configs:
+        groups.setdefault(criteria[c], []).append(c)
+    results = []
+    for crit, members in groups.items():
+        ran = [c for c in members if runs_by_config.get(c)]
+        if crit not in ran:
+            note = f"criterion {crit} has no run: nothing can be compared with it"
+            results.append(GroupStudy(crit, tuple(ran), None, note))
+            continue
+        if len(ran) < 2:
+            note = f"only {crit} ran in this group: nothing to compare"
+            results.append(GroupStudy(crit, tuple(ran), None, note))
+            continue
+        # The criterion first, then its group in the order asked for.
+        order = [crit, *[c for c in ran if c != crit]]
+        runs = [r for c in order for r in runs_by_config[c]]
+        baseline = runs_by_config[crit][0]
+        try:
+            report = compare_runs(
+                runs, baseline, signals=signals, alpha=alpha, tolerances=tolerances, seed=seed
+            )
+        except XilbenchError as err:
+            # One group's refusal (e.g. an aborted, shorter run) must not sink the others.
+            results.append(GroupStudy(crit, tuple(order), None, f"not compared: {err}"))
+            continue
+        results.append(GroupStudy(crit, tuple(order), report))
+    rt = tuple(roundtrip_row(c, runs_by_config[c]) for c in configs if runs_by_config.get(c))
+    return StudyReport(
+        configs=tuple(configs),
+        repeat=repeat,
+        cycle=cycle,
+        duration_s=duration_s,
+        alpha=alpha,
+        runs={c: tuple(r.run_id for r in runs_by_config.get(c, ())) for c in configs},
+        skipped=tuple(skipped_list),
+        roundtrip=rt,
+        groups=tuple(results),
+    )

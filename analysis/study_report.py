@@ -1,0 +1,356 @@
+"""Rendering of a ``StudyReport``: the paper's Tables 9–21 and Figure 18 as one Markdown file,
+plus CSV (long format) and JSON."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Mapping
+
+from analysis.report import csv_rows, fmt, fmt_p, grid, to_jsonable
+from analysis.study import StudyReport
+from analysis.transparency import DEFAULT_SIGNALS, SignalResult, unit_of
+
+# The paper's table numbers per signal.
+_TABLES = {
+    "vehicle_speed_mps": ("vehicle speed", 10, 14, 18, 14),
+    "fc_power_w": ("fuel cell power", 11, 15, 19, 15),
+    "battery_power_w": ("battery power", 12, 16, 20, 16),
+    "motor_torque_nm": ("electric motor torque", 13, 17, 21, 17),
+}
+
+
+def _title(signal: str) -> tuple[str, str, str, str, str]:
+    """(name, deviation table, Levene table, pairwise table, box figure) for a signal."""
+    if signal in _TABLES:
+        name, dev, lev, pair, fig = _TABLES[signal]
+        return name, f"Table {dev}", f"Table {lev}", f"Table {pair}", f"Figure {fig}"
+    return signal, "Table", "Table", "Table", "Figure"
+
+
+def _signals(study: StudyReport) -> list[str]:
+    seen: dict[str, None] = {}
+    for g in study.groups:
+        if g.report:
+            seen |= dict.fromkeys(g.report.signals)
+    return list(seen) or list(DEFAULT_SIGNALS)
+
+
+def _results(study: StudyReport, signal: str) -> list[tuple[str, SignalResult]]:
+    return [
+        (g.criterion, g.report.results[signal])
+        for g in study.groups
+        if g.report is not None and signal in g.report.results
+    ]
+
+
+def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None = None) -> str:
+    images = images or {}
+    out = ["# Transparency study (Niu et al. 2018, Section 4, reproduced)"]
+    dur = "whole cycle" if study.duration_s is None else f"{study.duration_s:g} s"
+    out.append(
+        f"Configurations {', '.join(study.configs)}; each run {study.repeat}× "
+        f"(accelerated, emulated links where a site is remote); cycle {study.cycle}, {dur}; "
+        f"alpha {study.alpha:g}."
+    )
+    run_rows = [[c, str(len(ids)), ", ".join(ids) or "—"] for c, ids in study.runs.items()]
+    out.append(grid(["Config", "Runs", "Run ids (Test 1, 2, …)"], run_rows, markdown=True))
+    if study.skipped:
+        out.append(
+            "**Skipped:**\n\n" + "\n".join(f"- {s.config}: {s.reason}" for s in study.skipped)
+        )
+    first = next((g.report for g in study.groups if g.report), None)
+    if first is not None:
+        out.append("## Method\n\n" + first.method + f"\n\nCorrection: {first.correction}.")
+        out.append("## Decision rule (Figure 18)\n\n" + first.decision_rule)
+    for g in study.groups:
+        if g.report is None:
+            out.append(f"*Group {g.criterion}: {g.note}*")
+
+    out.append("## Table 9. Roundtrip delay parameters (s)")
+    rt_rows = [
+        [
+            f"Configuration {r.config}",
+            str(r.runs),
+            f"{r.packets:,}",
+            str(r.lost),
+            fmt(r.min_s, 4),
+            fmt(r.max_s, 4),
+            fmt(r.mean_s, 4),
+            fmt(r.std_s, 4),
+            r.note,
+        ]
+        for r in study.roundtrip
+    ]
+    out.append(
+        grid(
+            [
+                "Configuration Type",
+                "Runs",
+                "Number of Packets",
+                "Lost",
+                "Min Delay",
+                "Max Delay",
+                "Average Delay",
+                "Standard Deviation",
+                "Note",
+            ],
+            rt_rows,
+            markdown=True,
+        )
+    )
+
+    signals = _signals(study)
+    for s in signals:
+        name, t_dev, _, _, _ = _title(s)
+        res = _results(study, s)
+        if not res:
+            continue
+        out.append(
+            f"## {t_dev}. The standard deviation of {name} under different "
+            f"configurations (unit: {unit_of(s)})"
+        )
+        headers = ["Test"]
+        cols = []
+        for crit, r in res:
+            for d in r.deviations:
+                headers.append(f"{d.config} (criterion {crit})")
+                cols.append(d)
+        n_tests = max((len(d.repeat_sd) for d in cols), default=0)
+        rows = [
+            [
+                f"Test {k + 1}",
+                *[fmt(d.repeat_sd[k], 4) if k < len(d.repeat_sd) else "" for d in cols],
+            ]
+            for k in range(n_tests)
+        ]
+        rows.append(["Average value", *[fmt(d.mean_repeat_sd, 4) for d in cols]])
+        out.append(grid(headers, rows, markdown=True))
+
+    for s in signals:
+        name, _, t_lev, _, _ = _title(s)
+        res = _results(study, s)
+        if not res:
+            continue
+        out.append(f"## {t_lev}. Variance homogeneity test result of {name}")
+        rows = [
+            [
+                f"Configuration {crit}",
+                fmt(r.levene.statistic),
+                str(r.levene.df1),
+                f"{r.levene.df2:,}",
+                fmt_p(r.levene.pvalue),
+                r.levene.note,
+            ]
+            for crit, r in res
+        ]
+        out.append(
+            grid(["Criterion", "Levene", "df1", "df2", "Significance", "Note"], rows, markdown=True)
+        )
+        rows = [
+            [
+                f"{r.labels[0]}–{r.labels[-1]}",
+                fmt(r.anova.statistic),
+                fmt_p(r.anova.pvalue),
+                fmt(r.kruskal.statistic),
+                str(r.kruskal.df),
+                fmt_p(r.kruskal.pvalue),
+                f"{r.kruskal.epsilon_squared:.2e}",
+                r.kruskal.note or r.anova.note,
+            ]
+            for _crit, r in res
+        ]
+        out.append(
+            f"One-way ANOVA and Kruskal–Wallis of {name} (Section 4.2–4.5):\n\n"
+            + grid(
+                [
+                    "Configurations",
+                    "ANOVA F",
+                    "ANOVA p",
+                    "Kruskal–Wallis H",
+                    "df",
+                    "p",
+                    "ε²",
+                    "Note",
+                ],
+                rows,
+                markdown=True,
+            )
+        )
+
+    for s in signals:
+        name, _, _, t_pair, t_fig = _title(s)
+        res = _results(study, s)
+        if not res:
+            continue
+        out.append(f"## {t_pair}. Comparison of two configurations: {name}")
+        rows = [
+            [
+                f"Configuration {p.sample1}–{p.sample2}",
+                fmt(p.test_statistic),
+                fmt(p.std_error),
+                fmt(p.std_test_statistic),
+                fmt_p(p.sig),
+                fmt(p.adj_sig),
+                fmt(p.vd_a),
+            ]
+            for _c, r in res
+            for p in r.pairs
+        ]
+        out.append(
+            grid(
+                [
+                    "Sample1–Sample2",
+                    "Test Statistic",
+                    "Std. Error",
+                    "Std. Test Statistic",
+                    "Sig.",
+                    "Adj. Sig.",
+                    "Vargha–Delaney A",
+                ],
+                rows,
+                markdown=True,
+            )
+        )
+        out.append(f"## {t_fig}. Box charts of {name} ({unit_of(s)})")
+        if s in images:
+            out.append(f"![{t_fig}: {name}]({images[s]})")
+        rows = [
+            [
+                b.label,
+                f"{b.n:,}",
+                fmt(b.median),
+                fmt(b.q1),
+                fmt(b.q3),
+                fmt(b.whisker_low),
+                fmt(b.whisker_high),
+                str(b.n_outliers),
+                str(b.n_extremes),
+            ]
+            for _c, r in res
+            for b in r.boxes
+        ]
+        out.append(
+            grid(
+                [
+                    "Config",
+                    "n",
+                    "Median",
+                    "Q1 (hinge)",
+                    "Q3 (hinge)",
+                    "Whisker low",
+                    "Whisker high",
+                    "Outliers",
+                    "Extremes",
+                ],
+                rows,
+                markdown=True,
+            )
+        )
+
+    out.append("## Figure 18. Summary of transparency types (high, middle, low)")
+    levels = study.levels()
+    cfgs = list(dict.fromkeys(c for row in levels.values() for c in row))
+    if levels:
+        out.append(
+            grid(
+                ["Signal", *cfgs],
+                [[s, *[levels[s].get(c, "").upper() for c in cfgs]] for s in levels],
+                markdown=True,
+            )
+        )
+    else:
+        out.append("No configuration could be compared with its criterion.")
+
+    out.append("## Beyond the paper: time-aligned error and autocorrelation-aware significance")
+    for s in signals:
+        res = _results(study, s)
+        rows = []
+        for crit, r in res:
+            for d in r.deviations:
+                e, m = d.errors, d.mean_test
+                rows.append(
+                    [
+                        d.config,
+                        crit,
+                        fmt(e.rmse, 4),
+                        fmt(e.nrmse, 4),
+                        f"{d.lag.lag_s:g}",
+                        fmt(d.lag.rmse_aligned, 4),
+                        f"{100 * e.within_band:.1f} %",
+                        f"{m.n_eff:.0f}",
+                        fmt_p(m.pvalue),
+                        fmt(d.vd_a),
+                        d.level.upper(),
+                        d.reason,
+                    ]
+                )
+            if r.noise_floor_rmse is not None:
+                rows.append(
+                    [
+                        f"{r.labels[0]} repeats",
+                        crit,
+                        fmt(r.noise_floor_rmse, 4),
+                        "",
+                        "",
+                        "",
+                        "",
+                        "",
+                        "",
+                        "",
+                        "noise floor",
+                        "",
+                    ]
+                )
+        if rows:
+            tol = res[0][1].tolerance
+            out.append(
+                f"**{s}** (unit {unit_of(s)}, tolerance ±{tol:g}):\n\n"
+                + grid(
+                    [
+                        "Config",
+                        "Criterion",
+                        "RMSE",
+                        "NRMSE",
+                        "Lag (s)",
+                        "RMSE at lag",
+                        "Within ±τ",
+                        "n_eff",
+                        "p (autocorr.)",
+                        "VD A",
+                        "Level",
+                        "Reason",
+                    ],
+                    rows,
+                    markdown=True,
+                )
+            )
+
+    weak = [w for g in study.groups if g.report for w in g.report.weaknesses]
+    out.append(
+        "## Weaknesses\n\n" + ("\n".join(f"- {w}" for w in dict.fromkeys(weak)) or "- none found")
+    )
+    return "\n\n".join(out) + "\n"
+
+
+def render_study_csv(study: StudyReport) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(("group", "section", "signal", "unit", "subject", "metric", "value"))
+    for r in study.roundtrip:
+        for k in ("runs", "packets", "lost", "late", "min_s", "max_s", "mean_s", "std_s"):
+            w.writerow(("", "roundtrip", "rtt_s", "s", r.config, k, to_jsonable(getattr(r, k))))
+    for g in study.groups:
+        if g.report is None:
+            continue
+        for row in csv_rows(g.report):
+            w.writerow((g.criterion, *[to_jsonable(c) if isinstance(c, float) else c for c in row]))
+    return buf.getvalue()
+
+
+def render_study_json(study: StudyReport) -> str:
+    data = to_jsonable(study)
+    data["levels"] = study.levels()
+    data["summary"] = study.summary_text()
+    return json.dumps(data, indent=2, ensure_ascii=False) + "\n"
