@@ -1,0 +1,158 @@
+"""The whole study: report from synthetic run folders, and `xilbench study` end to end on real
+short runs (A1 and a user-defined direct configuration; networked ones are skipped with reason)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import pytest
+
+from analysis.runstore import StoredRun, load_run
+from analysis.study import Skipped, build_study
+from analysis.study_report import render_study_csv, render_study_markdown
+from analysis.synthetic import write_synthetic_run
+from console.cli import main
+from console.commands.study import write_study
+
+N = 2001
+PLAN = {  # config: (criterion, delay s, noise)
+    "A1": ("A1", 0.0, 0.0),
+    "A2": ("A1", 0.4, 0.2),
+    "A3": ("A1", 0.35, 0.5),
+    "A4": ("A1", 0.52, 0.6),
+    "B1": ("B1", 0.0, 0.3),
+    "B2": ("B1", 0.4, 0.5),
+    "B3": ("B1", 0.53, 1.5),
+}
+
+
+@pytest.fixture
+def runs(tmp_path: Path) -> dict[str, list[StoredRun]]:
+    out: dict[str, list[StoredRun]] = {}
+    for c, (crit, delay, noise) in PLAN.items():
+        for k in range(2):
+            path = write_synthetic_run(
+                tmp_path / "runs", f"r-{c}-{k}", c, criterion=crit, n=N, delay_s=delay,
+                noise=noise, seed=10 * k + len(out), rtt_s=2 * delay,
+            )  # fmt: skip
+            out.setdefault(c, []).append(load_run(path))
+    return out
+
+
+def test_study_report_has_every_table(runs: dict[str, list[StoredRun]], tmp_path: Path) -> None:
+    criteria = {c: v[0] for c, v in PLAN.items()}
+    study = build_study(runs, criteria, configs=list(PLAN), repeat=2, cycle="wltc-class3b",
+                        skipped=[Skipped("C9", "not yet: needs a bench")])  # fmt: skip
+    assert [g.criterion for g in study.groups] == ["A1", "B1"]
+    assert all(g.report is not None for g in study.groups)
+    md = render_study_markdown(study)
+    for n in range(9, 22):
+        assert f"## Table {n}." in md, n
+    for fig in (14, 15, 16, 17, 18):
+        assert f"## Figure {fig}." in md, fig
+    assert "Configuration A1–A2" in md and "Configuration B2–B3" in md
+    assert "- C9: not yet: needs a bench" in md
+    # Table 9 from link.parquet: A2's fixed roundtrip of 0.8 s plus up to 10 ms jitter.
+    a2 = next(r for r in study.roundtrip if r.config == "A2")
+    assert a2.packets == 2 * N and 0.8 <= a2.min_s <= a2.max_s <= 0.81  # type: ignore[operator]
+    levels = study.levels()
+    assert set(levels["vehicle_speed_mps"]) == {"A2", "A3", "A4", "B2", "B3"}
+    # Tables 10–13: one SD per test and their average.
+    a3 = study.groups[0].report.results["fc_power_w"].deviations[1]  # type: ignore[union-attr]
+    assert a3.config == "A3" and len(a3.repeat_sd) == 2
+    rows = list(csv.reader(io.StringIO(render_study_csv(study))))
+    assert rows[0][0] == "group" and any(r[1] == "roundtrip" for r in rows)
+    assert any(k.startswith("B1/") for k in study.scalars())
+
+    report = write_study(study, tmp_path / "out")
+    assert report == tmp_path / "out" / "report" / "study.md"
+    pngs = sorted(p.name for p in report.parent.glob("*.png"))
+    assert pngs == [f"boxplot_{s}.png" for s in sorted(
+        ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torque_nm"))]  # fmt: skip
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in report.parent.glob("*.png"))
+    assert "![Figure 14: vehicle speed](boxplot_vehicle_speed_mps.png)" in report.read_text()
+    assert json.loads((report.parent / "study.json").read_text())["levels"]
+    assert not list((tmp_path / "out").glob(".*"))
+
+
+def test_a_group_that_cannot_be_compared_is_said_not_fatal(
+    runs: dict[str, list[StoredRun]], tmp_path: Path
+) -> None:
+    short = write_synthetic_run(tmp_path / "runs", "short-B2", "B2", criterion="B1", n=N - 100)
+    runs["B2"] = [load_run(short)]
+    del runs["A1"]
+    study = build_study(runs, {c: v[0] for c, v in PLAN.items()}, configs=list(PLAN))
+    notes = {g.criterion: g.note for g in study.groups}
+    assert "criterion A1 has no run" in notes["A1"]
+    assert "not compared: run short-B2 has 1901 samples" in notes["B1"]
+    assert "No configuration could be compared" in render_study_markdown(study)
+
+
+CONFIGS = """
+[A1x]
+location = "same"
+delay = "0"
+environment = "Simulation environment, second direct build"
+coupling = "direct"
+link = "none"
+drivetrain = "model"
+criterion = "A1"
+"""
+
+
+@pytest.mark.slow
+def test_study_end_to_end_on_real_short_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = tmp_path / "configs.toml"
+    cfg.write_text(CONFIGS)
+    out = tmp_path / "study"
+    rc = main(["study", "A1x", "A2", "--repeat", "2", "--duration", "12", "--out", str(out),
+               "--configs-file", str(cfg)])  # fmt: skip
+    captured = capsys.readouterr()
+    assert rc == 0
+    report = Path(captured.out.strip().splitlines()[-1])
+    assert report == out / "report" / "study.md"
+    md = report.read_text()
+    assert "adding A1, the criterion of A1x" in captured.err
+    # A1 and A1x are the same deterministic model: no deviation at all, every level high.
+    assert "| Average value | 0.0000 |" in md
+    levels = json.loads((report.parent / "study.json").read_text())["levels"]
+    assert levels == {
+        s: {"A1x": "high"}
+        for s in ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torque_nm")
+    }
+    skipped = json.loads((report.parent / "study.json").read_text())["skipped"]
+    if any(s["config"] == "A2" for s in skipped):  # until the Zenoh link lands
+        assert "- A2: not yet" in md
+    runs = sorted((out / "runs").iterdir())
+    assert len([r for r in runs if "-A1x-" in r.name]) == 2
+    assert all((r / "recording.rrd").exists() for r in runs if "-A1" in r.name)
+
+    # The on-the-spot comparison on the same real runs, machine-readable.
+    a1 = [r.name for r in runs if "-A1-" in r.name]
+    a1x = [r.name for r in runs if "-A1x-" in r.name]
+    rc = main(["compare", *a1x, a1[1], "--baseline", a1[0], "--runs-dir", str(out / "runs"),
+               "--format", "json"])  # fmt: skip
+    data = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert data["samples"] == 1201
+    speed = data["results"]["vehicle_speed_mps"]
+    assert speed["noise_floor_rmse"] == 0.0 and speed["kruskal"]["pvalue"] == 1.0
+    assert [r["role"] for r in data["runs"]] == ["baseline", "group", "repeat", "baseline repeat"]
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [(["Z9"], "unknown configuration 'Z9'"), (["A1", "--repeat", "0"], "--repeat must be")],
+)
+def test_study_bad_input(
+    args: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc = main(["study", *args, "--out", str(tmp_path / "s")])
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err and err.count("\n") == 1
+    assert not (tmp_path / "s").exists()
