@@ -1,16 +1,27 @@
-"""`xilbench bench-emulator`: not built yet (see the issue tracker)."""
+"""`xilbench bench-emulator`: the software MiniHiL on a python-can bus until SIGINT/SIGTERM.
+
+The options and the loop live in ``hw.service`` (``python -m hw.service`` is the same program,
+which is how ``hw.launch`` starts the embedded bench without importing the console).
+"""
 
 from __future__ import annotations
 
 import argparse
 
-from sim.errors import XilbenchError
+from hw import service
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("bench-emulator", help="(not available yet)")
+    p = sub.add_parser(
+        "bench-emulator",
+        help="the software MiniHiL drivetrain bench on a python-can interface",
+        description="Run the software MiniHiL (two motors on one shaft, Table 7 of the paper) on "
+        "a python-can bus until SIGINT/SIGTERM. Across processes use python-can-remote: "
+        "--interface remote --channel ws://127.0.0.1:PORT/.",
+    )
+    service.add_arguments(p)
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
-    raise XilbenchError("'xilbench bench-emulator' is not available yet in this version")
+    return service.run_from_args(args)

@@ -1,0 +1,110 @@
+"""Opening a python-can bus by interface name and channel, and logging its traffic.
+
+Any python-can interface works: ``socketcan``, ``pcan``, ``vector``, ``kvaser`` in a lab;
+``virtual`` within one process; ``remote`` (python-can-remote, channel ``ws://host:port/``)
+across processes. Every failure becomes a ``BenchError`` that names the interface and channel.
+``udp_multicast`` is refused: it sends to the machine's network interface, not loopback.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import can
+
+from sim.errors import BenchError
+
+DEFAULT_BITRATE = 500_000
+"""Bit rate of the MiniHiL bus [bit/s]."""
+LOG_SUFFIXES = (".blf", ".asc")
+
+
+@dataclass(frozen=True)
+class BusSpec:
+    """Where the bench is: a python-can interface and channel."""
+
+    interface: str = "virtual"
+    """python-can interface name (``virtual``, ``remote``, ``socketcan``, ``pcan``, ...)."""
+    channel: str = "minihil"
+    """Channel of that interface (``can0``, ``PCAN_USBBUS1``, ``ws://127.0.0.1:PORT/``, ...)."""
+    bitrate: int = DEFAULT_BITRATE
+    """Bit rate [bit/s]."""
+    options: dict[str, Any] = field(default_factory=dict)
+    """Extra keyword arguments for ``can.Bus`` (driver specific)."""
+
+    def describe(self) -> str:
+        """``interface 'remote' channel 'ws://...'`` for error messages."""
+        return f"CAN interface {self.interface!r} channel {self.channel!r}"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"interface": self.interface, "channel": self.channel, "bitrate": self.bitrate}
+
+
+def open_bus(spec: BusSpec) -> can.BusABC:
+    """Open the bus of ``spec``; any failure is a ``BenchError`` naming interface and channel."""
+    if spec.interface == "udp_multicast":
+        raise BenchError(
+            f"{spec.describe()}: udp_multicast leaves this machine over its network interface; "
+            "use 'remote' (python-can-remote on 127.0.0.1) to cross processes"
+        )
+    if spec.interface not in can.VALID_INTERFACES:
+        raise BenchError(
+            f"{spec.describe()}: unknown interface "
+            f"(known: {', '.join(sorted(can.VALID_INTERFACES))})"
+        )
+    kwargs: dict[str, Any] = dict(spec.options)
+    if spec.interface == "virtual":
+        # The virtual bus has no bit timing; passing one is harmless but say what we use.
+        kwargs.setdefault("receive_own_messages", False)
+    try:
+        return can.Bus(
+            interface=spec.interface, channel=spec.channel, bitrate=spec.bitrate, **kwargs
+        )
+    except (can.CanError, OSError, ValueError, ImportError, TimeoutError) as err:
+        raise BenchError(f"{spec.describe()}: cannot open the bus: {err}") from err
+    except Exception as err:
+        # Drivers raise their own exception types (python-can-remote: websocket errors).
+        raise BenchError(f"{spec.describe()}: cannot open the bus: {err!r}") from err
+
+
+class TrafficLog:
+    """Writes every frame sent and received to a BLF or ASC file (python-can's writers).
+
+    Thread-safe: the client's sender and receiver threads both log. ``close()`` is idempotent.
+    """
+
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+        if self.path.suffix.lower() not in LOG_SUFFIXES:
+            raise BenchError(f"{self.path}: CAN log must end in .blf or .asc")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._writer: can.Listener = can.Logger(str(self.path))
+        except (OSError, ValueError) as err:
+            raise BenchError(f"{self.path}: cannot write the CAN log: {err}") from err
+        self._lock = threading.Lock()
+        self._closed = False
+        self.frames = 0
+
+    def log(self, msg: can.Message) -> None:
+        with self._lock:
+            if not self._closed:
+                self._writer.on_message_received(msg)
+                self.frames += 1
+
+    def close(self) -> None:
+        with self._lock:
+            if not self._closed:
+                self._closed = True
+                self._writer.stop()
+
+
+def read_log(path: Path | str) -> list[can.Message]:
+    """All frames of a BLF or ASC log."""
+    try:
+        return list(can.LogReader(str(path)))
+    except (OSError, ValueError) as err:
+        raise BenchError(f"{path}: cannot read the CAN log: {err}") from err

@@ -1,0 +1,232 @@
+"""The CAN edge of the software MiniHiL: commands in, status frames out, watchdog and faults.
+
+``BenchEmulator`` holds no clock and no bus: the caller passes the time ``now`` [s] with every
+frame it received (``receive``) and whenever it wants the bench brought up to date
+(``advance``); both return the status frames that became due. The physics advances in fixed
+1 ms steps counted from the start (``t = start + k·dt``), so a test drives it with an
+injected time and gets the same answer on any machine. ``hw.service`` is the real-time loop
+around it on a python-can bus.
+
+Safe state: both torque setpoints zero, ``BenchState.FAULT`` and the cause's fault bit, when
+* no valid command frame arrived for longer than ``watchdog_s`` while enabled,
+* a command has the e-stop bit set,
+* a setpoint is beyond Table 7 (|torque| > 10.3 N·m, |speed| > 6000 r/min),
+* the shaft over-speeds or a winding over-heats,
+* five command frames in a row were malformed while enabled.
+Faults latch; only a command with the reset bit (and enable off) clears them, and only once
+their cause is gone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import can
+import numpy as np
+
+from hw import bench_physics as phys
+from hw.protocol import (
+    CMD,
+    FAULT_SIGNALS,
+    STATUS_ELEC,
+    STATUS_FRAMES,
+    STATUS_MECH,
+    STATUS_THERM,
+    BenchState,
+    Fault,
+    FrameDecoder,
+    FrameEncoder,
+    cycle_time_s,
+    load_database,
+)
+
+PHYSICS_DT_S = 0.001
+"""Physics step of the software bench [s] (the loop's 1 ms model step)."""
+DEFAULT_WATCHDOG_S = 0.05
+"""Command timeout after which the bench goes to the safe state [s]."""
+BAD_FRAMES_IN_A_ROW = 5
+"""Consecutive malformed command frames (while enabled) that trip the bench."""
+OVERTEMP_HYSTERESIS_C = 10.0
+"""A winding must cool this far below the trip temperature before a reset clears it [°C]."""
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """How the software bench behaves at its CAN edge."""
+
+    params: phys.BenchParams = phys.DEFAULT_BENCH
+    """Physics of the bench."""
+    watchdog_s: float = DEFAULT_WATCHDOG_S
+    """Command timeout [s]."""
+    seed: int = 0
+    """Seed of the measurement noise."""
+
+
+class BenchEmulator:
+    """The software MiniHiL's state machine, driven by received frames and an injected time."""
+
+    def __init__(self, config: EmulatorConfig = EmulatorConfig(), start_s: float = 0.0) -> None:
+        self.config = config
+        self.params = config.params
+        self._rng = np.random.default_rng(config.seed)
+        self._start_s = start_s
+        self._step = 0
+        self.shaft = phys.initial_state(self.params)
+        self.inputs = phys.ShaftInputs()
+        self.state = BenchState.STANDBY
+        self.faults = Fault.NONE
+        self._last_command_s: float | None = None
+        self._bad_in_a_row = 0
+        self.decoder = FrameDecoder((CMD,))
+        self._command_id = load_database().get_message_by_name(CMD).frame_id
+        self.encoder = FrameEncoder()
+        self._periods = {name: cycle_time_s(name) for name in STATUS_FRAMES}
+        self._next_due = dict.fromkeys(STATUS_FRAMES, start_s)
+        self.fault_log: list[tuple[float, Fault]] = []
+        """(time [s], bits) of every trip, for tests and the operator."""
+
+    @property
+    def time_s(self) -> float:
+        """Time of the physics state [s] (start + steps·dt)."""
+        return self._start_s + self._step * PHYSICS_DT_S
+
+    def next_due_s(self) -> float:
+        """Time of the next status frame [s] (a real-time loop sleeps at most until then)."""
+        return min(self._next_due.values())
+
+    # -- faults -------------------------------------------------------------------------
+
+    def _trip(self, bits: Fault, at_s: float) -> None:
+        new = bits & ~self.faults
+        self.faults |= bits
+        self.state = BenchState.FAULT
+        self.inputs = phys.ShaftInputs()  # zero torque, inverters off
+        if new:
+            self.fault_log.append((at_s, Fault(new)))
+
+    def _check_physics_limits(self, at_s: float) -> None:
+        overspeed, overtemp = phys.over_limits(self.shaft, self.params)
+        bits = Fault.NONE
+        if overspeed:
+            bits |= Fault.OVERSPEED
+        if overtemp:
+            bits |= Fault.OVERTEMP
+        if bits:
+            self._trip(bits, at_s)
+
+    def _causes_gone(self) -> bool:
+        motor = self.params.motor
+        speed_ok = abs(self.shaft.speed_radps) * phys.RPM_PER_RADPS <= motor.max_speed_rpm
+        hottest = max(self.shaft.drive_winding_c, self.shaft.load_winding_c)
+        return speed_ok and hottest <= self.params.overtemp_c - OVERTEMP_HYSTERESIS_C
+
+    # -- time ---------------------------------------------------------------------------
+
+    def advance(self, now: float) -> list[can.Message]:
+        """Run the physics up to ``now`` [s]; return the status frames due by then."""
+        out: list[can.Message] = []
+        target = math.floor((now - self._start_s) / PHYSICS_DT_S + 1e-9)
+        while self._step < target:
+            t = self.time_s
+            if (
+                self.state is BenchState.RUNNING
+                and self._last_command_s is not None
+                and t - self._last_command_s > self.config.watchdog_s
+            ):
+                self._trip(Fault.WATCHDOG, t)
+            self.shaft = phys.step(self.shaft, self.inputs, self.params, PHYSICS_DT_S)
+            self._step += 1
+            self._check_physics_limits(self.time_s)
+            out.extend(self._due_frames(self.time_s))
+        return out
+
+    def _due_frames(self, t: float) -> list[can.Message]:
+        out: list[can.Message] = []
+        measurement: phys.Measurement | None = None
+        for name in STATUS_FRAMES:
+            if t + 1e-9 < self._next_due[name]:
+                continue
+            period = self._periods[name]
+            # Keep the nominal grid; if we fell behind by more than a period, skip ahead.
+            self._next_due[name] += period
+            if self._next_due[name] <= t:
+                self._next_due[name] = t + period
+            if measurement is None:
+                measurement = phys.measure(self.shaft, self.params, self._rng)
+            out.append(self._status_frame(name, measurement))
+        return out
+
+    def _status_frame(self, name: str, m: phys.Measurement) -> can.Message:
+        if name == STATUS_MECH:
+            return self.encoder.encode(
+                STATUS_MECH,
+                {
+                    "BenchState": int(self.state),
+                    "ShaftSpeed": m.shaft_speed_rpm,
+                    "DriveTorque": m.drive_torque_nm,
+                    "LoadTorque": m.load_torque_nm,
+                },
+            )
+        if name == STATUS_ELEC:
+            signals: dict[str, float | int] = {
+                sig: int(bool(self.faults & bit)) for bit, sig in FAULT_SIGNALS.items()
+            }
+            signals.update(
+                PhaseCurrent=m.phase_current_a, DcPower=m.dc_power_w, DcVoltage=m.dc_voltage_v
+            )
+            return self.encoder.encode(STATUS_ELEC, signals)
+        return self.encoder.encode(
+            STATUS_THERM,
+            {"DriveWindingTemp": m.drive_winding_c, "LoadWindingTemp": m.load_winding_c},
+        )
+
+    # -- commands -----------------------------------------------------------------------
+
+    def receive(self, msg: can.Message, now: float) -> list[can.Message]:
+        """Handle one received frame at ``now`` [s]; return the status frames due by then."""
+        out = self.advance(now)
+        decoded = self.decoder.decode(msg, now)
+        if decoded is None:
+            if msg.arbitration_id == self._command_id and not msg.is_error_frame:
+                self._bad_in_a_row += 1
+                if self.state is BenchState.RUNNING and self._bad_in_a_row >= BAD_FRAMES_IN_A_ROW:
+                    self._trip(Fault.BAD_FRAMES, now)
+            return out
+        self._bad_in_a_row = 0
+        self._last_command_s = now
+        self._apply(decoded.signals, now)
+        return out
+
+    def _apply(self, s: dict[str, float], now: float) -> None:
+        enable = bool(s["CmdEnable"])
+        if s["CmdEStop"]:
+            self._trip(Fault.ESTOP, now)
+            return
+        if self.state is BenchState.FAULT:
+            if s["CmdReset"] and not enable and self._causes_gone():
+                self.faults = Fault.NONE
+                self.state = BenchState.STANDBY
+            return
+        if not enable or s["CmdReset"]:
+            self.state = BenchState.STANDBY
+            self.inputs = phys.ShaftInputs()
+            return
+        motor = self.params.motor
+        speed_mode = bool(s["CmdDriveMode"])
+        eps = 1e-6
+        if (
+            abs(s["CmdDriveTorque"]) > motor.max_torque_nm + eps
+            or abs(s["CmdLoadTorque"]) > motor.max_torque_nm + eps
+            or (speed_mode and abs(s["CmdDriveSpeed"]) > motor.max_speed_rpm + eps)
+        ):
+            self._trip(Fault.SETPOINT_LIMIT, now)
+            return
+        self.state = BenchState.RUNNING
+        self.inputs = phys.ShaftInputs(
+            enabled=True,
+            speed_mode=speed_mode,
+            drive_torque_nm=float(s["CmdDriveTorque"]),
+            drive_speed_rpm=float(s["CmdDriveSpeed"]),
+            load_torque_nm=float(s["CmdLoadTorque"]),
+        )

@@ -1,0 +1,171 @@
+"""Start the embedded bench: a python-can-remote server and the software bench, as processes.
+
+``embedded_bench()`` is what ``xilbench run B1`` uses when no CAN adapter is given: a
+python-can-remote server on 127.0.0.1 (a free port) bridging a ``virtual`` bus, and the bench
+emulator (``python -m hw.service``) as its own process on that server. Both are stopped
+(SIGTERM, then SIGKILL after a grace period) when the context ends, even on errors.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO
+
+from hw.bus import DEFAULT_BITRATE, BusSpec
+from hw.emulator import DEFAULT_WATCHDOG_S
+from hw.service import READY_LINE
+from sim.errors import BenchError
+
+LOOPBACK = "127.0.0.1"
+STARTUP_TIMEOUT_S = 20.0
+STOP_GRACE_S = 5.0
+
+
+def free_port(host: str = LOOPBACK) -> int:
+    """A TCP port on ``host`` that is free right now (bind to 0 and ask)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind((host, 0))
+        return int(sock.getsockname()[1])
+
+
+def _wait_for_port(proc: subprocess.Popen[bytes], host: str, port: int, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise BenchError(
+                f"python-can-remote server on {host}:{port} exited with status {proc.returncode}"
+            )
+        with contextlib.suppress(OSError), socket.create_connection((host, port), timeout=0.2):
+            return
+        time.sleep(0.05)
+    raise BenchError(f"python-can-remote server on {host}:{port} not listening after {timeout_s} s")
+
+
+def stop_process(proc: subprocess.Popen[bytes], grace_s: float = STOP_GRACE_S) -> int:
+    """SIGTERM, wait ``grace_s``, then SIGKILL; returns the exit status."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=grace_s)
+    return int(proc.returncode)
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    # Make the child import the same xilbench as this process, installed or not.
+    root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+@contextlib.contextmanager
+def remote_server(
+    port: int | None = None,
+    *,
+    bitrate: int = DEFAULT_BITRATE,
+    log_path: Path | None = None,
+) -> Iterator[str]:
+    """A python-can-remote server on 127.0.0.1 over a ``virtual`` bus; yields its ``ws://`` URL."""
+    port = free_port() if port is None else port
+    cmd = [
+        sys.executable, "-m", "can_remote", "--interface=virtual", "--channel=0",
+        f"--bitrate={bitrate}", "--host", LOOPBACK, "--port", str(port),
+    ]  # fmt: skip
+    # The server logs every connection at DEBUG; keep it out of the operator's terminal.
+    sink: IO[bytes] | int = open(log_path, "wb") if log_path else subprocess.DEVNULL
+    try:
+        proc = subprocess.Popen(cmd, stdout=sink, stderr=subprocess.STDOUT, env=_child_env())
+    except OSError as err:
+        raise BenchError(f"cannot start python-can-remote on {LOOPBACK}:{port}: {err}") from err
+    try:
+        _wait_for_port(proc, LOOPBACK, port, STARTUP_TIMEOUT_S)
+        yield f"ws://{LOOPBACK}:{port}/"
+    finally:
+        stop_process(proc)
+        if not isinstance(sink, int):
+            sink.close()
+
+
+def emulator_command(spec: BusSpec, *, timeout_ms: float, seed: int, log: Path | None) -> list[str]:
+    """The command line of the bench emulator process."""
+    cmd = [
+        sys.executable, "-m", "hw.service", "--interface", spec.interface,
+        "--channel", spec.channel, "--bitrate", str(spec.bitrate),
+        "--timeout-ms", f"{timeout_ms:g}", "--seed", str(seed),
+    ]  # fmt: skip
+    if log is not None:
+        cmd += ["--log", str(log)]
+    return cmd
+
+
+@contextlib.contextmanager
+def emulator_process(
+    spec: BusSpec,
+    *,
+    timeout_ms: float = DEFAULT_WATCHDOG_S * 1000.0,
+    seed: int = 0,
+    log: Path | None = None,
+    extra_args: Sequence[str] = (),
+) -> Iterator[subprocess.Popen[bytes]]:
+    """The software bench as a process on ``spec``; returns once it reports ready."""
+    cmd = [*emulator_command(spec, timeout_ms=timeout_ms, seed=seed, log=log), *extra_args]
+    # stderr goes to a file, not a pipe: nobody drains a pipe while the run goes on.
+    errors = tempfile.TemporaryFile()
+    try:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=errors, env=_child_env())
+    except OSError as err:
+        errors.close()
+        raise BenchError(f"cannot start the bench emulator on {spec.describe()}: {err}") from err
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline().decode(errors="replace")
+        if READY_LINE not in line:
+            stop_process(proc)
+            errors.seek(0)
+            err_text = errors.read().decode(errors="replace").strip()
+            last = err_text.splitlines()[-1] if err_text else line.strip() or "no output"
+            raise BenchError(f"bench emulator on {spec.describe()} did not start: {last}")
+        yield proc
+    finally:
+        stop_process(proc)
+        if proc.stdout is not None:
+            proc.stdout.close()
+        errors.close()
+
+
+@dataclass(frozen=True)
+class EmbeddedBench:
+    """The running embedded bench: where the client connects."""
+
+    spec: BusSpec
+    """Bus of the bench (``remote`` on the loopback server)."""
+    server_url: str
+
+
+@contextlib.contextmanager
+def embedded_bench(
+    *,
+    timeout_ms: float = DEFAULT_WATCHDOG_S * 1000.0,
+    seed: int = 0,
+    bitrate: int = DEFAULT_BITRATE,
+    server_log: Path | None = None,
+    can_log: Path | None = None,
+) -> Iterator[EmbeddedBench]:
+    """python-can-remote server + bench emulator on 127.0.0.1, stopped when the block ends."""
+    with remote_server(bitrate=bitrate, log_path=server_log) as url:
+        spec = BusSpec(interface="remote", channel=url, bitrate=bitrate)
+        with emulator_process(spec, timeout_ms=timeout_ms, seed=seed, log=can_log):
+            yield EmbeddedBench(spec=spec, server_url=url)

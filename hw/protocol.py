@@ -1,0 +1,291 @@
+"""The MiniHiL CAN protocol: frames from ``minihil.dbc``, rolling counter and checksum.
+
+Every byte on the bus is encoded and decoded by cantools from the ``.dbc`` shipped in this
+package; this module adds what a DBC cannot say: the rolling counter (4 bits, +1 per frame of an
+ID), the CRC-8/SAE-J1850 checksum over the arbitration ID and payload bytes 0..6, and the rules
+by which a receiver rejects a malformed frame (wrong DLC, bad checksum, stale counter) and counts
+it. Both ends — the bench client and the software bench — use the same ``FrameEncoder`` and
+``FrameDecoder``.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cache
+from importlib import resources
+from typing import Any, cast
+
+import can
+import cantools
+from cantools.database.can import Database, Message
+
+from sim.errors import BenchError
+
+DBC_FILE = "minihil.dbc"
+
+CMD = "BENCH_CMD"
+STATUS_MECH = "BENCH_STATUS_MECH"
+STATUS_ELEC = "BENCH_STATUS_ELEC"
+STATUS_THERM = "BENCH_STATUS_THERM"
+COMMAND_FRAMES = (CMD,)
+STATUS_FRAMES = (STATUS_MECH, STATUS_ELEC, STATUS_THERM)
+
+COUNTER_MODULO = 16
+# A counter step of 1..MAX_COUNTER_STEP is accepted (step-1 frames were missed); 0 is a repeat
+# and MAX_COUNTER_STEP+1..15 is a frame from the past: both are stale.
+MAX_COUNTER_STEP = 7
+# After this many stale frames in a row the sender has evidently restarted: resynchronise.
+RESYNC_AFTER_STALE = 3
+FRAME_LENGTH = 8
+
+
+class BenchState(enum.IntEnum):
+    """``BenchState`` in ``BENCH_STATUS_MECH``."""
+
+    STANDBY = 0
+    RUNNING = 1
+    FAULT = 2
+
+
+class Fault(enum.IntFlag):
+    """Latched fault bits of ``BENCH_STATUS_ELEC`` (cleared only by an explicit reset)."""
+
+    NONE = 0
+    WATCHDOG = 1
+    ESTOP = 2
+    OVERSPEED = 4
+    SETPOINT_LIMIT = 8
+    OVERTEMP = 16
+    BAD_FRAMES = 32
+
+
+FAULT_SIGNALS: dict[Fault, str] = {
+    Fault.WATCHDOG: "FaultWatchdog",
+    Fault.ESTOP: "FaultEStop",
+    Fault.OVERSPEED: "FaultOverSpeed",
+    Fault.SETPOINT_LIMIT: "FaultSetpointLimit",
+    Fault.OVERTEMP: "FaultOverTemp",
+    Fault.BAD_FRAMES: "FaultBadFrames",
+}
+
+FAULT_WORDS: dict[Fault, str] = {
+    Fault.WATCHDOG: "no valid command frame within the watchdog timeout",
+    Fault.ESTOP: "emergency stop pressed or commanded",
+    Fault.OVERSPEED: "shaft over-speed (above 6000 r/min)",
+    Fault.SETPOINT_LIMIT: "setpoint beyond the motor limits (10.3 Nm, 6000 r/min)",
+    Fault.OVERTEMP: "motor winding over-temperature",
+    Fault.BAD_FRAMES: "too many malformed command frames",
+}
+
+
+def describe_faults(faults: Fault) -> str:
+    """The fault bits in plain words, e.g. ``"emergency stop pressed or commanded"``."""
+    words = [text for bit, text in FAULT_WORDS.items() if faults & bit]
+    return "; ".join(words) if words else "no fault"
+
+
+def fault_names(faults: Fault) -> list[str]:
+    """Names of the set bits, lower case (``["watchdog", "estop"]``), for ``run.json``."""
+    return [str(bit.name).lower() for bit in FAULT_SIGNALS if faults & bit]
+
+
+@cache
+def load_database() -> Database:
+    """The bench's CAN database, parsed once from the packaged ``minihil.dbc``."""
+    text = resources.files("hw").joinpath(DBC_FILE).read_text(encoding="utf-8")
+    db = cantools.database.load_string(text, database_format="dbc")
+    if not isinstance(db, Database):  # pragma: no cover - the file is ours and is a DBC
+        raise BenchError(f"hw/{DBC_FILE}: not a CAN database")
+    return db
+
+
+def cycle_time_s(frame: str) -> float:
+    """Nominal cycle time of ``frame`` [s], from the DBC's ``GenMsgCycleTime``."""
+    ms = load_database().get_message_by_name(frame).cycle_time
+    if not ms:
+        raise BenchError(f"hw/{DBC_FILE}: frame {frame} has no GenMsgCycleTime")
+    return ms / 1000.0
+
+
+def crc8_sae_j1850(data: bytes) -> int:
+    """CRC-8/SAE-J1850: poly 0x1D, init 0xFF, xorout 0xFF, not reflected (check 0x4B)."""
+    crc = 0xFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
+def frame_checksum(frame_id: int, payload: bytes) -> int:
+    """Checksum of one frame: CRC-8/SAE-J1850 over the ID (2 bytes, low first) and bytes 0..6."""
+    return crc8_sae_j1850(bytes((frame_id & 0xFF, (frame_id >> 8) & 0xFF)) + payload[:7])
+
+
+def _counter_signal(message: Message) -> str:
+    return next(s.name for s in message.signals if s.name.endswith("Counter"))
+
+
+def _checksum_signal(message: Message) -> str:
+    return next(s.name for s in message.signals if s.name.endswith("Checksum"))
+
+
+class FrameEncoder:
+    """Encodes frames with cantools, adding the rolling counter and checksum of each ID.
+
+    Physical values beyond a signal's DBC range are saturated to it, as a transmitter's
+    fixed-point conversion would; limits that matter are enforced before encoding.
+    """
+
+    def __init__(self) -> None:
+        self._db = load_database()
+        self._counters: dict[int, int] = {}
+
+    def encode(self, frame: str, signals: Mapping[str, float | int | str]) -> can.Message:
+        """One ``can.Message`` of ``frame`` with ``signals`` (counter and checksum added)."""
+        message = self._db.get_message_by_name(frame)
+        counter = self._counters.get(message.frame_id, -1)
+        counter = (counter + 1) % COUNTER_MODULO
+        self._counters[message.frame_id] = counter
+        return self.encode_raw(frame, signals, counter=counter)
+
+    def encode_raw(
+        self,
+        frame: str,
+        signals: Mapping[str, float | int | str],
+        *,
+        counter: int,
+        checksum: int | None = None,
+    ) -> can.Message:
+        """Encode with an explicit counter and (if given) a deliberately chosen checksum."""
+        message = self._db.get_message_by_name(frame)
+        values: dict[str, Any] = {}
+        for sig in message.signals:
+            value = signals.get(sig.name, 0)
+            if isinstance(value, int | float) and not isinstance(value, bool):
+                lo = sig.minimum if sig.minimum is not None else value
+                hi = sig.maximum if sig.maximum is not None else value
+                value = min(max(value, lo), hi)
+            values[sig.name] = value
+        values[_counter_signal(message)] = counter
+        values[_checksum_signal(message)] = 0
+        payload = message.encode(values)
+        values[_checksum_signal(message)] = (
+            frame_checksum(message.frame_id, payload) if checksum is None else checksum
+        )
+        payload = message.encode(values)
+        return can.Message(arbitration_id=message.frame_id, data=payload, is_extended_id=False)
+
+
+class Reject(enum.Enum):
+    """Why a received frame was rejected."""
+
+    UNKNOWN_ID = "unknown_id"
+    DLC = "wrong_dlc"
+    CHECKSUM = "bad_checksum"
+    COUNTER = "stale_counter"
+
+
+@dataclass
+class FrameStats:
+    """Receive statistics of one frame ID."""
+
+    accepted: int = 0
+    missed: int = 0
+    """Frames inferred lost from counter gaps."""
+    rejected: dict[str, int] = field(default_factory=dict)
+    first_time_s: float | None = None
+    last_time_s: float | None = None
+    max_gap_s: float = 0.0
+    """Largest interval between two accepted frames [s]."""
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "accepted": self.accepted,
+            "missed": self.missed,
+            "rejected": dict(self.rejected),
+            "max_gap_s": self.max_gap_s,
+        }
+
+
+@dataclass(frozen=True)
+class Decoded:
+    """An accepted frame: its DBC name, physical signal values and receive time [s]."""
+
+    frame: str
+    signals: dict[str, Any]
+    time_s: float
+
+
+class FrameDecoder:
+    """Validates and decodes the frames of ``frames``; rejects and counts malformed ones."""
+
+    def __init__(self, frames: tuple[str, ...]) -> None:
+        db = load_database()
+        self._messages = {
+            db.get_message_by_name(f).frame_id: db.get_message_by_name(f) for f in frames
+        }
+        self._last_counter: dict[int, int] = {}
+        self._stale_run: dict[int, int] = {}
+        self.stats: dict[str, FrameStats] = {m.name: FrameStats() for m in self._messages.values()}
+        self.unknown = 0
+        """Frames with an ID not in ``frames`` (other traffic on the bus; not an error)."""
+        self.last_reject: tuple[str, Reject] | None = None
+
+    def reset_counters(self) -> None:
+        """Forget the last counters (the peer restarted): the next frame of each ID is accepted."""
+        self._last_counter.clear()
+        self._stale_run.clear()
+
+    def rejected_total(self) -> int:
+        """All frames of known IDs rejected so far."""
+        return sum(sum(s.rejected.values()) for s in self.stats.values())
+
+    def _reject(self, message: Message, why: Reject) -> None:
+        stats = self.stats[message.name]
+        stats.rejected[why.value] = stats.rejected.get(why.value, 0) + 1
+        self.last_reject = (message.name, why)
+
+    def decode(self, msg: can.Message, time_s: float) -> Decoded | None:
+        """The decoded frame, or ``None`` if it is not ours or was rejected (and counted)."""
+        if msg.is_error_frame or msg.is_remote_frame:
+            return None
+        message = self._messages.get(msg.arbitration_id)
+        if message is None:
+            self.unknown += 1
+            return None
+        data = bytes(msg.data)
+        if msg.dlc != FRAME_LENGTH or len(data) != FRAME_LENGTH:
+            self._reject(message, Reject.DLC)
+            return None
+        raw = cast(dict[str, Any], message.decode(data, decode_choices=False, scaling=False))
+        if raw[_checksum_signal(message)] != frame_checksum(message.frame_id, data):
+            self._reject(message, Reject.CHECKSUM)
+            return None
+        counter = int(raw[_counter_signal(message)])
+        last = self._last_counter.get(message.frame_id)
+        stats = self.stats[message.name]
+        if last is not None:
+            step = (counter - last) % COUNTER_MODULO
+            if step == 0 or step > MAX_COUNTER_STEP:
+                run = self._stale_run.get(message.frame_id, 0) + 1
+                self._stale_run[message.frame_id] = run
+                self._reject(message, Reject.COUNTER)
+                if run >= RESYNC_AFTER_STALE:
+                    # The sender restarted its counter: follow it from the next frame on.
+                    self._last_counter[message.frame_id] = counter
+                    self._stale_run[message.frame_id] = 0
+                return None
+            stats.missed += step - 1
+        self._last_counter[message.frame_id] = counter
+        self._stale_run[message.frame_id] = 0
+        stats.accepted += 1
+        if stats.last_time_s is not None:
+            stats.max_gap_s = max(stats.max_gap_s, time_s - stats.last_time_s)
+        else:
+            stats.first_time_s = time_s
+        stats.last_time_s = time_s
+        signals = cast(dict[str, Any], message.decode(data, decode_choices=False))
+        return Decoded(message.name, dict(signals), time_s)

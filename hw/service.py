@@ -1,0 +1,134 @@
+"""The software MiniHiL as a real-time process on a python-can bus.
+
+``serve()`` wraps ``BenchEmulator`` in a loop on the wall clock (injectable): receive a command
+or time out at the next status frame, bring the physics up to now, send what is due.
+``python -m hw.service`` and ``xilbench bench-emulator`` both end up here; the argument
+definitions are shared (``add_arguments``) so that the two stay the same.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import can
+
+from hw.bus import DEFAULT_BITRATE, BusSpec, TrafficLog, open_bus
+from hw.emulator import DEFAULT_WATCHDOG_S, PHYSICS_DT_S, BenchEmulator, EmulatorConfig
+from sim.errors import BenchError
+
+READY_LINE = "bench-emulator ready"
+"""First line on stdout once the bus is open (launchers wait for it)."""
+MAX_WAIT_S = 0.005
+"""Longest single wait for a frame [s]: the watchdog is checked at least this often."""
+
+
+def serve(
+    spec: BusSpec,
+    config: EmulatorConfig,
+    stop: threading.Event,
+    *,
+    clock: Callable[[], float] = time.monotonic,
+    log_path: Path | None = None,
+    on_ready: Callable[[], None] | None = None,
+) -> BenchEmulator:
+    """Run the software bench on ``spec`` until ``stop`` is set; return its final state."""
+    bus = open_bus(spec)
+    log = TrafficLog(log_path) if log_path is not None else None
+    try:
+        emulator = BenchEmulator(config, start_s=clock())
+        if on_ready is not None:
+            on_ready()
+        while not stop.is_set():
+            wait = min(MAX_WAIT_S, max(0.0, emulator.next_due_s() - clock()))
+            try:
+                msg = bus.recv(timeout=wait)
+            except can.CanError as err:
+                raise BenchError(f"{spec.describe()}: receive failed: {err}") from err
+            now = clock()
+            out = emulator.receive(msg, now) if msg is not None else emulator.advance(now)
+            if msg is not None and log is not None:
+                log.log(msg)
+            for frame in out:
+                frame.timestamp = now
+                try:
+                    bus.send(frame)
+                except can.CanError as err:
+                    raise BenchError(f"{spec.describe()}: send failed: {err}") from err
+                if log is not None:
+                    log.log(frame)
+        return emulator
+    finally:
+        if log is not None:
+            log.close()
+        bus.shutdown()
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``xilbench bench-emulator`` (and ``python -m hw.service``)."""
+    parser.add_argument(
+        "--interface",
+        default="virtual",
+        help="python-can interface: virtual, remote, socketcan, pcan, vector, kvaser, ...",
+    )
+    parser.add_argument(
+        "--channel",
+        default="minihil",
+        help="channel of the interface (remote: ws://127.0.0.1:PORT/)",
+    )
+    parser.add_argument("--bitrate", type=int, default=DEFAULT_BITRATE, help="bit/s")
+    parser.add_argument(
+        "--timeout-ms",
+        type=float,
+        default=DEFAULT_WATCHDOG_S * 1000.0,
+        help="command watchdog timeout [ms] (default 50)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
+    parser.add_argument("--log", type=Path, default=None, help="log CAN traffic to .blf/.asc")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run until SIGINT/SIGTERM; print the ready line, then a summary line on exit."""
+    if args.timeout_ms <= 2 * PHYSICS_DT_S * 1000.0:
+        raise BenchError(f"--timeout-ms {args.timeout_ms}: must be more than 2 ms")
+    spec = BusSpec(interface=args.interface, channel=args.channel, bitrate=args.bitrate)
+    config = EmulatorConfig(watchdog_s=args.timeout_ms / 1000.0, seed=args.seed)
+    stop = threading.Event()
+
+    def _stop(_signum: int, _frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+
+    def _ready() -> None:
+        print(f"{READY_LINE} on {spec.describe()}", flush=True)
+
+    emulator = serve(spec, config, stop, log_path=args.log, on_ready=_ready)
+    stats = emulator.decoder.stats
+    accepted = sum(s.accepted for s in stats.values())
+    print(
+        f"bench-emulator stopped: {accepted} commands accepted, "
+        f"{emulator.decoder.rejected_total()} rejected, state {emulator.state.name}",
+        flush=True,
+    )
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m hw.service", description=__doc__)
+    add_arguments(parser)
+    try:
+        return run_from_args(parser.parse_args(argv))
+    except BenchError as err:
+        print(f"bench-emulator: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
