@@ -130,6 +130,7 @@ class BenchDrivetrain:
         self._errors: list[str] = []
         self._error_frames = 0
         self._stop = threading.Event()
+        self._estop = False
         self._started = False
         self._closed = False
         self._sent = 0
@@ -307,7 +308,7 @@ class BenchDrivetrain:
     def estop(self) -> None:
         """Command an emergency stop (the bench latches it until a reset)."""
         with self._lock:
-            self._setpoint = _Setpoint(estop=True, time_s=math.inf)
+            self._estop = True  # latched here too: later exchanges must not undo it
         self._count_safe_stop("estop")
 
     # -- faults and errors --------------------------------------------------------------
@@ -328,7 +329,7 @@ class BenchDrivetrain:
             self._setpoint = _Setpoint(time_s=self._clock())
             raise BenchError(
                 f"bench on {self.spec.describe()} in safe state (zero torque): "
-                f"{describe_faults(faults)}"
+                f"{describe_faults(faults) if faults else 'fault, cause not reported yet'}"
             )
 
     def _raise_bus_error(self) -> None:
@@ -383,6 +384,8 @@ class BenchDrivetrain:
                     # The caller stopped exchanging: Module II or the site link is gone.
                     self._setpoint = setpoint = _Setpoint(time_s=now)
                     self._count_safe_stop("stale_command")
+                if self._estop:
+                    setpoint = _Setpoint(estop=True)
             try:
                 self._send(setpoint)
             except BenchError as err:

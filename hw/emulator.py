@@ -47,6 +47,9 @@ DEFAULT_WATCHDOG_S = 0.05
 """Command timeout after which the bench goes to the safe state [s]."""
 BAD_FRAMES_IN_A_ROW = 5
 """Consecutive malformed command frames (while enabled) that trip the bench."""
+SEND_ORDER = (STATUS_ELEC, STATUS_THERM, STATUS_MECH)
+"""Frames due at the same instant go out in this order: the mechanical frame last, so that a
+receiver that acts on it already has the fault bits of the same instant."""
 OVERTEMP_HYSTERESIS_C = 10.0
 """A winding must cool this far below the trip temperature before a reset clears it [°C]."""
 
@@ -82,7 +85,7 @@ class BenchEmulator:
         self._command_id = load_database().get_message_by_name(CMD).frame_id
         self.encoder = FrameEncoder()
         self._periods = {name: cycle_time_s(name) for name in STATUS_FRAMES}
-        self._next_due = dict.fromkeys(STATUS_FRAMES, start_s)
+        self._next_due = {name: start_s + self._periods[name] for name in STATUS_FRAMES}
         self.fault_log: list[tuple[float, Fault]] = []
         """(time [s], bits) of every trip, for tests and the operator."""
 
@@ -144,7 +147,7 @@ class BenchEmulator:
     def _due_frames(self, t: float) -> list[can.Message]:
         out: list[can.Message] = []
         measurement: phys.Measurement | None = None
-        for name in STATUS_FRAMES:
+        for name in SEND_ORDER:
             if t + 1e-9 < self._next_due[name]:
                 continue
             period = self._periods[name]
