@@ -94,6 +94,13 @@ def _percentiles(values: array[float]) -> tuple[float | None, float | None]:
     return float(p50), float(p99)
 
 
+def _rate(count: int, first_s: float | None, last_s: float | None) -> float:
+    """Frames per second between the first and the last of ``count`` frames [Hz]."""
+    if count < 2 or first_s is None or last_s is None or last_s <= first_s:
+        return 0.0
+    return (count - 1) / (last_s - first_s)
+
+
 class BenchDrivetrain:
     """The MiniHiL over CAN, implementing ``sim.coupling.Drivetrain``."""
 
@@ -478,7 +485,7 @@ class BenchDrivetrain:
                 status[name] = {
                     **stats.as_dict(),
                     "nominal_hz": 1.0 / cycle_time_s(name),
-                    "rate_hz": stats.accepted / elapsed if elapsed > 0 else 0.0,
+                    "rate_hz": _rate(stats.accepted, stats.first_time_s, stats.last_time_s),
                     "period_p50_s": p50,
                     "period_p99_s": p99,
                 }
@@ -491,7 +498,7 @@ class BenchDrivetrain:
                 "command": {
                     "sent": self._sent,
                     "nominal_hz": 1.0 / self.cycle_s,
-                    "rate_hz": self._sent / elapsed if elapsed > 0 else 0.0,
+                    "rate_hz": _rate(len(self._tx_periods) + 1, 0.0, sum(self._tx_periods)),
                     "period_p50_s": tx50,
                     "period_p99_s": tx99,
                     "late_cycles": self._late_cycles,
