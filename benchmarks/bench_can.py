@@ -19,6 +19,7 @@ from hw.client import BenchDrivetrain, ClientConfig
 from hw.launch import embedded_bench
 from hw.scaling import VehicleMotorRating, derive_scaling
 from sim.coupling import DrivetrainCommand
+from sim.errors import BenchError
 
 MASS_KG, RADIUS_M = 1600.0, 0.3
 
@@ -26,30 +27,45 @@ MASS_KG, RADIUS_M = 1600.0, 0.3
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--timeout-ms", type=float, default=50.0, help="bench watchdog [ms]")
     args = parser.parse_args()
     scaling = derive_scaling(VehicleMotorRating())
     exchange_periods: list[float] = []
-    with (
-        embedded_bench() as bench,
-        BenchDrivetrain.open(bench.spec, scaling, ClientConfig()) as client,
-    ):
-        v, t0 = 0.0, time.monotonic()
-        last = t0
-        k = 0
-        while time.monotonic() - t0 < args.seconds:
-            # A gentle drive cycle: accelerate, cruise, brake, so both motors do work.
-            phase = (k // 1000) % 3
-            torque = (250.0, 60.0, -200.0)[phase]
-            road = (0.01 * MASS_KG * 9.81 + 0.5 * 1.2 * 0.35 * 2.8 * v * v) * RADIUS_M
-            state = client.exchange(DrivetrainCommand(torque, v / RADIUS_M, road, 0.01))
-            v = max(0.0, v + (state.wheel_torque_nm - road) / RADIUS_M / MASS_KG * 0.01)
-            now = time.monotonic()
-            exchange_periods.append(now - last)
-            last = now
-            k += 1
-        health = client.health()
-    elapsed = health["elapsed_s"]
+    trips: list[str] = []
+    with embedded_bench(timeout_ms=args.timeout_ms) as bench:
+        client = BenchDrivetrain.open(bench.spec, scaling, ClientConfig())
+        try:
+            v, t0 = 0.0, time.monotonic()
+            last = t0
+            k = 0
+            while time.monotonic() - t0 < args.seconds:
+                # A gentle drive cycle: accelerate, cruise, brake, so both motors do work.
+                phase = (k // 1000) % 3
+                torque = (250.0, 60.0, -200.0)[phase]
+                road = (0.01 * MASS_KG * 9.81 + 0.5 * 1.2 * 0.35 * 2.8 * v * v) * RADIUS_M
+                try:
+                    state = client.exchange(DrivetrainCommand(torque, v / RADIUS_M, road, 0.01))
+                except BenchError as err:
+                    # A trip (on a loaded machine: the watchdog after a scheduling stall).
+                    # Note it, reset the bench through a new client, and go on measuring.
+                    trips.append(f"t={time.monotonic() - t0:.1f}s: {err}")
+                    client.close()
+                    client = BenchDrivetrain.open(bench.spec, scaling, ClientConfig())
+                    continue
+                v = max(0.0, v + (state.wheel_torque_nm - road) / RADIUS_M / MASS_KG * 0.01)
+                now = time.monotonic()
+                exchange_periods.append(now - last)
+                last = now
+                k += 1
+            health = client.health()
+        finally:
+            client.close()
+    elapsed = time.monotonic() - t0
     print(f"CAN exchange over python-can-remote, {elapsed:.1f} s, {k} exchanges, v_end={v:.1f} m/s")
+    if trips:
+        print(f"bench trips: {len(trips)} (figures below are from the client after the last)")
+        for trip in trips:
+            print(f"  {trip}")
     print(f"{'stream':<22}{'rate Hz':>9}{'nominal':>9}{'ratio':>7}{'p50 ms':>9}{'p99 ms':>9}")
 
     def row(name: str, rate: float, nominal: float, p50: float | None, p99: float | None) -> None:
@@ -64,7 +80,7 @@ def main() -> int:
         row(f"{name[6:]} (recv)", s["rate_hz"], s["nominal_hz"], s["period_p50_s"],
             s["period_p99_s"])  # fmt: skip
     p = np.array(exchange_periods[1:])
-    row("exchange() loop", k / elapsed, 100.0, float(np.percentile(p, 50)),
+    row("exchange() loop", len(p) / float(p.sum()), 100.0, float(np.percentile(p, 50)),
         float(np.percentile(p, 99)))  # fmt: skip
     missed = {n[6:]: s["missed"] for n, s in health["status"].items()}
     print(f"missed status frames (counter gaps): {health['missed_frames']} {missed}")

@@ -76,6 +76,9 @@ class ClientConfig:
     """Bandwidth of the load motor's speed-follow term [Hz]."""
 
 
+DEFAULT_CLIENT = ClientConfig()
+
+
 @dataclass
 class _Setpoint:
     drive_torque_nm: float = 0.0
@@ -108,7 +111,7 @@ class BenchDrivetrain:
         self,
         bus: can.BusABC,
         scaling: BenchScaling,
-        config: ClientConfig = ClientConfig(),
+        config: ClientConfig = DEFAULT_CLIENT,
         *,
         spec: BusSpec | None = None,
         bench: BenchParams = DEFAULT_BENCH,
@@ -158,7 +161,7 @@ class BenchDrivetrain:
         cls,
         spec: BusSpec,
         scaling: BenchScaling,
-        config: ClientConfig = ClientConfig(),
+        config: ClientConfig = DEFAULT_CLIENT,
         *,
         log_path: Any = None,
         bench: BenchParams = DEFAULT_BENCH,

@@ -126,14 +126,19 @@ class BenchEmulator:
 
     # -- time ---------------------------------------------------------------------------
 
-    def advance(self, now: float) -> list[can.Message]:
-        """Run the physics up to ``now`` [s]; return the status frames due by then."""
+    def advance(self, now: float, *, watchdog: bool = True) -> list[can.Message]:
+        """Run the physics up to ``now`` [s]; return the status frames due by then.
+
+        ``watchdog=False`` when catching up to a frame that has just arrived: the frame proves
+        the host alive, and a late bench loop (its own stall) must not read as host silence.
+        """
         out: list[can.Message] = []
         target = math.floor((now - self._start_s) / PHYSICS_DT_S + 1e-9)
         while self._step < target:
             t = self.time_s
             if (
-                self.state is BenchState.RUNNING
+                watchdog
+                and self.state is BenchState.RUNNING
                 and self._last_command_s is not None
                 and t - self._last_command_s > self.config.watchdog_s
             ):
@@ -188,7 +193,7 @@ class BenchEmulator:
 
     def receive(self, msg: can.Message, now: float) -> list[can.Message]:
         """Handle one received frame at ``now`` [s]; return the status frames due by then."""
-        out = self.advance(now)
+        out = self.advance(now, watchdog=False)
         decoded = self.decoder.decode(msg, now)
         if decoded is None:
             if msg.arbitration_id == self._command_id and not msg.is_error_frame:

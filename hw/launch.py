@@ -21,7 +21,9 @@ from pathlib import Path
 from typing import IO
 
 from hw.bus import DEFAULT_BITRATE, BusSpec
+from hw.client import DEFAULT_CLIENT, BenchDrivetrain, ClientConfig
 from hw.emulator import DEFAULT_WATCHDOG_S
+from hw.scaling import BenchScaling
 from hw.service import READY_LINE
 from sim.errors import BenchError
 
@@ -169,3 +171,27 @@ def embedded_bench(
         spec = BusSpec(interface="remote", channel=url, bitrate=bitrate)
         with emulator_process(spec, timeout_ms=timeout_ms, seed=seed, log=can_log):
             yield EmbeddedBench(spec=spec, server_url=url)
+
+
+@contextlib.contextmanager
+def bench_drivetrain(
+    scaling: BenchScaling,
+    spec: BusSpec | None = None,
+    *,
+    config: ClientConfig = DEFAULT_CLIENT,
+    can_log: Path | None = None,
+    seed: int = 0,
+    timeout_ms: float = DEFAULT_WATCHDOG_S * 1000.0,
+) -> Iterator[BenchDrivetrain]:
+    """The drivetrain for configurations B1–B3: the bench client, connected and reset.
+
+    With ``spec`` None the software bench is started here (the embedded default) and stopped
+    afterwards; otherwise the client connects to the bench at ``spec`` (a real adapter).
+    ``can_log`` (``.blf``/``.asc``) records the client's traffic next to the run.
+    """
+    with contextlib.ExitStack() as stack:
+        if spec is None:
+            spec = stack.enter_context(embedded_bench(timeout_ms=timeout_ms, seed=seed)).spec
+        client = BenchDrivetrain.open(spec, scaling, config, log_path=can_log)
+        stack.callback(client.close)
+        yield client
