@@ -57,7 +57,7 @@ def test_from_preset_and_as_dict() -> None:
     preset = SimpleNamespace(
         name="t",
         motor=SimpleNamespace(
-            count=4, rated_power_w=800.0, peak_power_w=2500.0, peak_torque_nm=100.0,
+            n_motors=4, rated_power_w=800.0, peak_power_w=2500.0, peak_torque_nm=100.0,
             max_speed_rpm=1400.0,
         ),
         vehicle=SimpleNamespace(tyre_radius_m=0.3, gear_ratio=1.0),
@@ -67,6 +67,12 @@ def test_from_preset_and_as_dict() -> None:
     d = derive_scaling(rating).as_dict()
     assert set(d) >= {"torque_factor", "speed_factor", "power_factor", "vehicle_motor"}
     assert d["bench_motor"]["max_torque_nm"] == 10.3
+    from sim.presets import load_preset
+
+    paper = VehicleMotorRating.from_preset(load_preset("paper"))
+    assert paper == PAPER
+    default = VehicleMotorRating.from_preset(load_preset("default"))
+    assert default.peak_torque_nm == 275.0
     with pytest.raises(ConfigError, match="preset 'x'"):
         VehicleMotorRating.from_preset(SimpleNamespace(name="x"))
     with pytest.raises(ConfigError, match="peak_torque_nm"):
