@@ -51,6 +51,7 @@ def main() -> int:
                     trips.append(f"t={time.monotonic() - t0:.1f}s: {err}")
                     client.close()
                     client = BenchDrivetrain.open(bench.spec, scaling, ClientConfig())
+                    last = time.monotonic()  # the reconnection is not an exchange period
                     continue
                 v = max(0.0, v + (state.wheel_torque_nm - road) / RADIUS_M / MASS_KG * 0.01)
                 now = time.monotonic()

@@ -73,14 +73,23 @@ def _child_env() -> dict[str, str]:
     return env
 
 
+@dataclass(frozen=True)
+class RemoteServer:
+    """A running python-can-remote server."""
+
+    url: str
+    """``ws://127.0.0.1:PORT/``, the channel of the ``remote`` interface."""
+    pid: int
+
+
 @contextlib.contextmanager
 def remote_server(
     port: int | None = None,
     *,
     bitrate: int = DEFAULT_BITRATE,
     log_path: Path | None = None,
-) -> Iterator[str]:
-    """A python-can-remote server on 127.0.0.1 over a ``virtual`` bus; yields its ``ws://`` URL."""
+) -> Iterator[RemoteServer]:
+    """A python-can-remote server on 127.0.0.1 over a ``virtual`` bus."""
     port = free_port() if port is None else port
     cmd = [
         sys.executable, "-m", "can_remote", "--interface=virtual", "--channel=0",
@@ -94,7 +103,7 @@ def remote_server(
         raise BenchError(f"cannot start python-can-remote on {LOOPBACK}:{port}: {err}") from err
     try:
         _wait_for_port(proc, LOOPBACK, port, STARTUP_TIMEOUT_S)
-        yield f"ws://{LOOPBACK}:{port}/"
+        yield RemoteServer(url=f"ws://{LOOPBACK}:{port}/", pid=proc.pid)
     finally:
         stop_process(proc)
         if not isinstance(sink, int):
@@ -155,6 +164,8 @@ class EmbeddedBench:
     spec: BusSpec
     """Bus of the bench (``remote`` on the loopback server)."""
     server_url: str
+    server_pid: int
+    emulator_pid: int
 
 
 @contextlib.contextmanager
@@ -167,10 +178,12 @@ def embedded_bench(
     can_log: Path | None = None,
 ) -> Iterator[EmbeddedBench]:
     """python-can-remote server + bench emulator on 127.0.0.1, stopped when the block ends."""
-    with remote_server(bitrate=bitrate, log_path=server_log) as url:
-        spec = BusSpec(interface="remote", channel=url, bitrate=bitrate)
-        with emulator_process(spec, timeout_ms=timeout_ms, seed=seed, log=can_log):
-            yield EmbeddedBench(spec=spec, server_url=url)
+    with remote_server(bitrate=bitrate, log_path=server_log) as server:
+        spec = BusSpec(interface="remote", channel=server.url, bitrate=bitrate)
+        with emulator_process(spec, timeout_ms=timeout_ms, seed=seed, log=can_log) as proc:
+            yield EmbeddedBench(
+                spec=spec, server_url=server.url, server_pid=server.pid, emulator_pid=proc.pid
+            )
 
 
 @contextlib.contextmanager

@@ -6,6 +6,7 @@ wall clock, so every bound is generous: they check behaviour, not speed (benchma
 """
 
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -18,7 +19,14 @@ import pytest
 
 from hw.bus import BusSpec, open_bus, read_log
 from hw.client import BenchDrivetrain, ClientConfig
-from hw.launch import EmbeddedBench, _child_env, embedded_bench, remote_server, stop_process
+from hw.launch import (
+    EmbeddedBench,
+    _child_env,
+    bench_drivetrain,
+    embedded_bench,
+    remote_server,
+    stop_process,
+)
 from hw.protocol import CMD, STATUS_ELEC, STATUS_FRAMES, STATUS_MECH, FrameDecoder, FrameEncoder
 from hw.scaling import VehicleMotorRating, derive_scaling
 from sim.coupling import DrivetrainCommand
@@ -146,7 +154,8 @@ def test_bench_faults_reach_the_operator_in_plain_words(bench: EmbeddedBench) ->
 
 
 def test_cli_emulator_stops_on_sigterm_and_the_client_reports_the_lost_bench() -> None:
-    with remote_server() as url:
+    with remote_server() as server:
+        url = server.url
         spec = BusSpec(interface="remote", channel=url)
         cmd = [sys.executable, "-m", "console.cli", "bench-emulator", "--interface", "remote",
                "--channel", url, "--timeout-ms", "100", "--seed", "1"]  # fmt: skip
@@ -173,10 +182,10 @@ def test_cli_emulator_stops_on_sigterm_and_the_client_reports_the_lost_bench() -
 
 
 def test_unreachable_bench_is_a_one_line_bench_error() -> None:
-    with remote_server() as url:  # a server with no bench behind it
+    with remote_server() as server:  # a server with no bench behind it
         with pytest.raises(BenchError, match="does not answer"):
             BenchDrivetrain.open(
-                BusSpec(interface="remote", channel=url),
+                BusSpec(interface="remote", channel=server.url),
                 SCALING,
                 ClientConfig(connect_timeout_s=0.5),
             )
@@ -188,3 +197,25 @@ def test_open_bus_names_interface_and_channel() -> None:
     with pytest.raises(BenchError, match="unknown interface"):
         open_bus(BusSpec(interface="nosuch", channel="x"))
     assert can.VALID_INTERFACES  # python-can lists its interfaces
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_embedded_default_starts_and_stops_both_processes() -> None:
+    with bench_drivetrain(SCALING, config=CLIENT, timeout_ms=WATCHDOG_MS) as client:
+        drive(client, 150.0, 20)
+        assert client.spec.interface == "remote"
+        assert client.spec.channel.startswith("ws://127.0.0.1:")
+        health = client.health()
+    assert health["faults_seen"] == []
+    # The launcher reaped both children (no zombies, no orphans).
+    with embedded_bench(timeout_ms=WATCHDOG_MS) as bench:
+        pids = (bench.server_pid, bench.emulator_pid)
+        assert all(_alive(p) for p in pids)
+    assert not any(_alive(p) for p in pids)
