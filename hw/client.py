@@ -13,7 +13,10 @@ bench's measurements back into vehicle quantities (``hw.scaling``):
   ``ω_target`` the scaled wheel speed from the vehicle model and ``α_target`` its rate of
   change: road load, brakes and vehicle inertia together, as seen through the vehicle's own
   motion, and a speed-follow term (bandwidth ``speed_follow_hz``) that keeps the shaft at the
-  scaled wheel speed.
+  scaled wheel speed. In steady driving this is the scaled road load; the command's
+  ``road_load_nm``, scaled, is kept as ``bench_road_load_nm`` in ``latest_signals()`` to
+  compare with. (A literal ``T_load = scaled road load`` would leave the vehicle's inertia out
+  and over-speed the shaft within a second of any acceleration.)
 
 A background thread sends the command frame every cycle (10 ms, from the DBC) with the rolling
 counter and checksum, whatever the caller does. It sends zero torque with enable off when
@@ -152,6 +155,7 @@ class BenchDrivetrain:
         self._rx_last: dict[str, float] = {}
         self._t_start: float | None = None
         self._prev_target_radps: float | None = None
+        self._road_load_bench_nm = 0.0
         self._threads: list[threading.Thread] = []
 
     # -- life cycle ---------------------------------------------------------------------
@@ -298,6 +302,7 @@ class BenchDrivetrain:
         dt = command.interval_s if command.interval_s > 0 else self.cycle_s
         alpha = 0.0 if prev is None else (target - prev) / dt
         self._prev_target_radps = target
+        self._road_load_bench_nm = self.scaling.bench_torque_nm(command.road_load_nm)
         p = self._bench
         friction = (
             math.copysign(p.coulomb_friction_nm, speed_radps) if speed_radps != 0.0 else 0.0
@@ -372,7 +377,8 @@ class BenchDrivetrain:
                 "CmdLoadTorque": setpoint.load_torque_nm,
             },
         )
-        msg.timestamp = self._clock()
+        # Wall time, the base python-can gives received frames: one time base in the log.
+        msg.timestamp = time.time()
         try:
             self._bus.send(msg)
         except (can.CanError, OSError) as err:
@@ -463,6 +469,7 @@ class BenchDrivetrain:
         out: dict[str, float] = {
             "bench_drive_torque_cmd_nm": sp.drive_torque_nm,
             "bench_load_torque_cmd_nm": sp.load_torque_nm,
+            "bench_road_load_nm": self._road_load_bench_nm,
         }
         if mech:
             out["bench_shaft_speed_rpm"] = float(mech.signals["ShaftSpeed"])

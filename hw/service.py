@@ -55,7 +55,7 @@ def serve(
             if msg is not None and log is not None:
                 log.log(msg)
             for frame in out:
-                frame.timestamp = now
+                frame.timestamp = time.time()  # python-can's time base for received frames
                 try:
                     bus.send(frame)
                 except can.CanError as err:
