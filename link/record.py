@@ -54,14 +54,16 @@ def link_summary(link: pd.DataFrame) -> dict[str, Any]:
     lost = link["lost"].to_numpy(dtype=bool) if "lost" in link else np.zeros(len(rtt), bool)
     late = link["late"].to_numpy(dtype=bool) if "late" in link else np.zeros(len(rtt), bool)
     ok = rtt[~lost & np.isfinite(rtt)]
+    # Rounded to the nanosecond the link delays are drawn in, so that 180,001 roundtrips of
+    # exactly 0.4 s (A2) report a mean of 0.4 and a standard deviation of 0, not float noise.
     stats = (
         {
-            "min_s": float(ok.min()),
-            "max_s": float(ok.max()),
-            "mean_s": float(ok.mean()),
-            "std_s": float(ok.std(ddof=1)) if len(ok) > 1 else 0.0,
-            "p50_s": float(np.percentile(ok, 50)),
-            "p99_s": float(np.percentile(ok, 99)),
+            "min_s": round(float(ok.min()), 9),
+            "max_s": round(float(ok.max()), 9),
+            "mean_s": round(float(ok.mean()), 9),
+            "std_s": round(float(ok.std(ddof=1)), 9) if len(ok) > 1 else 0.0,
+            "p50_s": round(float(np.percentile(ok, 50)), 9),
+            "p99_s": round(float(np.percentile(ok, 99)), 9),
         }
         if len(ok)
         else dict.fromkeys(("min_s", "max_s", "mean_s", "std_s", "p50_s", "p99_s"))
