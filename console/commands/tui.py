@@ -1,11 +1,15 @@
-"""`xilbench` with no subcommand: the operator console (TUI). Not built yet."""
+"""`xilbench` with no subcommand: the operator console (TUI)."""
 
 from __future__ import annotations
 
 import argparse
-
-from sim.errors import XilbenchError
+import os
+from pathlib import Path
 
 
 def main(args: argparse.Namespace) -> int:
-    raise XilbenchError("the console (TUI) is not available yet; use 'xilbench run A1'")
+    from console.tui.app import XilbenchApp
+
+    runs_dir = Path(os.environ.get("XILBENCH_RUNS_DIR", "runs"))
+    XilbenchApp(runs_dir=runs_dir).run()
+    return 0

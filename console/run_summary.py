@@ -1,0 +1,54 @@
+"""One line per stored run, as ``xilbench runs list`` and the TUI's Runs tab show it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from analysis.runstore import StoredRun, iter_runs
+from console.baselines import load_baselines
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    run_id: str
+    config: str
+    group: str
+    """The configuration group (its criterion configuration: A1 or B1)."""
+    cycle: str
+    status: str
+    date: str
+    """Start time as ``YYYY-MM-DD HH:MM`` (UTC), or ``?``."""
+    baseline: bool
+    path: Path
+
+
+def _name(value: Any) -> str:
+    if isinstance(value, dict):
+        return str(value.get("name", "?"))
+    return "?" if value is None else str(value)
+
+
+def summarize(run: StoredRun, baselines: dict[str, str]) -> RunSummary:
+    meta = run.meta
+    cfg = meta.get("config", {})
+    group = str(cfg.get("criterion", run.config)) if isinstance(cfg, dict) else run.config
+    started = str(meta.get("started_at") or meta.get("start_time") or meta.get("start") or "?")
+    date = started[:16].replace("T", " ") if started != "?" else "?"
+    return RunSummary(
+        run_id=run.run_id,
+        config=run.config,
+        group=group,
+        cycle=_name(meta.get("cycle")),
+        status=run.status,
+        date=date,
+        baseline=baselines.get(group) == run.run_id,
+        path=run.path,
+    )
+
+
+def list_runs(runs_dir: Path) -> list[RunSummary]:
+    """Stored runs, newest first."""
+    baselines = load_baselines(runs_dir)
+    return [summarize(r, baselines) for r in reversed(list(iter_runs(runs_dir)))]

@@ -1,0 +1,107 @@
+"""The Compare screen: a run against its group's baseline — verdict, results tables, box plots
+of the paper's four signals, and an export of the report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from textual import work
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Grid, VerticalScroll
+from textual.screen import Screen
+from textual.widgets import DataTable, Footer, Static
+from textual_plotext import PlotextPlot
+
+from console.comparison_view import AnalysisUnavailable, ComparisonView, compare
+from sim.errors import XilbenchError
+
+UNITS = {
+    "vehicle_speed_mps": ("Speed", 3.6, "km/h"),
+    "fc_power_w": ("FC power", 1e-3, "kW"),
+    "battery_power_w": ("Battery power", 1e-3, "kW"),
+    "motor_torque_nm": ("Motor torque", 1.0, "N·m"),
+}
+
+
+class CompareScreen(Screen[None]):
+    BINDINGS = [
+        Binding("escape", "app.pop_screen", "Back"),
+        Binding("x", "export", "Export report"),
+    ]
+
+    def __init__(self, run_id: str, baseline_id: str, runs_dir: Path) -> None:
+        super().__init__()
+        self.run_id, self.baseline_id, self.runs_dir = run_id, baseline_id, runs_dir
+        self.view: ComparisonView | None = None
+
+    def compose(self) -> ComposeResult:
+        with VerticalScroll(id="compare"):
+            yield Static(
+                f"[b]{self.run_id}[/] vs baseline [b]{self.baseline_id}[/]", id="cmp-title"
+            )
+            yield Static("comparing …", id="verdict")
+            yield Grid(id="cmp-boxes")
+            yield VerticalScroll(id="cmp-tables")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.compute()
+
+    @work(thread=True, exit_on_error=False)
+    def compute(self) -> None:
+        try:
+            view = compare(self.run_id, self.baseline_id, self.runs_dir)
+        except AnalysisUnavailable as err:
+            self.app.call_from_thread(self._unavailable, str(err))
+        except XilbenchError as err:
+            self.app.call_from_thread(self._failed, str(err))
+        else:
+            self.app.call_from_thread(self._show, view)
+
+    def _unavailable(self, text: str) -> None:
+        self.query_one("#verdict", Static).update(f"[yellow]{text}[/]")
+
+    def _failed(self, text: str) -> None:
+        self.query_one("#verdict", Static).update(f"[b red]comparison failed:[/] {text}")
+        self.notify(text, title="Compare", severity="error")
+
+    def _show(self, view: ComparisonView) -> None:
+        self.view = view
+        self.query_one("#cmp-title", Static).update(f"[b]{view.title}[/]")
+        self.query_one("#verdict", Static).update(f"[b]Verdict:[/] {view.verdict}")
+        boxes = self.query_one("#cmp-boxes", Grid)
+        for name, groups in view.boxes.items():
+            title, scale, unit = UNITS.get(name, (name, 1.0, ""))
+            plot = PlotextPlot(classes="box")
+            plot.plt.title(f"{title} [{unit}]")
+            data = [(np.asarray(v)[np.isfinite(v)] * scale).tolist() for v in groups.values()]
+            plot.plt.box(list(groups), data)
+            boxes.mount(plot)
+        holder = self.query_one("#cmp-tables", VerticalScroll)
+        for title, frame in view.tables:
+            table: DataTable[str] = DataTable(classes="cmp-table", zebra_stripes=True)
+            table.border_title = title
+            holder.mount(table)
+            table.add_columns(*[str(c) for c in frame.columns])
+            for row in frame.itertuples(index=False):
+                table.add_row(*[_cell(v) for v in row])
+
+    def action_export(self) -> None:
+        if self.view is None or not self.view.report_md:
+            self.notify("no report to export", severity="warning")
+            return
+        path = self.runs_dir / f"compare-{self.run_id}-vs-{self.baseline_id}.md"
+        try:
+            path.write_text(self.view.report_md)
+        except OSError as err:
+            self.notify(f"{path}: {err.strerror}", severity="error")
+            return
+        self.notify(f"report written to {path}", title="Export")
+
+
+def _cell(value: object) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)

@@ -1,0 +1,243 @@
+"""The live state of one run as the console sees it: pure data, no Textual.
+
+``LiveModel.ingest`` takes the drained batches and events; the panes read plain values from
+it (progress, times, real-time factor, plot windows, roundtrip-delay statistics, health) and
+the new log lines. Keeping it free of widgets lets tests and the benchmark use it directly.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+from link.run import SampleBatch
+
+WINDOW_S = 60.0
+"""Seconds of signal history the live plots show."""
+WLTP_SPEED_TOL_MPS = 2.0 / 3.6
+"""WLTP trace tolerance: ±2 km/h around the reference ..."""
+WLTP_TIME_TOL_S = 1.0
+"""... within ±1 s of the reference (UN GTR 15, 8.2.1)."""
+SPIKE_MIN_S = 0.05
+"""A roundtrip delay counts as a spike above max(3 × median, median + 50 ms)."""
+
+_NODE_EVENT = re.compile(r"^(?:node|peer) (?P<name>\S+) (?P<state>online|offline)\b")
+
+# The signals the live view plots (DESIGN.md names), with the display unit and scale.
+PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
+    "speed": ("Speed vs reference", ("vehicle_speed_mps", "vehicle_speed_ref_mps"), 3.6, "km/h"),
+    "fc": ("Fuel cell power", ("fc_power_w",), 1e-3, "kW"),
+    "battery": ("Battery power", ("battery_power_w",), 1e-3, "kW"),
+    "soc": ("Battery SOC", ("battery_soc_pct",), 1.0, "%"),
+    "torque": ("Motor torque", ("motor_torque_nm",), 1.0, "N·m"),
+    "rtt": ("Roundtrip delay", ("rtt_s",), 1e3, "ms"),
+}
+
+
+@dataclass
+class LogLine:
+    level: str
+    text: str
+    sim_time_s: float
+
+
+@dataclass
+class RttStats:
+    current_s: float | None = None
+    mean_s: float | None = None
+    p99_s: float | None = None
+    received: int = 0
+    lost: int = 0
+
+    @property
+    def loss_pct(self) -> float:
+        total = self.received + self.lost
+        return 100.0 * self.lost / total if total else 0.0
+
+
+@dataclass
+class LiveModel:
+    """What the console knows about the current (or last) run."""
+
+    config: str = ""
+    mode: str = ""
+    run_id: str | None = None
+    run_dir: Path | None = None
+    duration_s: float = 0.0
+    state: str = "idle"
+    """idle, starting, running, stopping, complete, aborted, failed."""
+    reason: str | None = None
+    sim_time_s: float = 0.0
+    samples: int = 0
+    started_at: float | None = None
+    finished_at: float | None = None
+    clock: Callable[[], float] = time.monotonic
+    newest_arrival: float | None = None
+    """Clock time at which the newest ingested batch reached the observer."""
+    rtt: RttStats = field(default_factory=RttStats)
+    nodes: dict[str, str] = field(default_factory=dict)
+    """Node or peer name -> state (``online``, ``offline``, ``in-process``)."""
+    health: dict[str, float] = field(default_factory=dict)
+    bench: dict[str, float] = field(default_factory=dict)
+    violations: int = 0
+    spikes: int = 0
+    _window: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    _rtt_all: list[np.ndarray] = field(default_factory=list, repr=False)
+    _in_violation: bool = False
+    _judged_to_s: float = -1.0
+    _in_spike: bool = False
+
+    # -- lifecycle ------------------------------------------------------------------------
+    def begin(self, config: str, mode: str, nodes: dict[str, str] | None = None) -> None:
+        clock = self.clock
+        self.__init__(  # type: ignore[misc]
+            config=config, mode=mode, state="starting", clock=clock, nodes=dict(nodes or {})
+        )
+        self.started_at = clock()
+
+    def started(self, run_id: str, run_dir: Path, duration_s: float) -> None:
+        self.run_id, self.run_dir, self.duration_s = run_id, run_dir, duration_s
+        self.state = "running"
+
+    def finished(self, status: str, reason: str | None) -> None:
+        self.state, self.reason = status, reason
+        self.finished_at = self.clock()
+
+    @property
+    def active(self) -> bool:
+        return self.state in ("starting", "running", "stopping")
+
+    # -- derived values -------------------------------------------------------------------
+    @property
+    def wall_time_s(self) -> float:
+        if self.started_at is None:
+            return 0.0
+        end = self.finished_at if self.finished_at is not None else self.clock()
+        return max(0.0, end - self.started_at)
+
+    @property
+    def progress(self) -> float:
+        return min(1.0, self.sim_time_s / self.duration_s) if self.duration_s > 0 else 0.0
+
+    @property
+    def realtime_factor(self) -> float | None:
+        wall = self.wall_time_s
+        return self.sim_time_s / wall if wall > 0 and self.sim_time_s > 0 else None
+
+    def series(self, name: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """(time_s, values) of ``name`` in the plot window, or ``None`` if the run lacks it."""
+        if name not in self._window:
+            return None
+        return self._window["time_s"], self._window[name]
+
+    # -- ingest ---------------------------------------------------------------------------
+    def ingest(
+        self, batches: list[SampleBatch], events: list[tuple[str, str, float]]
+    ) -> list[LogLine]:
+        """Add drained data; returns the new log lines (run events, violations, spikes)."""
+        lines = [LogLine(level, text, t) for level, text, t in events]
+        for _level, text, _t in events:
+            # Node runners report liveliness changes as "node I online", "peer KIT offline".
+            m = _NODE_EVENT.match(text)
+            if m:
+                self.nodes[m["name"]] = m["state"]
+        batches = [b for b in batches if len(b.time_s)]
+        if not batches:
+            return lines
+        t = np.concatenate([b.time_s for b in batches])
+        names = set(batches[0].columns)
+        for b in batches[1:]:
+            names &= set(b.columns)
+        cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in sorted(names)}
+        self.samples += len(t)
+        self.sim_time_s = float(t[-1])
+        self._append_window(t, cols)
+        if "rtt_s" in cols:
+            lines += self._ingest_rtt(t, cols["rtt_s"], cols.get("link_lost"))
+        for name, v in cols.items():
+            if name.startswith(("health_", "loop_")):
+                self.health[name] = float(v[-1])
+            elif name.startswith("bench_"):
+                self.bench[name] = float(v[-1])
+        lines += self._check_wltp()
+        return lines
+
+    def _append_window(self, t: np.ndarray, cols: dict[str, np.ndarray]) -> None:
+        new = {"time_s": t, **cols}
+        if self._window and set(self._window) == set(new):
+            new = {k: np.concatenate([self._window[k], v]) for k, v in new.items()}
+        keep = new["time_s"] >= new["time_s"][-1] - WINDOW_S
+        self._window = {k: v[keep] for k, v in new.items()}
+
+    def _ingest_rtt(
+        self, t: np.ndarray, rtt: np.ndarray, lost_flags: np.ndarray | None
+    ) -> list[LogLine]:
+        rtt = np.asarray(rtt, dtype=float)
+        lost = ~np.isfinite(rtt)
+        if lost_flags is not None:
+            lost |= np.asarray(lost_flags) > 0
+        got = rtt[~lost]
+        self.rtt.lost += int(lost.sum())
+        self.rtt.received += len(got)
+        if not len(got):
+            return []
+        self._rtt_all.append(got)
+        every = np.concatenate(self._rtt_all)
+        self._rtt_all = [every]
+        self.rtt.current_s = float(got[-1])
+        self.rtt.mean_s = float(every.mean())
+        self.rtt.p99_s = float(np.percentile(every, 99))
+        median = float(np.median(every))
+        threshold = max(3 * median, median + SPIKE_MIN_S)
+        over = (rtt > threshold) & ~lost
+        starts, self._in_spike = _episode_starts(over, self._in_spike)
+        self.spikes += len(starts)
+        return [
+            LogLine("warning", f"link spike: RTT {1e3 * rtt[k]:.0f} ms", float(t[k]))
+            for k in starts
+        ]
+
+    def _check_wltp(self) -> list[LogLine]:
+        """Speed outside ±2 km/h of the reference within ±1 s: one line per episode.
+
+        A sample is judged once 1 s of reference after it has arrived.
+        """
+        win = self._window
+        if "vehicle_speed_mps" not in win or "vehicle_speed_ref_mps" not in win:
+            return []
+        t, v, ref = win["time_s"], win["vehicle_speed_mps"], win["vehicle_speed_ref_mps"]
+        todo = np.flatnonzero((t > self._judged_to_s) & (t <= t[-1] - WLTP_TIME_TOL_S))
+        if not len(todo):
+            return []
+        # Samples are 100 Hz: ±1 s is ±100 samples (from the data, in case a run differs).
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.01
+        size = 2 * round(WLTP_TIME_TOL_S / dt) + 1
+        lo = minimum_filter1d(ref, size, mode="nearest") - WLTP_SPEED_TOL_MPS
+        hi = maximum_filter1d(ref, size, mode="nearest") + WLTP_SPEED_TOL_MPS
+        out = (v[todo] < lo[todo]) | (v[todo] > hi[todo])
+        starts, self._in_violation = _episode_starts(out, self._in_violation)
+        self._judged_to_s = float(t[todo[-1]])
+        self.violations += len(starts)
+        return [
+            LogLine(
+                "warning",
+                "WLTP trace violation: speed "
+                f"{3.6 * (v[todo[k]] - ref[todo[k]]):+.1f} km/h off the reference",
+                float(t[todo[k]]),
+            )
+            for k in starts
+        ]
+
+
+def _episode_starts(flags: np.ndarray, was_on: bool) -> tuple[list[int], bool]:
+    """Indices where ``flags`` turns on (continuing from ``was_on``), and the final state."""
+    if not len(flags):
+        return [], was_on
+    prev = np.concatenate([[was_on], flags[:-1]])
+    return [int(k) for k in np.flatnonzero(flags & ~prev)], bool(flags[-1])

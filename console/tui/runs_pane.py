@@ -1,0 +1,69 @@
+"""The Runs tab: stored runs (newest first), the baseline of each configuration group."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from textual.app import ComposeResult
+from textual.containers import Vertical
+from textual.widgets import DataTable, Static
+
+from console.run_summary import RunSummary, list_runs
+
+STATUS_STYLE = {"complete": "green", "aborted": "yellow"}
+
+
+class RunsPane(Vertical):
+    def __init__(self, runs_dir: Path, **kwargs: object) -> None:
+        super().__init__(**kwargs)  # type: ignore[arg-type]
+        self.runs_dir = runs_dir
+        self.runs: list[RunSummary] = []
+
+    def compose(self) -> ComposeResult:
+        table: DataTable[str] = DataTable(id="runs", cursor_type="row", zebra_stripes=True)
+        table.border_title = "Stored runs"
+        yield table
+        yield Static("", id="runs-hint")
+
+    def on_mount(self) -> None:
+        table: DataTable[str] = self.query_one("#runs", DataTable)
+        table.add_columns("Base", "Run", "Config", "Cycle", "Status", "Date (UTC)")
+        self.reload()
+
+    def reload(self, select: str | None = None) -> None:
+        """Re-read the runs folder; keep the cursor on ``select`` (or the current run)."""
+        table: DataTable[str] = self.query_one("#runs", DataTable)
+        keep = select or (self.selected.run_id if self.selected else None)
+        table.clear()
+        self.runs = list_runs(self.runs_dir)
+        for run in self.runs:
+            style = STATUS_STYLE.get(run.status, "red")
+            table.add_row(
+                f"★ {run.group}" if run.baseline else "",
+                run.run_id,
+                run.config,
+                run.cycle,
+                f"[{style}]{run.status}[/]",
+                run.date,
+                key=run.run_id,
+            )
+        if keep and any(r.run_id == keep for r in self.runs):
+            table.move_cursor(row=table.get_row_index(keep))
+        hint = (
+            f"{len(self.runs)} runs in {self.runs_dir}  ·  b mark baseline  ·  c compare with "
+            "baseline  ·  e export .rrd"
+            if self.runs
+            else f"no runs yet in {self.runs_dir}"
+        )
+        self.query_one("#runs-hint", Static).update(hint)
+
+    @property
+    def selected(self) -> RunSummary | None:
+        table: DataTable[str] = self.query_one("#runs", DataTable)
+        if not table.row_count:
+            return None
+        key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key.value
+        return next((r for r in self.runs if r.run_id == key), None)
+
+    def baseline_for(self, run: RunSummary) -> RunSummary | None:
+        return next((r for r in self.runs if r.baseline and r.group == run.group), None)

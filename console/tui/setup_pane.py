@@ -1,0 +1,168 @@
+"""The Setup tab: Table 8 of the paper as a table, the chosen configuration's details, and the
+run options (cycle, mode, duration, preset, seed, remote endpoint, CAN interface, viewer)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from textual.app import ComposeResult
+from textual.containers import Grid, Horizontal, Vertical
+from textual.widgets import DataTable, Input, Label, Select, Static
+
+from link.configs import TestConfiguration
+from link.run import Mode, RunRequest
+from link.runnable import runnable_reason
+from sim.errors import ConfigError
+
+CYCLES = ("wltc-class3b", "wltc-class3a", "wltc-class2", "wltc-class1")
+MODES: tuple[tuple[str, Mode], ...] = (("accelerated", "accelerated"), ("real time", "realtime"))
+
+
+class SetupPane(Vertical):
+    """Choose what to run. ``request()`` turns the form into a ``RunRequest``."""
+
+    def __init__(
+        self, configs: dict[str, TestConfiguration], runs_dir: Path, **kwargs: object
+    ) -> None:
+        super().__init__(**kwargs)  # type: ignore[arg-type]
+        self.configs = configs
+        self.runs_dir = runs_dir
+
+    def compose(self) -> ComposeResult:
+        table: DataTable[str] = DataTable(id="configs", cursor_type="row", zebra_stripes=True)
+        table.border_title = "Test configurations (Table 8)"
+        yield table
+        with Horizontal(id="setup-lower"):
+            details = Static(id="config-details")
+            details.border_title = "Selected"
+            yield details
+            with Grid(id="options") as grid:
+                grid.border_title = "Run options"
+                yield Label("Cycle")
+                yield Select(
+                    [(c, c) for c in CYCLES],
+                    value=CYCLES[0],
+                    allow_blank=False,
+                    id="cycle",
+                    compact=True,
+                    type_to_search=False,
+                )
+                yield Label("Mode")
+                yield Select(
+                    MODES,
+                    value="accelerated",
+                    allow_blank=False,
+                    id="mode",
+                    compact=True,
+                    type_to_search=False,
+                )
+                yield Label("Duration s")
+                yield Input(placeholder="whole cycle", id="duration", compact=True)
+                yield Label("Preset")
+                yield Input(
+                    "default", placeholder="default | paper | file.toml", id="preset", compact=True
+                )
+                yield Label("Seed")
+                yield Input("0", id="seed", type="integer", compact=True)
+                yield Label("Remote endpoint")
+                yield Input(
+                    placeholder="tcp/host:7447 (two-site configs)", id="endpoint", compact=True
+                )
+                yield Label("CAN interface")
+                yield Input(placeholder="virtual (bench configs)", id="can", compact=True)
+                yield Label("Rerun viewer")
+                yield Input(
+                    placeholder="none | serve | rerun+http://…/proxy", id="viewer", compact=True
+                )
+
+    def on_mount(self) -> None:
+        table: DataTable[str] = self.query_one("#configs", DataTable)
+        table.add_columns("Config", "Location", "Roundtrip delay", "Operating environment", "Here")
+        for cfg in self.configs.values():
+            reason = runnable_reason(cfg)
+            table.add_row(
+                cfg.name,
+                cfg.location,
+                cfg.delay,
+                cfg.environment,
+                "yes" if reason is None else "not yet",
+                key=cfg.name,
+            )
+        self._show(self.selected)
+
+    @property
+    def selected(self) -> TestConfiguration | None:
+        table: DataTable[str] = self.query_one("#configs", DataTable)
+        if not table.row_count:
+            return None
+        key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key.value
+        return self.configs.get(str(key))
+
+    def select(self, name: str) -> None:
+        table: DataTable[str] = self.query_one("#configs", DataTable)
+        table.move_cursor(row=table.get_row_index(name))
+
+    def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
+        event.stop()
+        self._show(self.configs.get(str(event.row_key.value)))
+
+    def _show(self, cfg: TestConfiguration | None) -> None:
+        details = self.query_one("#config-details", Static)
+        if cfg is None:
+            details.update("no configuration")
+            return
+        reason = runnable_reason(cfg)
+        runs = "[b green]yes[/]" if reason is None else f"[b yellow]{reason}[/]"
+        details.update(
+            f"[b]{cfg.name}[/]  {cfg.environment}\n"
+            f"location     {cfg.location}\n"
+            f"delay        {cfg.delay}\n"
+            f"coupling     {cfg.coupling}\n"
+            f"link model   {cfg.link}\n"
+            f"drivetrain   {cfg.drivetrain}\n"
+            f"compared to  {cfg.criterion}\n"
+            f"runs here    {runs}"
+        )
+        self.query_one("#endpoint", Input).disabled = cfg.location != "two-sites"
+        self.query_one("#can", Input).disabled = cfg.drivetrain != "bench"
+
+    def request(self) -> RunRequest:
+        """The form as a ``RunRequest``; ``ConfigError`` names the field that is wrong."""
+        cfg = self.selected
+        if cfg is None:
+            raise ConfigError("no configuration selected")
+        reason = runnable_reason(cfg)
+        if reason is not None:
+            raise ConfigError(f"{cfg.name} cannot run in this build: {reason}")
+        text = self.query_one("#duration", Input).value.strip()
+        try:
+            duration = float(text) if text else None
+        except ValueError as err:
+            raise ConfigError(f"run options: duration {text!r} is not a number of seconds") from err
+        if duration is not None and duration <= 0:
+            raise ConfigError(f"run options: duration must be positive, got {text}")
+        seed_text = self.query_one("#seed", Input).value.strip() or "0"
+        try:
+            seed = int(seed_text)
+        except ValueError as err:
+            raise ConfigError(f"run options: seed {seed_text!r} is not an integer") from err
+        options = {}
+        endpoint = self.query_one("#endpoint", Input)
+        if not endpoint.disabled and endpoint.value.strip():
+            options["remote_endpoint"] = endpoint.value.strip()
+        can = self.query_one("#can", Input)
+        if not can.disabled and can.value.strip():
+            options["can_interface"] = can.value.strip()
+        viewer = self.query_one("#viewer", Input).value.strip()
+        mode = self.query_one("#mode", Select).value
+        return RunRequest(
+            config=cfg.name,
+            cycle=str(self.query_one("#cycle", Select).value),
+            duration_s=duration,
+            mode="realtime" if mode == "realtime" else "accelerated",
+            preset=self.query_one("#preset", Input).value.strip() or "default",
+            runs_dir=self.runs_dir,
+            seed=seed,
+            viewer=None if viewer in ("", "none") else viewer,
+            options=options,
+        )
