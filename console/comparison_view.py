@@ -3,7 +3,7 @@ raw samples for terminal box plots and a Markdown report to export.
 
 ``compare(run, baseline)`` is the only place the console calls the transparency analysis
 (``analysis.transparency.compare_runs``). Until that library is in the build, it raises
-``AnalysisUnavailable`` and the Compare screen says so.
+``AnalysisUnavailableError`` and the Compare screen says so.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ BOX_SIGNALS = ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torq
 """The four signals the paper analyses (Figures 14–17)."""
 
 
-class AnalysisUnavailable(AnalysisError):
+class AnalysisUnavailableError(AnalysisError):
     """The transparency analysis is not part of this build yet."""
 
 
@@ -51,7 +51,7 @@ def compare(run_ref: str | Path, baseline_ref: str | Path, runs_dir: Path) -> Co
     try:
         from analysis import transparency  # type: ignore[attr-defined,unused-ignore]
     except ImportError as err:
-        raise AnalysisUnavailable("analysis not available in this build") from err
+        raise AnalysisUnavailableError("analysis not available in this build") from err
     run = load_run(run_ref, runs_dir)
     baseline = load_run(baseline_ref, runs_dir)
     result = transparency.compare_runs([baseline, run], baseline=baseline)

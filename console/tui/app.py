@@ -7,14 +7,17 @@ the UI never blocks and never touches Zenoh or CAN itself.
 
 from __future__ import annotations
 
+import importlib
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import ClassVar
 
 from textual import work
 from textual.app import App, ComposeResult
-from textual.binding import Binding
+from textual.binding import Binding, BindingType
+from textual.notifications import SeverityLevel
 from textual.widgets import Footer, Header, TabbedContent, TabPane
 
 from analysis.runstore import load_run
@@ -38,7 +41,7 @@ RecorderFactory = Callable[[RunRequest], RunObserver | None]
 def default_recorder(request: RunRequest) -> RunObserver | None:
     """The Rerun recorder (``recording.rrd`` and live streaming), if this build has one."""
     try:
-        from console import recording
+        recording = importlib.import_module("console.recording")
     except ImportError:
         return None
     factory = getattr(recording, "recorder_for", None)
@@ -49,7 +52,7 @@ class XilbenchApp(App[None]):
     CSS_PATH = "console.tcss"
     TITLE = "xilbench"
     SUB_TITLE = "distributed XiL console"
-    BINDINGS = [
+    BINDINGS: ClassVar[list[BindingType]] = [
         Binding("s", "start", "Start"),
         Binding("t", "stop", "Stop"),
         Binding("a", "abort", "Abort"),
@@ -67,6 +70,7 @@ class XilbenchApp(App[None]):
 
     def __init__(
         self,
+        *,
         runs_dir: Path = Path("runs"),
         config_file: Path | None = None,
         run_fn: RunFn = execute_run,
@@ -117,7 +121,7 @@ class XilbenchApp(App[None]):
     def runs_pane(self) -> RunsPane:
         return self.query_one(RunsPane)
 
-    FOCUS_IN_TAB = {"setup": "#configs", "live": "#log", "runs": "#runs"}
+    FOCUS_IN_TAB: ClassVar[dict[str, str]] = {"setup": "#configs", "live": "#log", "runs": "#runs"}
 
     def action_tab(self, name: str) -> None:
         # Move focus with the tab: a focused widget left behind on a hidden pane would pull
@@ -236,7 +240,7 @@ class XilbenchApp(App[None]):
             self.notify(message.error, title="Run failed", severity="error", timeout=10)
         else:
             self.last_run = self.model.run_id
-            sev = "information" if message.status == "complete" else "warning"
+            sev: SeverityLevel = "information" if message.status == "complete" else "warning"
             self.notify(f"run {self.model.run_id} {message.status}", title="Run", severity=sev)
         self._last_plot = -float("inf")
         self.live_pane.show(self.model, lines)

@@ -4,17 +4,18 @@ of the paper's four signals, and an export of the report."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from textual import work
 from textual.app import ComposeResult
-from textual.binding import Binding
+from textual.binding import Binding, BindingType
 from textual.containers import Grid, VerticalScroll
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Static
 from textual_plotext import PlotextPlot
 
-from console.comparison_view import AnalysisUnavailable, ComparisonView, compare
+from console.comparison_view import AnalysisUnavailableError, ComparisonView, compare
 from sim.errors import XilbenchError
 
 UNITS = {
@@ -26,7 +27,7 @@ UNITS = {
 
 
 class CompareScreen(Screen[None]):
-    BINDINGS = [
+    BINDINGS: ClassVar[list[BindingType]] = [
         Binding("escape", "app.pop_screen", "Back"),
         Binding("x", "export", "Export report"),
     ]
@@ -53,7 +54,7 @@ class CompareScreen(Screen[None]):
     def compute(self) -> None:
         try:
             view = compare(self.run_id, self.baseline_id, self.runs_dir)
-        except AnalysisUnavailable as err:
+        except AnalysisUnavailableError as err:
             self.app.call_from_thread(self._unavailable, str(err))
         except XilbenchError as err:
             self.app.call_from_thread(self._failed, str(err))
@@ -77,7 +78,7 @@ class CompareScreen(Screen[None]):
             plot = PlotextPlot(classes="box")
             plot.plt.title(f"{title} [{unit}]")
             data = [(np.asarray(v)[np.isfinite(v)] * scale).tolist() for v in groups.values()]
-            plot.plt.box(list(groups), data)
+            plot.plt.box(list(groups), data)  # type: ignore[attr-defined]
             boxes.mount(plot)
         holder = self.query_one("#cmp-tables", VerticalScroll)
         for title, frame in view.tables:
