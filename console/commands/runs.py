@@ -1,16 +1,77 @@
-"""`xilbench runs`: not built yet (see the issue tracker)."""
+"""`xilbench runs [list | show RUN | export RUN --rrd PATH]`: the stored runs."""
 
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 
-from sim.errors import XilbenchError
+from analysis.runstore import TABLES, load_run
+from console.baselines import load_baselines
+from console.run_summary import list_runs, summarize
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("runs", help="(not available yet)")
+    p = sub.add_parser("runs", help="list, show and export stored runs")
+    p.add_argument("--runs-dir", type=Path, default=Path("runs"), help="default: ./runs")
+    actions = p.add_subparsers(dest="action", metavar="ACTION")
+    actions.add_parser("list", help="the stored runs, newest first (the default)")
+    show = actions.add_parser("show", help="one run's metadata and tables")
+    show.add_argument("run", help="run id, unique id prefix, or run folder")
+    export = actions.add_parser("export", help="write a Rerun recording of a stored run")
+    export.add_argument("run", help="run id, unique id prefix, or run folder")
+    export.add_argument("--rrd", type=Path, required=True, help="the .rrd file to write")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
-    raise XilbenchError("'xilbench runs' is not available yet in this version")
+    action = args.action or "list"
+    if action == "list":
+        return _list(args.runs_dir)
+    run = load_run(args.run, args.runs_dir)
+    if action == "show":
+        return _show(run, args.runs_dir)
+    from console.rrd_export import export_run
+
+    print(export_run(run, args.rrd))
+    return 0
+
+
+def _list(runs_dir: Path) -> int:
+    runs = list_runs(runs_dir)
+    if not runs:
+        print(f"no runs in {runs_dir}")
+        return 0
+    head = ("run", "config", "cycle", "status", "date (UTC)", "baseline")
+    rows = [
+        (r.run_id, r.config, r.cycle, r.status, r.date, f"* {r.group}" if r.baseline else "")
+        for r in runs
+    ]
+    widths = [max(len(row[i]) for row in [head, *rows]) for i in range(len(head))]
+    for row in [head, *rows]:
+        print("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
+    return 0
+
+
+def _show(run: object, runs_dir: Path) -> int:
+    from analysis.runstore import StoredRun
+
+    assert isinstance(run, StoredRun)
+    s = summarize(run, load_baselines(runs_dir))
+    print(f"run       {s.run_id}{'  (baseline of ' + s.group + ')' if s.baseline else ''}")
+    print(f"folder    {s.path}")
+    print(f"config    {s.config} (group {s.group})")
+    print(f"cycle     {s.cycle}")
+    print(f"status    {s.status}" + (f" ({run.meta['reason']})" if run.meta.get("reason") else ""))
+    print(f"date      {s.date}")
+    for name, file in TABLES.items():
+        if run.has(name):
+            frame = run.table(name)
+            print(f"{file:<16}  {len(frame)} rows, {len(frame.columns)} columns")
+        else:
+            print(f"{file:<16}  (none)")
+    skip = {"run_id", "config", "cycle", "status", "reason"}
+    rest = {k: v for k, v in run.meta.items() if k not in skip}
+    if rest:
+        print(json.dumps(rest, indent=2, default=str))
+    return 0

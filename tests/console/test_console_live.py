@@ -1,0 +1,120 @@
+"""The console's live model and run observer: what the operator sees, computed without a UI."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from console.tui.live import LiveModel
+from console.tui.messages import RunStarted, RunUpdated
+from console.tui.observer import TuiObserver
+from link.run import SampleBatch
+
+
+def batch(k0: int, n: int, **cols: np.ndarray) -> SampleBatch:
+    return SampleBatch(np.arange(k0, k0 + n) * 0.01, cols)
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_progress_times_and_realtime_factor() -> None:
+    clock = FakeClock()
+    m = LiveModel(clock=clock)
+    m.begin("A1", "accelerated")
+    m.started("r1", Path("/tmp/r1"), 10.0)
+    clock.now = 0.5
+    speed = np.full(500, 3.0)
+    m.ingest([batch(0, 500, vehicle_speed_mps=speed, vehicle_speed_ref_mps=speed)], [])
+    assert m.sim_time_s == 4.99
+    assert m.progress == 0.499
+    assert m.realtime_factor == 4.99 / 0.5
+    t, v = m.series("vehicle_speed_mps")  # type: ignore[misc]
+    assert len(t) == 500 and v[0] == 3.0
+    assert m.series("rtt_s") is None
+
+
+def test_plot_window_keeps_last_minute() -> None:
+    m = LiveModel()
+    m.begin("A1", "accelerated")
+    for k in range(0, 9000, 1000):
+        m.ingest([batch(k, 1000, fc_power_w=np.ones(1000))], [])
+    t, _ = m.series("fc_power_w")  # type: ignore[misc]
+    assert t[-1] == 89.99 and t[0] >= 89.99 - 60.0 and len(t) == 6001
+
+
+def test_wltp_violation_reported_once_per_episode() -> None:
+    m = LiveModel()
+    m.begin("A1", "accelerated")
+    n = 1000
+    ref = np.full(n, 10.0)
+    v = ref.copy()
+    v[300:400] += 1.0  # 3.6 km/h too fast for 1 s: one episode
+    v[600:610] -= 0.7  # 2.5 km/h too slow: another
+    lines = []
+    for k in range(0, n, 100):  # in batches, as a run delivers them
+        lines += m.ingest(
+            [
+                batch(
+                    k, 100, vehicle_speed_mps=v[k : k + 100], vehicle_speed_ref_mps=ref[k : k + 100]
+                )
+            ],
+            [],
+        )
+    texts = [ln.text for ln in lines]
+    assert m.violations == 2
+    assert texts[0] == "WLTP trace violation: speed +3.6 km/h off the reference"
+    assert abs(lines[0].sim_time_s - 3.0) < 1e-9 and abs(lines[1].sim_time_s - 6.0) < 1e-9
+
+
+def test_wltp_band_allows_one_second_of_time_shift() -> None:
+    m = LiveModel()
+    m.begin("A1", "accelerated")
+    t = np.arange(2000) * 0.01
+    ref = np.clip(t - 5.0, 0, None) * 2.0  # accelerating at 2 m/s²
+    v = np.clip(t - 5.8, 0, None) * 2.0  # 0.8 s late: inside the ±1 s band
+    assert m.ingest([batch(0, 2000, vehicle_speed_mps=v, vehicle_speed_ref_mps=ref)], []) == []
+
+
+def test_rtt_stats_loss_and_spikes() -> None:
+    m = LiveModel()
+    m.begin("A2", "accelerated")
+    rtt = np.full(1000, 0.4)
+    rtt[::100] = np.nan  # 10 lost
+    rtt[510:513] = 2.0  # one spike episode
+    lines = m.ingest([batch(0, 1000, rtt_s=rtt)], [("info", "node I online", 0.0)])
+    assert m.rtt.lost == 10 and m.rtt.received == 990
+    assert abs(m.rtt.loss_pct - 1.0) < 1e-12
+    assert m.rtt.current_s == 0.4
+    assert m.rtt.p99_s == 0.4  # 3 spikes in 990 are under the top 1 %
+    assert abs(m.rtt.mean_s - (987 * 0.4 + 3 * 2.0) / 990) < 1e-12  # type: ignore[operator]
+    assert m.spikes == 1
+    assert [ln.text for ln in lines] == ["node I online", "link spike: RTT 2000 ms"]
+    assert m.nodes == {"I": "online"}
+
+
+def test_observer_throttles_and_drains_losslessly() -> None:
+    clock = FakeClock()
+    posted: list[object] = []
+    obs = TuiObserver(posted.append, interval_s=0.2, clock=clock)
+    obs.on_start("r1", Path("/tmp/r1"), 5.0)
+    for k in range(100):  # 100 batches within 0.1 s: one update message, all data kept
+        clock.now = k * 0.001
+        obs.on_samples(batch(10 * k, 10, x=np.ones(10)))
+    assert isinstance(posted[0], RunStarted)
+    assert sum(isinstance(p, RunUpdated) for p in posted) == 1
+    clock.now = 0.25
+    obs.on_samples(batch(1000, 10, x=np.ones(10)))
+    obs.on_event("warning", "late")
+    drained = obs.drain()
+    assert sum(len(b.time_s) for b in drained.batches) == 1010
+    assert drained.events == [("warning", "late", 10.09)]
+    assert drained.newest_arrival == 0.25
+    assert obs.drain().batches == []
+    assert RunUpdated().can_replace(RunUpdated())
