@@ -14,6 +14,7 @@ from analysis.runstore import RunWriter
 def write_run(
     runs_dir: Path,
     run_id: str,
+    *,
     config: str = "A1",
     criterion: str = "A1",
     status: str = "complete",

@@ -56,7 +56,7 @@ def test_export_rebuilds_recording_from_tables(
     t, v = read_scalars(out, "/signals/vehicle_speed_mps")
     np.testing.assert_allclose(t, np.arange(300) * 0.01, atol=1e-9)
     np.testing.assert_allclose(v, 5 + np.sin(t))
-    t_rtt, rtt = read_scalars(out, "/link/rtt_s")
+    _, rtt = read_scalars(out, "/link/rtt_s")
     assert len(rtt) == 300 - 6  # the lost packets (NaN) are not plotted
     assert np.all((rtt > 0.38) & (rtt < 0.42))
     assert read_text_log(out) == ["operator marker 1"]
@@ -69,7 +69,7 @@ def test_export_without_signals_fails_cleanly(tmp_path: Path) -> None:
     w = RunWriter(tmp_path, "r1")
     w.write_meta({"run_id": "r1", "status": "aborted"})
     run = load_run(w.commit())
-    with pytest.raises(RunStoreError, match="signals.parquet is missing"):
+    with pytest.raises(RunStoreError, match=r"signals\.parquet is missing"):
         export_run(run, tmp_path / "x.rrd")
     assert not (tmp_path / "x.rrd").exists()
 
