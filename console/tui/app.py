@@ -109,6 +109,9 @@ class XilbenchApp(App[None]):
                 yield RunsPane(self.runs_dir, id="runs-pane")
         yield Footer()
 
+    def on_mount(self) -> None:
+        self.query_one("#configs").focus()
+
     @property
     def setup_pane(self) -> SetupPane:
         return self.query_one(SetupPane)
@@ -121,7 +124,11 @@ class XilbenchApp(App[None]):
     def runs_pane(self) -> RunsPane:
         return self.query_one(RunsPane)
 
-    FOCUS_IN_TAB: ClassVar[dict[str, str]] = {"setup": "#configs", "live": "#log", "runs": "#runs"}
+    FOCUS_IN_TAB: ClassVar[dict[str, str]] = {
+        "setup": "#configs",
+        "live": "#log",
+        "runs": "#runs-table",
+    }
 
     def action_tab(self, name: str) -> None:
         # Move focus with the tab: a focused widget left behind on a hidden pane would pull

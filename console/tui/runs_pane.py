@@ -20,19 +20,19 @@ class RunsPane(Vertical):
         self.runs: list[RunSummary] = []
 
     def compose(self) -> ComposeResult:
-        table: DataTable[str] = DataTable(id="runs", cursor_type="row", zebra_stripes=True)
+        table: DataTable[str] = DataTable(id="runs-table", cursor_type="row", zebra_stripes=True)
         table.border_title = "Stored runs"
         yield table
         yield Static("", id="runs-hint")
 
     def on_mount(self) -> None:
-        table: DataTable[str] = self.query_one("#runs", DataTable)
+        table: DataTable[str] = self.query_one("#runs-table", DataTable)
         table.add_columns("Base", "Run", "Config", "Cycle", "Status", "Date (UTC)")
         self.reload()
 
     def reload(self, select: str | None = None) -> None:
         """Re-read the runs folder; keep the cursor on ``select`` (or the current run)."""
-        table: DataTable[str] = self.query_one("#runs", DataTable)
+        table: DataTable[str] = self.query_one("#runs-table", DataTable)
         keep = select or (self.selected.run_id if self.selected else None)
         table.clear()
         self.runs = list_runs(self.runs_dir)
@@ -59,7 +59,7 @@ class RunsPane(Vertical):
 
     @property
     def selected(self) -> RunSummary | None:
-        table: DataTable[str] = self.query_one("#runs", DataTable)
+        table: DataTable[str] = self.query_one("#runs-table", DataTable)
         if not table.row_count:
             return None
         key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key.value

@@ -1,0 +1,106 @@
+"""The console driven with Textual's Pilot as an operator would, without making runs."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from textual.widgets import DataTable, Input, Static, TabbedContent
+
+from console.baselines import load_baselines
+from console.tui.app import XilbenchApp
+from console.tui.compare_screen import CompareScreen
+from console.tui.dialogs import HelpScreen
+
+SIZE = (100, 30)
+
+
+def notes(app: XilbenchApp) -> list[str]:
+    return [str(n.message) for n in app._notifications]
+
+
+def text(app: XilbenchApp, selector: str) -> str:
+    return str(app.screen.query_one(selector, Static).render())
+
+
+async def test_table8_details_and_not_yet_configs(tmp_path: Path) -> None:
+    app = XilbenchApp(runs_dir=tmp_path)
+    async with app.run_test(size=SIZE) as pilot:
+        table = app.query_one("#configs", DataTable)
+        assert table.row_count == 7
+        assert [str(c.label) for c in table.columns.values()] == [
+            "Config", "Location", "Roundtrip delay", "Operating environment", "Here",
+        ]  # fmt: skip
+        assert "runs here    yes" in text(app, "#config-details")
+        await pilot.press("down")  # A2
+        details = text(app, "#config-details")
+        assert details.startswith("A2") and "not yet: needs the Zenoh link" in details
+        await pilot.press("s")
+        await pilot.pause()
+        assert notes(app) == [
+            "A2 cannot run in this build: not yet: needs the Zenoh link (issue 3)"
+        ]
+        assert app.model.state == "idle"
+        await pilot.press(*["down"] * 5)  # B3: remote site and bench
+        assert not app.query_one("#endpoint", Input).disabled
+        assert not app.query_one("#can", Input).disabled
+
+
+async def test_bad_run_option_is_a_notification(tmp_path: Path) -> None:
+    app = XilbenchApp(runs_dir=tmp_path)
+    async with app.run_test(size=SIZE) as pilot:
+        app.query_one("#duration", Input).value = "ten"
+        await pilot.press("s")
+        await pilot.pause()
+        assert notes(app) == ["run options: duration 'ten' is not a number of seconds"]
+        assert app.query_one(TabbedContent).active == "setup"
+
+
+async def test_help_screen_opens_and_closes(tmp_path: Path) -> None:
+    app = XilbenchApp(runs_dir=tmp_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("question_mark")
+        assert isinstance(app.screen, HelpScreen)
+        await pilot.press("escape")
+        assert not isinstance(app.screen, HelpScreen)
+
+
+async def test_stop_and_marker_without_run_only_warn(tmp_path: Path) -> None:
+    app = XilbenchApp(runs_dir=tmp_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("t", "a", "m")
+        await pilot.pause()
+        assert notes(app)[:2] == ["no run is going", "no run is going"]
+
+
+async def test_mark_baseline_and_compare_from_runs_tab(
+    tmp_path: Path, make_run: Callable[..., Path]
+) -> None:
+    make_run("20261213-080000-A1-aaaa")
+    make_run("20261213-080100-A1-bbbb", offset=0.1)
+    make_run("20261213-080200-A1-cccc", status="aborted")
+    runs_dir = tmp_path / "runs"
+    app = XilbenchApp(runs_dir=runs_dir)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("3")
+        table = app.query_one("#runs-table", DataTable)
+        assert table.row_count == 3
+        await pilot.press("c")  # no baseline yet
+        await pilot.pause()
+        assert notes(app)[-1].startswith("no baseline for group A1")
+        await pilot.press("b")  # newest first: the aborted one cannot be a baseline
+        await pilot.pause()
+        assert "a baseline must be complete" in notes(app)[-1]
+        await pilot.press("down", "down", "b")
+        await pilot.pause()
+        assert load_baselines(runs_dir) == {"A1": "20261213-080000-A1-aaaa"}
+        assert str(table.get_row_at(2)[0]) == "★ A1"
+        await pilot.press("up", "c")
+        await pilot.pause()
+        assert isinstance(app.screen, CompareScreen)
+        await app.workers.wait_for_complete()
+        await pilot.pause()
+        verdict = text(app, "#verdict")
+        assert "analysis not available in this build" in verdict or "Verdict" in verdict
+        await pilot.press("escape")
+        assert not isinstance(app.screen, CompareScreen)
