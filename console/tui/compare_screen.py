@@ -12,7 +12,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Grid, VerticalScroll
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Static
+from textual.widgets import DataTable, Footer, Header, Static
 from textual_plotext import PlotextPlot
 
 from console.comparison_view import AnalysisUnavailableError, ComparisonView, compare
@@ -38,6 +38,7 @@ class CompareScreen(Screen[None]):
         self.view: ComparisonView | None = None
 
     def compose(self) -> ComposeResult:
+        yield Header()
         with VerticalScroll(id="compare"):
             yield Static(
                 f"[b]{self.run_id}[/] vs baseline [b]{self.baseline_id}[/]", id="cmp-title"
@@ -62,7 +63,10 @@ class CompareScreen(Screen[None]):
             self.app.call_from_thread(self._show, view)
 
     def _unavailable(self, text: str) -> None:
-        self.query_one("#verdict", Static).update(f"[yellow]{text}[/]")
+        self.query_one("#verdict", Static).update(
+            f"[yellow]{text}[/] — the transparency analysis (issue 5) is not part of it yet; "
+            "the runs are stored and can be compared once it is."
+        )
 
     def _failed(self, text: str) -> None:
         self.query_one("#verdict", Static).update(f"[b red]comparison failed:[/] {text}")

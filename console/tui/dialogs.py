@@ -8,30 +8,30 @@ from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import ModalScreen
-from textual.widgets import Button, Label, Markdown
+from textual.widgets import Button, Label, Static
 
 HELP = """\
-# xilbench console
+[b]xilbench console[/] — operate the distributed X-in-the-loop FCEV test platform
 
-An operator's console for the distributed X-in-the-loop FCEV test platform.
+  [b]1 2 3[/]   Setup · Live · Runs tab           [b]↑ ↓[/]  choose a configuration / a run
+  [b]s[/]       [b]start[/] the selected configuration with the run options
+  [b]t[/]       [b]stop[/] the run early (its data is kept; status aborted, stopped by operator)
+  [b]a[/]       [b]abort[/] the run at once (asks first; data so far is kept)
+  [b]m[/]       put an operator [b]marker[/] into the log and the Rerun recording
+  [b]b[/]       mark the selected run as the [b]baseline[/] of its configuration group
+  [b]c[/]       [b]compare[/] the selected (or just finished) run with its group's baseline
+  [b]e[/]       export the selected run as a Rerun recording (runs/exports/RUN.rrd)
+  [b]r[/]       reload the runs folder                   [b]?[/] this help   [b]q[/] quit
 
-| key | does |
-|---|---|
-| `1` `2` `3` | Setup · Live · Runs tab |
-| `↑` `↓` | choose a configuration / a run |
-| `s` | **start** a run of the selected configuration with the run options |
-| `t` | **stop** the run (keeps the data, status *aborted: stopped by operator*) |
-| `a` | **abort** the run at once (asks first) |
-| `m` | put an operator **marker** into the recording and the log |
-| `b` | mark the selected run as the **baseline** of its configuration group |
-| `c` | **compare** the selected (or just finished) run with its group's baseline |
-| `e` | export the selected run as a Rerun recording (`.rrd`) |
-| `r` | reload the runs folder |
-| `?` | this help · `q` quit |
+Compare screen: [b]x[/] writes the report (Markdown) into the runs folder, [b]escape[/] goes back.
 
-In the Compare screen: `x` writes the report (Markdown) next to the run, `escape` goes back.
+Run options: mode [i]accelerated[/] runs in virtual time as fast as the CPU allows;
+[i]real time[/] paces the loop by the wall clock. Rerun viewer: empty or [i]none[/] writes only
+the run's recording.rrd; [i]serve[/] serves a web viewer on 127.0.0.1 (its URL goes to the log);
+a [i]rerun+http://HOST:PORT/proxy[/] URL streams to that viewer.
 
-Configurations marked *not yet* need parts that are not in this build; the Setup tab says which.
+Configurations marked [i]not yet[/] need parts that are not in this build; Setup says which.
+[dim]escape closes this page[/]
 """
 
 
@@ -64,7 +64,7 @@ class HelpScreen(ModalScreen[None]):
 
     def compose(self) -> ComposeResult:
         with VerticalScroll(id="help"):
-            yield Markdown(HELP)
+            yield Static(HELP)
 
     def action_close(self) -> None:
         self.dismiss(None)

@@ -1,0 +1,69 @@
+"""Snapshots of the console's main screens at 100×30 (pytest-textual-snapshot).
+
+Deterministic on purpose: runs folder given relatively (no tmp path on screen), fixed run ids
+and dates, no clock in the header. Update with ``pytest --snapshot-update`` after a deliberate
+change of the layout.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+from console_helpers import write_run
+from textual.pilot import Pilot
+
+from console.baselines import set_baseline
+from console.tui.app import XilbenchApp
+
+SIZE = (100, 30)
+
+
+@pytest.fixture
+def in_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def test_setup_screen(snap_compare: Callable[..., bool], in_tmp: Path) -> None:
+    assert snap_compare(XilbenchApp(runs_dir=Path("runs")), terminal_size=SIZE)
+
+
+def test_setup_screen_not_yet_config(snap_compare: Callable[..., bool], in_tmp: Path) -> None:
+    assert snap_compare(
+        XilbenchApp(runs_dir=Path("runs")), press=["down", "down", "down"], terminal_size=SIZE
+    )
+
+
+def test_runs_screen(snap_compare: Callable[..., bool], in_tmp: Path) -> None:
+    runs = Path("runs")
+    write_run(runs, "20261213-080000-A1-aaaa")
+    write_run(runs, "20261213-080100-A1-bbbb")
+    write_run(runs, "20261213-080200-A1-cccc", status="aborted")
+    set_baseline(runs, "A1", "20261213-080000-A1-aaaa")
+    assert snap_compare(XilbenchApp(runs_dir=runs), press=["3"], terminal_size=SIZE)
+
+
+def test_help_screen(snap_compare: Callable[..., bool], in_tmp: Path) -> None:
+    assert snap_compare(
+        XilbenchApp(runs_dir=Path("runs")), press=["question_mark"], terminal_size=SIZE
+    )
+
+
+def test_live_screen_idle(snap_compare: Callable[..., bool], in_tmp: Path) -> None:
+    assert snap_compare(XilbenchApp(runs_dir=Path("runs")), press=["2"], terminal_size=SIZE)
+
+
+def test_abort_confirmation(snap_compare: Callable[..., bool], in_tmp: Path) -> None:
+    async def running(pilot: Pilot[Any]) -> None:
+        app = pilot.app
+        assert isinstance(app, XilbenchApp)
+        app.model.begin("A1", "accelerated", {"I+II": "in-process"})  # as if a run were going
+        app.model.clock = lambda: app.model.started_at or 0.0  # no wall time on screen
+        app.action_tab("live")
+        app.live_pane.show(app.model, [])
+        await pilot.press("a")
+
+    assert snap_compare(XilbenchApp(runs_dir=Path("runs")), run_before=running, terminal_size=SIZE)
