@@ -1,13 +1,19 @@
-"""Rerun recordings of runs: the run folder's ``recording.rrd``, and live viewers.
+"""Rerun recordings of runs: the run folder's ``recording.rrd``, live viewers, and exports.
 
 Entities mirror the signal names (DESIGN.md): ``/signals/<name>``, the roundtrip delay at
 ``/link/rtt_s``, events at ``/events``; all on the ``sim_time`` timeline (a duration).
 Samples go out in batches with ``send_columns`` — per-sample logging is a thousand times
-slower (API-NOTES).
+slower (API-NOTES). Events and operator markers are sent with an explicit ``sim_time`` too, so
+any thread may log them (``rr.set_time`` is per thread).
+
+During a live run the same stream goes to the run's file and to a viewer at once
+(``set_sinks(FileSink, GrpcSink)``); ``console.viewer`` serves one on 127.0.0.1 if asked.
+``export_run`` rebuilds a recording from a stored run's tables, for runs recorded without one.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Literal
 
@@ -15,10 +21,15 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from link.run import SampleBatch
+from analysis.runstore import RECORDING, StoredRun
+from console.viewer import check_viewer_url
+from link.run import RunRequest, SampleBatch
+from sim.errors import RunStoreError
 
 TIMELINE = "sim_time"
 APP_ID = "xilbench"
+LIVE_WINDOW_S = 60.0
+"""Seconds of data the views show while following a live run."""
 _VIEWS = (
     ("Speed", ("vehicle_speed_mps", "vehicle_speed_ref_mps")),
     ("Powers", ("fc_power_w", "battery_power_w", "motor_power_w")),
@@ -66,23 +77,33 @@ def blueprint(window_s: float | None = None) -> rrb.Blueprint:
 
 
 class RerunRecorder:
-    """A ``RunObserver`` that writes the run's recording (and optionally streams it live)."""
+    """A ``RunObserver`` that writes the run's recording (and optionally streams it live).
+
+    With a ``viewer_url`` the views follow the newest ``window_s`` seconds (default
+    ``LIVE_WINDOW_S``); an unreachable viewer fails here, before the run starts
+    (``LinkError``), not silently later.
+    """
 
     def __init__(
         self,
         viewer_url: str | None = None,
         extra_rrd: Path | None = None,
         window_s: float | None = None,
+        check_viewer: bool = True,
     ) -> None:
+        if viewer_url and check_viewer:
+            check_viewer_url(viewer_url)
         self.viewer_url = viewer_url
         self.extra_rrd = extra_rrd
-        self.window_s = window_s
+        self.window_s = window_s if window_s is not None or not viewer_url else LIVE_WINDOW_S
         self.rec: rr.RecordingStream | None = None
+        self.path: Path | None = None
         self._last_time = 0.0
 
     def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
         rec = rr.RecordingStream(APP_ID, recording_id=run_id)
-        sinks: list[rr.FileSink | rr.GrpcSink] = [rr.FileSink(str(run_dir / "recording.rrd"))]
+        self.path = run_dir / RECORDING
+        sinks: list[rr.FileSink | rr.GrpcSink] = [rr.FileSink(str(self.path))]
         if self.extra_rrd is not None:
             sinks.append(rr.FileSink(str(self.extra_rrd)))
         if self.viewer_url:
@@ -99,10 +120,14 @@ class RerunRecorder:
         self._last_time = float(batch.time_s[-1])
 
     def on_event(self, level: Literal["info", "warning", "error"], text: str) -> None:
-        if self.rec is None:
+        self.mark(level, text, self._last_time)
+
+    def mark(self, level: str, text: str, sim_time_s: float) -> None:
+        """An event or operator marker as a text log entry at ``sim_time_s``; any thread."""
+        rec = self.rec
+        if rec is None:
             return
-        self.rec.set_time(TIMELINE, duration=self._last_time)
-        self.rec.log("/events", rr.TextLog(text, level=level.upper()))
+        send_events(rec, [sim_time_s], [text], [level])
 
     def on_finish(self, status: str, reason: str | None) -> None:
         if self.rec is None:
@@ -122,3 +147,87 @@ def send_batch(rec: rr.RecordingStream, time_s: np.ndarray, columns: dict[str, n
             indexes=index,
             columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)),
         )
+
+
+def send_events(
+    rec: rr.RecordingStream, times_s: list[float], texts: list[str], levels: list[str]
+) -> None:
+    rec.send_columns(
+        "/events",
+        indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(times_s, dtype=np.float64))],
+        columns=rr.TextLog.columns(text=texts, level=[lv.upper() for lv in levels]),
+    )
+
+
+def recorder_for(request: RunRequest) -> RerunRecorder:
+    """The recorder a run request asks for (its viewer URL and extra ``.rrd`` copy)."""
+    viewer = None if request.viewer in (None, "", "none") else request.viewer
+    return RerunRecorder(viewer_url=viewer, extra_rrd=request.rrd)
+
+
+def _stored_events(run: StoredRun, end_s: float) -> tuple[list[float], list[str], list[str]]:
+    """What run.json says happened, as (times, texts, levels) for the text log."""
+    meta = run.meta
+    events: list[tuple[float, str, str]] = [(0.0, f"run {run.run_id} started", "info")]
+    for e in meta.get("events", []) or []:
+        if isinstance(e, dict):
+            events.append(
+                (float(e.get("t", 0.0)), str(e.get("text", "")), str(e.get("level", "info")))
+            )
+    wltp = meta.get("wltp") or {}
+    for v in wltp.get("violations", []) if isinstance(wltp, dict) else []:
+        events.append(
+            (float(v["start_s"]), f"WLTP trace left the ±2 km/h band ({v['worst_kmh']:+.1f} km/h)",
+             "warning")
+        )  # fmt: skip
+    end = float(meta.get("simulated_s") or end_s)
+    status = str(meta.get("status", "?"))
+    reason = meta.get("reason")
+    events.append((end, f"run {status}" + (f": {reason}" if reason else ""),
+                   "info" if status == "complete" else "error"))  # fmt: skip
+    events.sort(key=lambda e: e[0])
+    return [e[0] for e in events], [e[1] for e in events], [e[2] for e in events]
+
+
+def export_run(run: StoredRun, path: Path) -> Path:
+    """Write a recording of a stored run at ``path`` from its tables; returns ``path``.
+
+    Works whether or not the run was recorded live. The file is written under a temporary
+    name and renamed, so a failed export never leaves half a recording.
+    """
+    path = Path(path)
+    if not run.has("signals"):
+        raise RunStoreError(f"run {run.run_id}: signals.parquet is missing, nothing to export")
+    signals = run.signals
+    if "time_s" not in signals.columns:
+        raise RunStoreError(f"run {run.run_id}: signals.parquet has no time_s column")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise RunStoreError(f"{path.parent}: cannot create folder: {err.strerror}") from err
+    tmp = path.with_name(f".{path.name}.tmp")
+    rec = rr.RecordingStream(APP_ID, recording_id=run.run_id)
+    rec.save(tmp, default_blueprint=blueprint())
+    rec.send_recording_name(f"{run.run_id} ({run.config})")
+    t = signals["time_s"].to_numpy(np.float64)
+    cols = {
+        c: signals[c].to_numpy(np.float64) for c in signals.columns if c not in ("time_s", "rtt_s")
+    }
+    send_batch(rec, t, cols)
+    if run.has("link") and "rtt_s" in run.link.columns:
+        link = run.link
+        tcol = next((c for c in ("sent_s", "send_time_s", "time_s") if c in link.columns), None)
+        if tcol is not None:
+            rtt = link["rtt_s"].to_numpy(np.float64)
+            ok = np.isfinite(rtt)
+            if "lost" in link.columns:
+                ok &= ~link["lost"].to_numpy(bool)
+            send_batch(rec, link[tcol].to_numpy(np.float64)[ok], {"rtt_s": rtt[ok]})
+    send_events(rec, *_stored_events(run, float(t[-1]) if len(t) else 0.0))
+    rec.flush()
+    rec.disconnect()
+    try:
+        os.replace(tmp, path)
+    except OSError as err:
+        raise RunStoreError(f"{path}: cannot write recording: {err.strerror}") from err
+    return path

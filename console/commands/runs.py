@@ -31,7 +31,7 @@ def main(args: argparse.Namespace) -> int:
     run = load_run(args.run, args.runs_dir)
     if action == "show":
         return _show(run, args.runs_dir)
-    from console.rrd_export import export_run
+    from console.recording import export_run
 
     print(export_run(run, args.rrd))
     return 0

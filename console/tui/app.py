@@ -7,10 +7,10 @@ the UI never blocks and never touches Zenoh or CAN itself.
 
 from __future__ import annotations
 
-import importlib
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import ClassVar
 
@@ -22,6 +22,7 @@ from textual.widgets import Footer, Header, TabbedContent, TabPane
 
 from analysis.runstore import load_run
 from console.baselines import set_baseline
+from console.recording import recorder_for
 from console.tui.compare_screen import CompareScreen
 from console.tui.dialogs import ConfirmScreen, HelpScreen
 from console.tui.live import LiveModel, LogLine
@@ -30,22 +31,20 @@ from console.tui.messages import RunFinished, RunStarted, RunUpdated
 from console.tui.observer import FanoutObserver, TuiObserver
 from console.tui.runs_pane import RunsPane
 from console.tui.setup_pane import SetupPane
+from console.viewer import ViewerServer
 from link.configs import load_configurations
-from link.run import RunObserver, RunRequest, execute_run
-from sim.errors import XilbenchError
+from link.run import RunObserver, RunRequest, StopRequest, execute_run
+from sim.errors import RunAbortedError, XilbenchError
 
 RunFn = Callable[[RunRequest, RunObserver | None, threading.Event | None], Path]
+SERVE = "serve"
+"""The viewer option that serves a web viewer on 127.0.0.1 for the console's lifetime."""
 RecorderFactory = Callable[[RunRequest], RunObserver | None]
 
 
 def default_recorder(request: RunRequest) -> RunObserver | None:
-    """The Rerun recorder (``recording.rrd`` and live streaming), if this build has one."""
-    try:
-        recording = importlib.import_module("console.recording")
-    except ImportError:
-        return None
-    factory = getattr(recording, "recorder_for", None)
-    return factory(request) if factory is not None else None
+    """The Rerun recorder: the run's ``recording.rrd`` and, if asked, a live viewer."""
+    return recorder_for(request)
 
 
 class XilbenchApp(App[None]):
@@ -90,7 +89,8 @@ class XilbenchApp(App[None]):
         self.model = LiveModel(clock=clock)
         self.observer: TuiObserver | None = None
         self.recorder: RunObserver | None = None
-        self.stop_event: threading.Event | None = None
+        self.stop_event: StopRequest | None = None
+        self.viewer_server: ViewerServer | None = None
         self.last_run: str | None = None
         """Run id of the run that finished last (the default for Compare)."""
         self.display_lags: list[float] = []
@@ -146,6 +146,8 @@ class XilbenchApp(App[None]):
             return
         try:
             request = self.setup_pane.request()
+            if request.viewer == SERVE:
+                request = replace(request, viewer=self._served_viewer().grpc_url)
             recorder = self.recorder_factory(request)
         except XilbenchError as err:
             self.notify(str(err), title="Cannot start", severity="error")
@@ -156,17 +158,38 @@ class XilbenchApp(App[None]):
         self.live_pane.clear()
         self.observer = TuiObserver(self.post_message, self.update_interval_s, self.clock)
         self.recorder = recorder
-        self.stop_event = threading.Event()
+        self.stop_event = StopRequest()
         self._last_plot = -float("inf")
         self.action_tab("live")
-        self.live_pane.show(self.model, [LogLine("info", f"starting {request.config}", 0.0)])
+        lines = [LogLine("info", f"starting {request.config}", 0.0)]
+        if self.viewer_server is not None and request.viewer == self.viewer_server.grpc_url:
+            lines.append(LogLine("info", f"Rerun web viewer: {self.viewer_server.web_url}", 0.0))
+        elif request.viewer:
+            lines.append(LogLine("info", f"streaming to Rerun viewer {request.viewer}", 0.0))
+        self.live_pane.show(self.model, lines)
         self._run(request, FanoutObserver(self.observer, recorder), self.stop_event)
+
+    def _served_viewer(self) -> ViewerServer:
+        """The loopback web viewer, started on first use and stopped when the console exits."""
+        if self.viewer_server is None:
+            self.viewer_server = ViewerServer().start()
+        return self.viewer_server
+
+    def on_unmount(self) -> None:
+        if self.viewer_server is not None:
+            self.viewer_server.stop()
+            self.viewer_server = None
 
     @work(thread=True, exit_on_error=False, group="run")
     def _run(self, request: RunRequest, observer: RunObserver, stop: threading.Event) -> None:
         """The worker thread: one ``execute_run``; every outcome becomes a ``RunFinished``."""
         try:
             path = self.run_fn(request, observer, stop)
+        except RunAbortedError as err:
+            if err.run_dir is None:
+                self.post_message(RunFinished("failed", str(err), error=str(err)))
+                return
+            path = Path(str(err.run_dir))
         except XilbenchError as err:
             self.post_message(RunFinished("failed", str(err), error=str(err)))
             return
@@ -187,7 +210,7 @@ class XilbenchApp(App[None]):
             return
         self.model.state = "stopping"
         self._operator_event("info", "stop requested by operator")
-        self.stop_event.set()
+        self.stop_event.request("stopped by operator")
 
     def action_abort(self) -> None:
         if not self.model.active:
@@ -198,7 +221,7 @@ class XilbenchApp(App[None]):
             if yes and self.stop_event is not None and self.model.active:
                 self.model.state = "stopping"
                 self._operator_event("error", "run aborted by operator")
-                self.stop_event.set()
+                self.stop_event.request("aborted by operator")
 
         self.push_screen(ConfirmScreen("Abort the run now? Its data so far is kept."), answered)
 
@@ -308,7 +331,7 @@ class XilbenchApp(App[None]):
     @work(thread=True, exit_on_error=False, group="export")
     def _export(self, run_id: str, path: Path) -> None:
         try:
-            from console.rrd_export import export_run
+            from console.recording import export_run
 
             export_run(load_run(run_id, self.runs_dir), path)
         except XilbenchError as err:

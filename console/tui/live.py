@@ -14,16 +14,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 from link.run import SampleBatch
 
 WINDOW_S = 60.0
 """Seconds of signal history the live plots show."""
-WLTP_SPEED_TOL_MPS = 2.0 / 3.6
-"""WLTP trace tolerance: ±2 km/h around the reference ..."""
-WLTP_TIME_TOL_S = 1.0
-"""... within ±1 s of the reference (UN GTR 15, 8.2.1)."""
+WLTP_EVENT = "WLTP trace left"
+"""How a run's live trace check words a band violation (link/run.py, sim/wltp.py)."""
 SPIKE_MIN_S = 0.05
 """A roundtrip delay counts as a spike above max(3 × median, median + 50 ms)."""
 
@@ -89,8 +86,6 @@ class LiveModel:
     spikes: int = 0
     _window: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     _rtt_all: list[np.ndarray] = field(default_factory=list, repr=False)
-    _in_violation: bool = False
-    _judged_to_s: float = -1.0
     _in_spike: bool = False
 
     # -- lifecycle ------------------------------------------------------------------------
@@ -140,13 +135,19 @@ class LiveModel:
     def ingest(
         self, batches: list[SampleBatch], events: list[tuple[str, str, float]]
     ) -> list[LogLine]:
-        """Add drained data; returns the new log lines (run events, violations, spikes)."""
+        """Add drained data; returns the new log lines (run events, link spikes).
+
+        WLTP trace violations are found by the run itself (``sim.wltp.LiveTraceCheck``) and
+        arrive as events; they are counted here.
+        """
         lines = [LogLine(level, text, t) for level, text, t in events]
         for _level, text, _t in events:
             # Node runners report liveliness changes as "node I online", "peer KIT offline".
             m = _NODE_EVENT.match(text)
             if m:
                 self.nodes[m["name"]] = m["state"]
+            if text.startswith(WLTP_EVENT):
+                self.violations += 1
         batches = [b for b in batches if len(b.time_s)]
         if not batches:
             return lines
@@ -165,7 +166,6 @@ class LiveModel:
                 self.health[name] = float(v[-1])
             elif name.startswith("bench_"):
                 self.bench[name] = float(v[-1])
-        lines += self._check_wltp()
         return lines
 
     def _append_window(self, t: np.ndarray, cols: dict[str, np.ndarray]) -> None:
@@ -200,37 +200,6 @@ class LiveModel:
         self.spikes += len(starts)
         return [
             LogLine("warning", f"link spike: RTT {1e3 * rtt[k]:.0f} ms", float(t[k]))
-            for k in starts
-        ]
-
-    def _check_wltp(self) -> list[LogLine]:
-        """Speed outside ±2 km/h of the reference within ±1 s: one line per episode.
-
-        A sample is judged once 1 s of reference after it has arrived.
-        """
-        win = self._window
-        if "vehicle_speed_mps" not in win or "vehicle_speed_ref_mps" not in win:
-            return []
-        t, v, ref = win["time_s"], win["vehicle_speed_mps"], win["vehicle_speed_ref_mps"]
-        todo = np.flatnonzero((t > self._judged_to_s) & (t <= t[-1] - WLTP_TIME_TOL_S))
-        if not len(todo):
-            return []
-        # Samples are 100 Hz: ±1 s is ±100 samples (from the data, in case a run differs).
-        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.01
-        size = 2 * round(WLTP_TIME_TOL_S / dt) + 1
-        lo = minimum_filter1d(ref, size, mode="nearest") - WLTP_SPEED_TOL_MPS
-        hi = maximum_filter1d(ref, size, mode="nearest") + WLTP_SPEED_TOL_MPS
-        out = (v[todo] < lo[todo]) | (v[todo] > hi[todo])
-        starts, self._in_violation = _episode_starts(out, self._in_violation)
-        self._judged_to_s = float(t[todo[-1]])
-        self.violations += len(starts)
-        return [
-            LogLine(
-                "warning",
-                "WLTP trace violation: speed "
-                f"{3.6 * (v[todo[k]] - ref[todo[k]]):+.1f} km/h off the reference",
-                float(t[todo[k]]),
-            )
             for k in starts
         ]
 

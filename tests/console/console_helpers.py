@@ -39,8 +39,12 @@ def write_run(
     w.write_table("signals", signals)
     if with_link:
         rtt = 0.4 + 0.01 * np.cos(t)
-        rtt[::50] = np.nan  # lost packets
-        w.write_table("link", pd.DataFrame({"seq": np.arange(n), "send_time_s": t, "rtt_s": rtt}))
+        lost = np.zeros(n, bool)
+        lost[::50] = True
+        rtt[lost] = np.nan
+        link = {"seq": np.arange(n), "sent_s": t, "received_s": t + rtt, "rtt_s": rtt,
+                "lost": lost, "late": np.zeros(n, bool)}  # fmt: skip
+        w.write_table("link", pd.DataFrame(link))
     w.write_meta(
         {
             "run_id": run_id,

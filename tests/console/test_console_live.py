@@ -49,37 +49,17 @@ def test_plot_window_keeps_last_minute() -> None:
     assert t[-1] == 89.99 and t[0] >= 89.99 - 60.0 and len(t) == 6001
 
 
-def test_wltp_violation_reported_once_per_episode() -> None:
+def test_wltp_violation_events_are_counted() -> None:
     m = LiveModel()
     m.begin("A1", "accelerated")
-    n = 1000
-    ref = np.full(n, 10.0)
-    v = ref.copy()
-    v[300:400] += 1.0  # 3.6 km/h too fast for 1 s: one episode
-    v[600:610] -= 0.7  # 2.5 km/h too slow: another
-    lines = []
-    for k in range(0, n, 100):  # in batches, as a run delivers them
-        lines += m.ingest(
-            [
-                batch(
-                    k, 100, vehicle_speed_mps=v[k : k + 100], vehicle_speed_ref_mps=ref[k : k + 100]
-                )
-            ],
-            [],
-        )
-    texts = [ln.text for ln in lines]
+    events = [
+        ("warning", "WLTP trace left the ±2 km/h band at 3.00 s (+1.6 km/h)", 3.0),
+        ("info", "run r1: A1 on wltc-class3b, 10 s", 0.0),
+        ("warning", "WLTP trace left the ±2 km/h band at 6.00 s (-0.5 km/h)", 6.0),
+    ]
+    lines = m.ingest([], events)
     assert m.violations == 2
-    assert texts[0] == "WLTP trace violation: speed +3.6 km/h off the reference"
-    assert abs(lines[0].sim_time_s - 3.0) < 1e-9 and abs(lines[1].sim_time_s - 6.0) < 1e-9
-
-
-def test_wltp_band_allows_one_second_of_time_shift() -> None:
-    m = LiveModel()
-    m.begin("A1", "accelerated")
-    t = np.arange(2000) * 0.01
-    ref = np.clip(t - 5.0, 0, None) * 2.0  # accelerating at 2 m/s²
-    v = np.clip(t - 5.8, 0, None) * 2.0  # 0.8 s late: inside the ±1 s band
-    assert m.ingest([batch(0, 2000, vehicle_speed_mps=v, vehicle_speed_ref_mps=ref)], []) == []
+    assert [ln.sim_time_s for ln in lines] == [3.0, 0.0, 6.0]
 
 
 def test_rtt_stats_loss_and_spikes() -> None:

@@ -59,12 +59,16 @@ def test_export_rebuilds_recording_from_tables(
     _, rtt = read_scalars(out, "/link/rtt_s")
     assert len(rtt) == 300 - 6  # the lost packets (NaN) are not plotted
     assert np.all((rtt > 0.38) & (rtt < 0.42))
-    assert read_text_log(out) == ["operator marker 1"]
+    assert read_text_log(out) == [
+        "run 20261213-080000-A2-cccc started",
+        "operator marker 1",
+        "run complete",
+    ]
 
 
 def test_export_without_signals_fails_cleanly(tmp_path: Path) -> None:
     from analysis.runstore import RunWriter, load_run
-    from console.rrd_export import export_run
+    from console.recording import export_run
 
     w = RunWriter(tmp_path, "r1")
     w.write_meta({"run_id": "r1", "status": "aborted"})
