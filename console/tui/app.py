@@ -63,6 +63,7 @@ class XilbenchApp(App[None]):
         Binding("1", "tab('setup')", "Setup", show=False),
         Binding("2", "tab('live')", "Live", show=False),
         Binding("3", "tab('runs')", "Runs", show=False),
+        Binding("escape", "leave_field", "Leave field", show=False),
         Binding("question_mark", "help", "Help"),
         Binding("q", "quit", "Quit"),
     ]
@@ -135,6 +136,13 @@ class XilbenchApp(App[None]):
         # the tabs back to its own pane.
         self.query_one(TabbedContent).active = name
         self.query_one(self.FOCUS_IN_TAB[name]).focus()
+
+    def action_leave_field(self) -> None:
+        """Escape (or Enter in a field) hands the keys back to the tab's table."""
+        self.query_one(self.FOCUS_IN_TAB[self.query_one(TabbedContent).active]).focus()
+
+    def on_input_submitted(self) -> None:
+        self.action_leave_field()
 
     def action_help(self) -> None:
         self.push_screen(HelpScreen())
@@ -264,7 +272,7 @@ class XilbenchApp(App[None]):
     def on_run_finished(self, message: RunFinished) -> None:
         self._refresh_live([])
         self.model.finished(message.status, message.reason)
-        lines = [LogLine("info", f"run {message.status}", self.model.sim_time_s)]
+        lines = []  # the run itself logs how it ended
         if message.error:
             lines = [LogLine("error", message.error, self.model.sim_time_s)]
             self.notify(message.error, title="Run failed", severity="error", timeout=10)
