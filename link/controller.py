@@ -156,6 +156,7 @@ class Controller:
         self.done: dict[str, dict[str, Any]] = {}
         self.aborted: dict[str, str] = {}
         self.abort_reason: str | None = None
+        self._lost_first = False
         self.bad_messages = 0
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.running = False
@@ -199,8 +200,11 @@ class Controller:
                 self.done[who] = msg.body
             elif msg.header.kind == w.Kind.ABORT:
                 self.aborted[who] = msg.body
-                if self.abort_reason is None:
+                # A node that gives up says why, and then leaves: its reason is the better one
+                # even if its liveliness token was seen to go first.
+                if self.abort_reason is None or self._lost_first:
                     self.abort_reason = f"node {who}: {msg.body}"
+                    self._lost_first = False
             else:
                 self.bad_messages += 1
             self.cond.notify_all()
@@ -219,6 +223,7 @@ class Controller:
                     and self.abort_reason is None
                 ):
                     self.abort_reason = f"lost node {who} (it stopped answering)"
+                    self._lost_first = True
             self.cond.notify_all()
 
     # ------------------------------------------------------------ processes

@@ -213,6 +213,9 @@ class Node:
 
     def serve(self, hello_timeout_s: float = 60.0, runs: int = 1) -> int:
         """Wait for HELLOs and run them; 0 if every run completed, 3 if one was aborted."""
+        # Hand the interpreter over quickly between the loop and the Zenoh callbacks (the
+        # default 5 ms switch interval would show up in every roundtrip).
+        sys.setswitchinterval(0.0005)
         session = open_session(self.opts)
         try:
             token = session.liveliness().declare_token(keys.node_alive(self.role.name))
@@ -560,13 +563,9 @@ class _Run:
         in_key = "feedback" if self.role == w.Role.I else "demand"
 
         # BLOCK, not DROP: the accelerated loop is deterministic only if nothing is dropped.
+        # Default priority, no express: REAL_TIME + express measured no faster here (bench_link_rtt).
         def publisher(key: str) -> zenoh.Publisher:
-            return s.declare_publisher(
-                key,
-                congestion_control=zenoh.CongestionControl.BLOCK,
-                priority=zenoh.Priority.REAL_TIME,
-                express=True,
-            )
+            return s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
 
         self.pub_out = publisher(keys.coupling(rid, out_key))
         self.pub_echo = publisher(keys.coupling(rid, "echo"))
@@ -691,10 +690,17 @@ class _Run:
         clock = self.node.clock
         assert self.start_wall_ns is not None
         self.start_mono = clock() + (self.start_wall_ns - self.node.wall())
+        # Module II ticks half an exchange after Module I: demand k (sent at I's tick k) is
+        # there for II's exchange k, and II's answer is there for I's tick k+1 — the same
+        # order as the direct coupling and the zero-delay accelerated loop — and the two
+        # nodes never compute at the same instant (no contention with the echo on the link).
+        phase = DT_NS // 2 if self.role == w.Role.II else 0
         kind = w.Kind.DEMAND if self.role == w.Role.I else w.Kind.FEEDBACK
         first = self.stepper.initial_output()
         prev = None
-        silence_ns = int(max(1.0, self.setup.peer_timeout_s / 10) * 1e9)
+        # A dead or hung peer is seen through its lease (1 s); this catches a live peer whose
+        # loop is stuck, with margin for a loaded machine.
+        silence_ns = int(max(2.0, self.setup.peer_timeout_s / 5) * 1e9)
         wait = self.start_mono - clock()
         if wait > 0:
             self.node.sleep(wait / 1e9)
@@ -712,52 +718,66 @@ class _Run:
                 )
             )
         out_shift = 1 if self.role == w.Role.II else 0
-        for k in range(self.n):
-            target = self.start_mono + k * DT_NS
-            now = clock()
-            if target > now:
-                self.node.sleep((target - now) / 1e9)
+        # The bookkeeping of exchange k (health row, signals row, publishing) runs at the start
+        # of tick k+1, before the module moves on: right after a put the node sleeps, so the
+        # echo of that packet finds the interpreter free and its roundtrip is not inflated.
+        pending: tuple[int, int, int, int, int | None] | None = None
+        try:
+            for k in range(self.n):
+                target = self.start_mono + phase + k * DT_NS
                 now = clock()
-            with self.cond:
-                if self.abort_reason is None and now - self.last_rx_ns > silence_ns:
-                    self.abort_reason = (
-                        f"no data from node {self.peer.name} for {silence_ns / 1e9:g} s"
+                if target > now:
+                    self.node.sleep((target - now) / 1e9)
+                    now = clock()
+                if pending is not None:
+                    self._book(*pending)
+                    pending = None
+                with self.cond:
+                    if self.abort_reason is None and now - self.last_rx_ns > silence_ns:
+                        self.abort_reason = (
+                            f"no data from node {self.peer.name} for {silence_ns / 1e9:g} s"
+                        )
+                    self._check_abort()
+                    if self.stop_requested:
+                        return k
+                    inc = self.latest_val
+                a, b = self.stepper.step(inc)
+                seq = k + out_shift
+                sent = clock()
+                self.pub_out.put(
+                    w.encode_coupling(
+                        kind,
+                        self.rid,
+                        self._next_seq(),
+                        k,
+                        sent,
+                        [w.CouplingRecord(seq, k, sent, a, b)],
                     )
-                self._check_abort()
-                if self.stop_requested:
-                    return k
-                inc = self.latest_val
-            a, b = self.stepper.step(inc)
-            seq = k + out_shift
-            sent = clock()
-            self.pub_out.put(
-                w.encode_coupling(
-                    kind,
-                    self.rid,
-                    self._next_seq(),
-                    k,
-                    sent,
-                    [w.CouplingRecord(seq, k, sent, a, b)],
                 )
-            )
-            done = clock()
-            lateness = now - target
-            self.health.add(
-                k,
-                {
-                    "step": float(k),
-                    "lateness_s": lateness / 1e9,
-                    "period_s": (now - prev) / 1e9 if prev is not None else np.nan,
-                    "compute_s": (done - now) / 1e9,
-                    "late": float(lateness > LATE_NS),
-                    "overrun": float(done - target > DT_NS),
-                },
-            )
-            prev = now
-            self._publish_table(self.health)
-            self._record(k)
-            self._publish_link()
+                pending = (k, target, now, clock(), prev)
+                prev = now
+        finally:
+            if pending is not None:
+                self._book(*pending)
         return self.n
+
+    def _book(self, k: int, target: int, now: int, done: int, prev: int | None) -> None:
+        """Real time: record exchange k (its module state is still that of exchange k)."""
+        lateness = now - target
+        self.health.add(
+            k,
+            {
+                "step": float(k),
+                "lateness_s": lateness / 1e9,
+                "period_s": (now - prev) / 1e9 if prev is not None else np.nan,
+                "compute_s": (done - now) / 1e9,
+                "late": float(lateness > LATE_NS),
+                "overrun": float(done - target > DT_NS),
+            },
+        )
+        self._publish_table(self.health)
+        self._record(k)
+        self._publish_link()
 
     def _finish(self) -> None:
         """After the last exchange: wait for the packets still in flight, publish the rest."""
