@@ -108,9 +108,8 @@ def main() -> None:
             f"p99 {np.quantile(r, 0.99) * 1e6:7.1f} us  max {r.max() * 1e6:8.1f} us"
         )
     ratio = np.median(st) / np.median(b)
-    print(
-        f"median ratio stack / bare: {ratio:.2f} (goal <= 1.5: {'met' if ratio <= 1.5 else 'NOT met'})"
-    )
+    verdict = "met" if ratio <= 1.5 else "NOT met"
+    print(f"median ratio stack / bare: {ratio:.2f} (goal <= 1.5: {verdict})")
 
 
 if __name__ == "__main__":

@@ -563,7 +563,7 @@ class _Run:
         in_key = "feedback" if self.role == w.Role.I else "demand"
 
         # BLOCK, not DROP: the accelerated loop is deterministic only if nothing is dropped.
-        # Default priority, no express: REAL_TIME + express measured no faster here (bench_link_rtt).
+        # Default priority, no express: REAL_TIME + express was no faster here (bench_link_rtt).
         def publisher(key: str) -> zenoh.Publisher:
             return s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
 
