@@ -151,6 +151,12 @@ def run_network(
     )
     observer.on_start(run_id, writer.dir, duration_s)
     observer.on_event("info", f"run {run_id}: {cfg.name} over two nodes, {duration_s:g} s")
+    if cfg.location == "two-sites" and not remote:
+        observer.on_event(
+            "info",
+            f"{cfg.name} puts the modules at two sites; no remote node given "
+            f"(--option endpoint=...), so both run here with the link emulated ({cfg.link})",
+        )
 
     def on_signals(time_s: np.ndarray, cols: dict[str, np.ndarray]) -> None:
         observer.on_samples(SampleBatch(time_s=time_s, columns=cols))

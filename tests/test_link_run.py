@@ -53,7 +53,10 @@ def run(
 
 def test_fixed_delay_gives_exact_roundtrips_and_lags_the_undelayed_run(tmp_path: Path) -> None:
     base = load_run(run(tmp_path, "N0", 20.0))
-    a2 = load_run(run(tmp_path, "A2", 20.0))
+    obs = Recorder()
+    a2 = load_run(run(tmp_path, "A2", 20.0, obs=obs))
+    assert obs.rows == 2001  # every merged sample reached the live observer once
+    assert obs.finished == ("complete", None)
     assert base.status == a2.status == "complete"
     assert len(a2.signals) == len(a2.link) == 2001
     summary = a2.meta["link"]
@@ -182,3 +185,29 @@ def test_garbage_on_the_run_key_space_is_counted_and_ignored(tmp_path: Path) -> 
     assert stored.status == "complete"
     assert stored.meta["link"]["bad_messages"] >= 100
     assert len(stored.signals) == 301
+
+
+def test_operator_stop_ends_both_nodes_cleanly(tmp_path: Path) -> None:
+    from link.run import StopRequest
+
+    obs = Recorder()
+    stop = StopRequest()
+    errors: list[RunAbortedError] = []
+
+    def target() -> None:
+        try:
+            run(tmp_path, "A2", 60.0, mode="realtime", obs=obs, stop=stop)
+        except RunAbortedError as err:
+            errors.append(err)
+
+    th = threading.Thread(target=target)
+    th.start()
+    assert obs.samples.wait(30), obs.events
+    stop.request("operator pressed stop")
+    th.join(30)
+    assert not th.is_alive() and errors
+    stored = load_run(errors[0].run_dir)  # type: ignore[arg-type]
+    assert stored.status == "aborted" and stored.meta["reason"] == "operator pressed stop"
+    assert 100 <= len(stored.signals) < 6001
+    assert {s["module"] for s in stored.meta["sites"]} == {"I", "II"}
+    assert all(s["steps"] < 6001 for s in stored.meta["sites"])
