@@ -232,6 +232,28 @@ def render_text(report: ComparisonReport, *, markdown: bool) -> str:
             markdown=markdown,
         )
     )
+    if report.roundtrip:
+        out.append(_heading("Roundtrip delay (Table 9, s)", 2, markdown))
+        out.append(
+            grid(
+                ["Config", "Runs", "Packets", "Lost", "Late", "Min", "Max", "Average", "SD"],
+                [
+                    [
+                        r.config,
+                        str(r.runs),
+                        f"{r.packets:,}",
+                        str(r.lost),
+                        str(r.late),
+                        fmt(r.min_s, 4),
+                        fmt(r.max_s, 4),
+                        fmt(r.mean_s, 4),
+                        fmt(r.std_s, 4),
+                    ]
+                    for r in report.roundtrip
+                ],
+                markdown=markdown,
+            )
+        )
     out.append(_heading("Method", 2, markdown))
     out.append(report.method)
     out.append(_heading("Decision rule", 2, markdown))

@@ -167,28 +167,53 @@ class RankedGroups:
         return self.group_sorted_values[i]
 
     def u_matrix(self) -> np.ndarray:
-        """U[i, j] = #{(x∈i, y∈j): x > y} + ½ #{x = y}; Vargha–Delaney A = U/(n_i n_j)."""
+        """U[i, j] = #{(x∈i, y∈j): x > y} + ½ #{x = y}; Vargha–Delaney A = U/(n_i n_j).
+
+        One pass per group j over the pooled order: the running count of j values before each
+        position is "how many j values are smaller" for an untied value; tied values take the
+        mean of the counts before and after their tie block (the ½ for equal ones). With
+        heavy ties (few distinct values) the same is done per tie block instead.
+        """
         k = self.sizes.size
         n = self.sorted_groups.size
         lab = self.sorted_groups
-        ties = self.block_starts.size < n
-        if ties:
-            starts = self.block_starts
+        starts = self.block_starts
+        if starts.size * 4 < n:
+            u = self._u_by_blocks()
+        else:
+            lab8 = lab.astype(np.int8) if k < 127 else lab
             ends = np.append(starts[1:], n)
-            lengths = ends - starts
-        u = np.empty((k, k))
-        cum = np.zeros(n + 1, dtype=np.int64)
-        for j in range(k):
-            np.cumsum(lab == j, out=cum[1:])
-            if ties:
-                # Count of j values before the tie block, and up to its end: their mean is
-                # "less + half the equal ones" for every value in the block.
-                w = np.repeat(0.5 * (cum[starts] + cum[ends]), lengths)
-            else:
-                w = cum[:-1].astype(np.float64)  # no equal values: just the count before
-                w[lab == j] += 0.5  # the diagonal U[j, j] = n_j²/2, as with ties
-            u[:, j] = np.bincount(lab, weights=w, minlength=k)
+            tied = np.flatnonzero(ends - starts > 1)
+            if tied.size:
+                lengths = ends[tied] - starts[tied]
+                t_pos = np.repeat(starts[tied], lengths) + (
+                    np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+                )
+                t_start = np.repeat(starts[tied], lengths)
+                t_end = t_start + np.repeat(lengths, lengths)
+                t_lab = lab[t_pos]
+            u = np.empty((k, k))
+            cum = np.zeros(n + 1, dtype=np.int32 if n < 2**31 - 1 else np.int64)
+            for j in range(k):
+                np.cumsum(lab8 == j, out=cum[1:])
+                col = np.bincount(lab, weights=cum[:-1], minlength=k)
+                if tied.size:
+                    fix = 0.5 * (cum[t_start] + cum[t_end]) - cum[t_pos]
+                    col += np.bincount(t_lab, weights=fix, minlength=k)
+                u[:, j] = col
+        np.fill_diagonal(u, 0.5 * self.sizes.astype(np.float64) ** 2)
         return u
+
+    def _u_by_blocks(self) -> np.ndarray:
+        """U from the count of each group in each tie block (cheap when values repeat a lot)."""
+        k = self.sizes.size
+        n = self.sorted_groups.size
+        b = self.block_starts.size
+        block_id = np.repeat(np.arange(b), np.diff(np.append(self.block_starts, n)))
+        counts = np.bincount(block_id * k + self.sorted_groups, minlength=b * k).reshape(b, k)
+        before = np.cumsum(counts, axis=0) - counts
+        mid = before + 0.5 * counts
+        return np.einsum("bi,bj->ij", counts.astype(np.float64), mid)
 
 
 def rank_groups(groups: Groups) -> RankedGroups:

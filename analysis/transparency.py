@@ -12,7 +12,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
@@ -20,7 +21,8 @@ import pyarrow.parquet as pq
 
 from analysis.effect import BoxSummary, box_summary
 from analysis.posthoc import PairwiseRow, pairwise_comparisons
-from analysis.runstore import SIGNALS, StoredRun
+from analysis.roundtrip import RoundtripRow, roundtrip_row
+from analysis.runstore import SIGNALS, StoredRun, load_run
 from analysis.stats import (
     AnovaResult,
     KruskalResult,
@@ -161,6 +163,8 @@ class ComparisonReport:
     correction: str = CORRECTION
     samples: int = 0
     dt_s: float = 0.01
+    roundtrip: tuple[RoundtripRow, ...] = ()
+    """Table 9 per configuration of the compared runs."""
     extra: dict[str, str] = field(default_factory=dict)
 
     def levels(self) -> dict[str, dict[str, Level]]:
@@ -309,6 +313,17 @@ def _level(
             f"RMSE {lag.rmse_aligned:.4g} ≤ τ after shifting by {lag.lag_s:g} s (mostly delay)"
         )
     return "low", f"RMSE {err.rmse:.4g} > {f:g}τ = {f * tol:g}"
+
+
+def compare_paths(
+    refs: Sequence[str | Path], baseline: str | Path, runs_dir: Path | None = None, **kw: Any
+) -> ComparisonReport:
+    """``compare_runs`` from run folders or run ids (what the CLI and the TUI have in hand)."""
+    base = load_run(baseline, runs_dir)
+    runs = [load_run(r, runs_dir) for r in refs]
+    # The same folder named as a run and as the baseline is one run, not two.
+    runs = [r for r in runs if r.path.resolve() != base.path.resolve()]
+    return compare_runs(runs, base, **kw)
 
 
 def compare_runs(
@@ -499,6 +514,7 @@ def compare_runs(
         decision_rule=decision_rule(tol, alpha),
         results=results,
         weaknesses=tuple(dict.fromkeys(weaknesses)),
+        roundtrip=tuple(roundtrip_row(c, rs) for c, rs in by_config.items()),
         samples=n,
         dt_s=dt if math.isfinite(dt) else 0.01,
     )

@@ -32,6 +32,13 @@ def _datasets() -> dict[str, list[np.ndarray]]:
             rng.normal(2, 1, 41),
         ],
         "two_groups": [rng.exponential(1, 64), rng.exponential(1.5, 33)],
+        # Mostly distinct values plus one large tie block (a vehicle at standstill): the
+        # per-position path of the U statistic with its tie correction.
+        "light_ties": [
+            np.concatenate([np.zeros(40), rng.normal(5, 1, 160)]),
+            np.concatenate([np.zeros(25), rng.normal(5, 1, 150), np.full(3, 4.5)]),
+            np.concatenate([np.zeros(31), np.round(rng.normal(5, 1, 140), 2)]),
+        ],
         # Quantised power-like data: a big tie block at zero (fuel cell off).
         "zero_block": [
             np.concatenate([np.zeros(300), rng.integers(1, 60, 700) * 50.0]),

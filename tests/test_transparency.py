@@ -54,6 +54,11 @@ def test_levels_follow_the_rule(runs: dict[str, Path]) -> None:
     assert by["A3"].vd_a > 0.5  # shifted up: A3 tends to be larger than A1
     assert res.noise_floor_rmse is not None and res.noise_floor_runs == 1
     assert res.labels == ("A1", "A2", "A3", "A4")
+    # Table 9 rows of the compared configurations, from link.parquet (A2: 0.4 s + ≤10 ms).
+    rtt = {r.config: r for r in rep.roundtrip}  # type: ignore[attr-defined]
+    assert rtt["A2"].packets == N and 0.4 <= rtt["A2"].min_s <= rtt["A2"].max_s <= 0.41
+    assert rtt["A1"].runs == 2 and rtt["A1"].max_s == 0.0
+    assert rtt["A4"].lost == 4 and rtt["A4"].packets == N
 
 
 def test_group_tests_agree_with_scipy_on_the_loaded_runs(runs: dict[str, Path]) -> None:
@@ -95,7 +100,8 @@ def test_renderings(runs: dict[str, Path]) -> None:
     rep = _compare(runs, ["repeat", "delayed", "offset"])
     table = render(rep, "table")  # type: ignore[arg-type]
     for word in ("Decision rule", "Bonferroni", "alpha 0.05", "b-A1", "Weaknesses",
-                 "Std. Test Statistic", "Adj. Sig.", "m/s", "HIGH", "LOW"):  # fmt: skip
+                 "Std. Test Statistic", "Adj. Sig.", "m/s", "HIGH", "LOW",
+                 "Roundtrip delay"):  # fmt: skip
         assert word in table, word
     md = render(rep, "md")  # type: ignore[arg-type]
     assert "| Sample1–Sample2 |" in md and md.startswith("# Transparency comparison")

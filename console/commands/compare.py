@@ -48,21 +48,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from analysis.report import render
-    from analysis.runstore import load_run
     from analysis.tolerances import load_tolerances, parse_override
-    from analysis.transparency import compare_runs
+    from analysis.transparency import compare_paths
 
     if not 0 < args.alpha < 0.5:
         raise ConfigError(f"--alpha {args.alpha}: must be between 0 and 0.5")
     overrides = dict(parse_override(t) for t in args.tolerance)
     tol = load_tolerances(args.tolerances, overrides)
-    baseline = load_run(args.baseline, args.runs_dir)
-    runs = [load_run(r, args.runs_dir) for r in args.runs]
-    # The same folder given as a run and as --baseline is one run, not two.
-    runs = [r for r in runs if r.path.resolve() != baseline.path.resolve()]
-    report = compare_runs(
-        runs,
-        baseline,
+    report = compare_paths(
+        args.runs,
+        args.baseline,
+        args.runs_dir,
         signals=args.signals,
         alpha=args.alpha,
         tolerances=tol,
