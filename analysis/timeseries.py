@@ -115,38 +115,52 @@ def best_lag(x: np.ndarray, base: BaselineSpectrum, dt: float) -> LagResult:
     return LagResult(best, round(best * dt, 9), float(r[i]), float(np.sqrt(np.mean(d * d))))
 
 
-def autocorrelation(d: np.ndarray) -> np.ndarray:
-    """Sample autocorrelation ρ_0..ρ_{n−1} (biased estimator, as used for ESS); ρ_0 = 1."""
+def autocorrelation(d: np.ndarray, max_lag: int | None = None) -> np.ndarray:
+    """Sample autocorrelation ρ_0..ρ_L (biased estimator, as used for ESS); ρ_0 = 1.
+
+    Zero padding to ≥ n + L makes the FFT's circular correlation exact for lags ≤ L, so a
+    short lag range costs a shorter transform.
+    """
     n = d.size
+    lag = n - 1 if max_lag is None else max(0, min(max_lag, n - 1))
     dc = d - d.mean()
-    nfft = sfft.next_fast_len(2 * n - 1, real=True)
+    nfft = sfft.next_fast_len(n + lag, real=True)
     f = sfft.rfft(dc, nfft)
-    acov = sfft.irfft(f * np.conj(f), nfft)[:n]
+    acov = sfft.irfft(f * np.conj(f), nfft)[: lag + 1]
     if acov[0] <= 0:
-        out = np.zeros(n)
+        out = np.zeros(lag + 1)
         out[0] = 1.0
         return out
     return acov / acov[0]
+
+
+def _geyer_tau(rho: np.ndarray) -> tuple[float, bool]:
+    """(1 + 2 Σρ_k by Geyer's initial positive sequence, whether the sequence ended)."""
+    m = (rho.size - 1) // 2
+    gam = rho[0 : 2 * m : 2] + rho[1 : 2 * m + 1 : 2]
+    neg = np.flatnonzero(gam <= 0)
+    stop = int(neg[0]) if neg.size else gam.size
+    gam = np.minimum.accumulate(gam[:stop])
+    return -1.0 + 2.0 * float(gam.sum()), bool(neg.size)
 
 
 def effective_sample_size(d: np.ndarray) -> float:
     """n / (1 + 2 Σρ_k), the sum truncated by Geyer's initial positive sequence.
 
     Pairs Γ_m = ρ_{2m} + ρ_{2m+1} are summed while positive (and kept non-increasing), which
-    is robust for the smooth, long-memory traces of a drive cycle.
+    is robust for the smooth, long-memory traces of a drive cycle. The autocorrelation is
+    first computed for n/16 lags (ample for 100 Hz traces) and for all lags only if needed.
     """
     n = d.size
     if n < 4:
         return float(n)
-    rho = autocorrelation(d)
-    if rho[0] == 1.0 and not np.any(rho[1:]):
+    short = max(2048, n // 16)
+    rho = autocorrelation(d, short if short < n - 1 else None)
+    if not np.any(rho[1:]):
         return float(n)
-    m = (n - 1) // 2
-    gam = rho[0 : 2 * m : 2] + rho[1 : 2 * m + 1 : 2]
-    neg = np.flatnonzero(gam <= 0)
-    stop = int(neg[0]) if neg.size else gam.size
-    gam = np.minimum.accumulate(gam[:stop])
-    tau = -1.0 + 2.0 * float(gam.sum())  # = 1 + 2 Σ_{k≥1} ρ_k
+    tau, ended = _geyer_tau(rho)
+    if not ended and rho.size < n:
+        tau, _ = _geyer_tau(autocorrelation(d))
     tau = max(tau, 1.0 / n)
     return float(min(n, n / tau))
 

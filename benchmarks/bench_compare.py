@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
-from analysis.runstore import StoredRun, load_run
+from analysis.runstore import load_run
 from analysis.synthetic import write_synthetic_run
 from analysis.transparency import DEFAULT_SIGNALS, compare_runs
 
@@ -22,13 +23,15 @@ N = 180_001
 CONFIGS = [(f"A{i + 1}", 0.1 * i, 0.3 * i) for i in range(7)]  # (name, delay s, noise)
 
 
-def _best(fn: object, repeat: int = 3) -> float:
-    times = []
+def _interleaved_best(fns: list[Callable[[], object]], repeat: int = 5) -> list[float]:
+    """Best of ``repeat`` for each, run in turn so that a busy machine slows all alike."""
+    best = [float("inf")] * len(fns)
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()  # type: ignore[operator]
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best
 
 
 def main() -> None:
@@ -53,10 +56,7 @@ def main() -> None:
             for s in DEFAULT_SIGNALS:
                 stats.kruskal(*arrays[s])
 
-        t_ours = _best(analysis_only)
-        t_load = _best(with_loading)
-        t_kw = _best(scipy_kruskal)
-        _ = StoredRun
+        t_ours, t_load, t_kw = _interleaved_best([analysis_only, with_loading, scipy_kruskal])
     n_pairs = len(CONFIGS) * (len(CONFIGS) - 1) // 2
     print(f"compare_runs, 7 configs x {N:,} samples x 4 signals ({n_pairs} pairs each):")
     print(f"  analysis (data in memory) : {t_ours:6.3f} s   goal <= 2 s: "

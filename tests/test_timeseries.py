@@ -97,3 +97,13 @@ def test_error_metrics_by_hand() -> None:
     assert (e.mean_diff, e.rmse, e.nrmse, e.within_band) == (0.0, 1.0, 1.0 / 3.0, 0.0)
     assert e.sd_diff == pytest.approx(np.std([1, -1, 1, -1], ddof=1))
     assert error_metrics(x, np.zeros(4), 2.0).nrmse is None  # constant baseline
+
+
+def test_short_lag_range_gives_the_same_ess_as_all_lags() -> None:
+    from analysis.timeseries import _geyer_tau, autocorrelation
+
+    rng = np.random.default_rng(11)
+    for d in (_ar1(rng, 50_000, 0.95), np.cumsum(rng.standard_normal(40_000)) * 0.01 +
+              np.sin(np.arange(40_000) / 700.0)):  # fmt: skip
+        full_tau, _ = _geyer_tau(autocorrelation(d))
+        assert effective_sample_size(d) == pytest.approx(d.size / max(full_tau, 1 / d.size))
