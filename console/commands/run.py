@@ -26,6 +26,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--viewer", default="none", help="Rerun viewer URL to stream to, or 'none'")
     p.add_argument("--configs-file", type=Path, help="a TOML file with more configurations")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="configuration option, e.g. endpoint=tls/siteb:7447 (a remote node), "
+        "tls_root_ca=ca.pem, remote=II, appear_timeout_s=120",
+    )
     p.set_defaults(func=main)
 
 
@@ -61,6 +69,16 @@ class ProgressBar:
             sys.stderr.write("\n")
 
 
+def _options(pairs: list[str]) -> dict[str, str]:
+    out = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--option {pair!r}: expected KEY=VALUE")
+        out[key.strip()] = value.strip()
+    return out
+
+
 def main(args: argparse.Namespace) -> int:
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(f"--duration must be positive, got {args.duration:g}")
@@ -76,6 +94,7 @@ def main(args: argparse.Namespace) -> int:
         rrd=args.rrd,
         viewer=viewer,
         config_file=args.configs_file,
+        options=_options(args.option),
     )
     progress = ProgressBar(enabled=sys.stderr.isatty() and not args.quiet)
     observer = FanOut(RerunRecorder(viewer_url=viewer, extra_rrd=args.rrd), progress)
