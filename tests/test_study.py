@@ -110,8 +110,8 @@ def test_study_end_to_end_on_real_short_runs(
     cfg = tmp_path / "configs.toml"
     cfg.write_text(CONFIGS)
     out = tmp_path / "study"
-    rc = main(["study", "A1x", "A2", "--repeat", "2", "--duration", "12", "--out", str(out),
-               "--configs-file", str(cfg)])  # fmt: skip
+    rc = main(["study", "A1x", "A2", "B2", "--repeat", "2", "--duration", "15", "--out",
+               str(out), "--configs-file", str(cfg)])  # fmt: skip
     captured = capsys.readouterr()
     assert rc == 0
     report = Path(captured.out.strip().splitlines()[-1])
@@ -120,14 +120,17 @@ def test_study_end_to_end_on_real_short_runs(
     assert "adding A1, the criterion of A1x" in captured.err
     # A1 and A1x are the same deterministic model: no deviation at all, every level high.
     assert "| Average value | 0.0000 |" in md
-    levels = json.loads((report.parent / "study.json").read_text())["levels"]
-    assert levels == {
-        s: {"A1x": "high"}
-        for s in ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torque_nm")
-    }
-    skipped = json.loads((report.parent / "study.json").read_text())["skipped"]
-    if any(s["config"] == "A2" for s in skipped):  # until the Zenoh link lands
-        assert "- A2: not yet" in md
+    data = json.loads((report.parent / "study.json").read_text())
+    signals = ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torque_nm")
+    assert all(data["levels"][s]["A1x"] == "high" for s in signals)
+    # A2 runs over the emulated 0.4 s link (two node processes over Zenoh).
+    assert set(data["levels"]["vehicle_speed_mps"]) == {"A1x", "A2"}
+    a2 = next(r for r in data["roundtrip"] if r["config"] == "A2")
+    assert a2["runs"] == 2 and a2["mean_s"] == pytest.approx(0.4, abs=0.05)
+    # B2 needs its criterion B1 (added) and the MiniHiL bench: skipped with the reason.
+    skipped = {s["config"]: s["reason"] for s in data["skipped"]}
+    if "B1" in skipped:  # until the bench lands
+        assert "- B1: not yet" in md and "B2" in skipped
     runs = sorted((out / "runs").iterdir())
     assert len([r for r in runs if "-A1x-" in r.name]) == 2
     assert all((r / "recording.rrd").exists() for r in runs if "-A1" in r.name)
@@ -139,7 +142,7 @@ def test_study_end_to_end_on_real_short_runs(
                "--format", "json"])  # fmt: skip
     data = json.loads(capsys.readouterr().out)
     assert rc == 0
-    assert data["samples"] == 1201
+    assert data["samples"] == 1501
     speed = data["results"]["vehicle_speed_mps"]
     assert speed["noise_floor_rmse"] == 0.0 and speed["kruskal"]["pvalue"] == 1.0
     assert [r["role"] for r in data["runs"]] == ["baseline", "group", "repeat", "baseline repeat"]
