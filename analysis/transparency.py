@@ -195,6 +195,58 @@ class ComparisonReport:
                 out[f"{p}/level"] = rank[d.level]
         return out
 
+    @property
+    def verdict(self) -> str:
+        """One line: the transparency level per signal and configuration."""
+        parts = []
+        for s, r in self.results.items():
+            levels = ", ".join(f"{d.config} {d.level}" for d in r.deviations)
+            parts.append(f"{s}: {levels}")
+        return f"Verdict vs {self.baseline.config} ({self.baseline.run_id}): " + "; ".join(parts)
+
+    def to_markdown(self) -> str:
+        from analysis.report import render
+
+        return render(self, "md")
+
+    @property
+    def tables(self) -> dict[str, pd.DataFrame]:
+        """The main tables as DataFrames (for a UI): levels, per-signal pairs and errors."""
+        out = {
+            "Transparency levels": pd.DataFrame(self.levels()).T.rename_axis("signal"),
+        }
+        for s, r in self.results.items():
+            out[f"{s}: against the baseline"] = pd.DataFrame(
+                [
+                    {
+                        "config": d.config,
+                        "level": d.level,
+                        f"rmse ({r.unit})": d.errors.rmse,
+                        "nrmse": d.errors.nrmse,
+                        "lag (s)": d.lag.lag_s,
+                        f"deviation sd ({r.unit})": d.errors.sd_diff,
+                        "p (autocorr.)": d.mean_test.pvalue,
+                        "Adj. Sig.": d.adj_sig,
+                        "VD A": d.vd_a,
+                    }
+                    for d in r.deviations
+                ]
+            )
+            out[f"{s}: pairwise (SPSS)"] = pd.DataFrame(
+                [
+                    {
+                        "Sample1-Sample2": f"{p.sample1}-{p.sample2}",
+                        "Test Statistic": p.test_statistic,
+                        "Std. Error": p.std_error,
+                        "Std. Test Statistic": p.std_test_statistic,
+                        "Sig.": p.sig,
+                        "Adj. Sig.": p.adj_sig,
+                    }
+                    for p in r.pairs
+                ]
+            )
+        return out
+
     def summary_text(self) -> str:
         """A few lines a reviewer reads first."""
         lines = [
@@ -246,7 +298,12 @@ def _run_weaknesses(run: StoredRun) -> list[str]:
     if late:
         out.append(f"{tag}: {late} packets late")
     health = run.meta.get("health")
-    overruns = health.get("overruns") if isinstance(health, dict) else None
+    overruns = None
+    if isinstance(health, dict) and health:
+        # link/summary.py: one summary per node, each with its "overruns".
+        per_node = [v.get("overruns") for v in health.values() if isinstance(v, dict)]
+        if any(isinstance(v, int) for v in per_node):
+            overruns = sum(v for v in per_node if isinstance(v, int))
     if overruns is None and run.has("health"):
         table = run.health
         for col in ("overrun", "overruns"):
@@ -254,6 +311,18 @@ def _run_weaknesses(run: StoredRun) -> list[str]:
                 overruns = int(table[col].sum())
     if overruns:
         out.append(f"{tag}: {overruns} loop overruns (real time not kept)")
+    return out
+
+
+def _setting_differences(baseline: StoredRun, others: Sequence[StoredRun]) -> list[str]:
+    """Runs that differ from the baseline in preset or time mode: said, not refused."""
+    out = []
+    for key in ("preset", "mode"):
+        base = _meta_name(baseline.meta, key)
+        for r in others:
+            v = _meta_name(r.meta, key)
+            if v != base:
+                out.append(f"run {r.run_id} ({r.config}) has {key} {v!r}, the baseline {base!r}")
     return out
 
 
@@ -368,18 +437,25 @@ def compare_runs(
                 f"{baseline.run_id} is {baseline.config}: the baseline is not in its group"
             )
 
+    weaknesses: list[str] = []
     # Configurations in order, the baseline's first; its first run is the baseline itself.
     by_config: dict[str, list[StoredRun]] = {baseline.config: [baseline]}
-    for r in runs:
-        if r is baseline or r.run_id == baseline.run_id:
-            continue
-        by_config.setdefault(r.config, []).append(r)
-    if len(by_config) < 2:
-        raise AnalysisError(
-            f"all runs are configuration {baseline.config}: need at least one other configuration"
+    others = [r for r in runs if r.run_id != baseline.run_id]
+    if not others:
+        raise AnalysisError(f"only the baseline {baseline.run_id} is given: nothing to compare")
+    if all(r.config == baseline.config for r in others):
+        # Reruns of one configuration (another preset, seed, day): each run is its own group.
+        for k, r in enumerate(others, start=2):
+            by_config[f"{r.config}#{k}"] = [r]
+        weaknesses.append(
+            f"all runs are configuration {baseline.config}: compared run by run "
+            f"({baseline.config} is the baseline, {baseline.config}#2… the others)"
         )
+    else:
+        for r in others:
+            by_config.setdefault(r.config, []).append(r)
+    weaknesses.extend(_setting_differences(baseline, others))
 
-    weaknesses: list[str] = []
     data: dict[str, dict[str, np.ndarray]] = {}
     times: dict[str, np.ndarray] = {}
     for r in runs:

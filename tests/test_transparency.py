@@ -6,6 +6,7 @@ import csv
 import io
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -15,7 +16,7 @@ from analysis.report import render
 from analysis.runstore import load_run
 from analysis.synthetic import synthetic_signals, write_synthetic_run
 from analysis.tolerances import load_tolerances
-from analysis.transparency import compare_runs
+from analysis.transparency import ComparisonReport, compare_runs
 from sim.errors import AnalysisError, ConfigError, RunStoreError
 
 N = 3001  # 30 s at 100 Hz
@@ -38,16 +39,16 @@ def runs(tmp_path: Path) -> dict[str, Path]:
     }
 
 
-def _compare(paths: dict[str, Path], names: list[str], **kw: object) -> object:
+def _compare(paths: dict[str, Path], names: list[str], **kw: Any) -> ComparisonReport:
     runs = [load_run(paths[n]) for n in names]
-    return compare_runs(runs, load_run(paths["base"]), **kw)  # type: ignore[arg-type]
+    return compare_runs(runs, load_run(paths["base"]), **kw)
 
 
 def test_levels_follow_the_rule(runs: dict[str, Path]) -> None:
     rep = _compare(runs, ["repeat", "delayed", "offset", "mid"], signals=[SPEED])
-    levels = rep.levels()[SPEED]  # type: ignore[attr-defined]
+    levels = rep.levels()[SPEED]
     assert levels == {"A2": "high", "A3": "low", "A4": "middle"}
-    res = rep.results[SPEED]  # type: ignore[attr-defined]
+    res = rep.results[SPEED]
     by = {d.config: d for d in res.deviations}
     assert by["A2"].lag.lag_s == pytest.approx(0.4)
     assert by["A3"].errors.mean_diff == pytest.approx(1.5)
@@ -55,7 +56,7 @@ def test_levels_follow_the_rule(runs: dict[str, Path]) -> None:
     assert res.noise_floor_rmse is not None and res.noise_floor_runs == 1
     assert res.labels == ("A1", "A2", "A3", "A4")
     # Table 9 rows of the compared configurations, from link.parquet (A2: 0.4 s + ≤10 ms).
-    rtt = {r.config: r for r in rep.roundtrip}  # type: ignore[attr-defined]
+    rtt = {r.config: r for r in rep.roundtrip}
     assert rtt["A2"].packets == N and 0.4 <= rtt["A2"].min_s <= rtt["A2"].max_s <= 0.41
     assert rtt["A1"].runs == 2 and rtt["A1"].max_s == 0.0
     assert rtt["A4"].lost == 4 and rtt["A4"].packets == N
@@ -63,7 +64,7 @@ def test_levels_follow_the_rule(runs: dict[str, Path]) -> None:
 
 def test_group_tests_agree_with_scipy_on_the_loaded_runs(runs: dict[str, Path]) -> None:
     rep = _compare(runs, ["delayed", "offset", "mid"], signals=["fc_power_w"])
-    res = rep.results["fc_power_w"]  # type: ignore[attr-defined]
+    res = rep.results["fc_power_w"]
     arrays = [load_run(runs[n]).signals["fc_power_w"].to_numpy() for n in
               ("base", "delayed", "offset", "mid")]  # fmt: skip
     assert res.kruskal.statistic == pytest.approx(stats.kruskal(*arrays).statistic, rel=1e-9)
@@ -88,33 +89,33 @@ def test_weaknesses_are_listed(runs: dict[str, Path], tmp_path: Path) -> None:
     aborted = write_synthetic_run(tmp_path, "x-A2", "A2", n=N, status="aborted")
     paths = dict(runs, aborted=aborted)
     rep = _compare(paths, ["mid", "aborted"], signals=[SPEED])
-    text = "\n".join(rep.weaknesses)  # type: ignore[attr-defined]
+    text = "\n".join(rep.weaknesses)
     assert "run m-A4 (A4): 4 packets lost" in text
     assert "run x-A2 (A2) is aborted: stopped by test" in text
     assert "no repeated A1 runs" in text
-    roles = {i.run_id: i.role for i in rep.runs}  # type: ignore[attr-defined]
+    roles = {i.run_id: i.role for i in rep.runs}
     assert roles == {"b-A1": "baseline", "m-A4": "group", "x-A2": "group"}
 
 
 def test_renderings(runs: dict[str, Path]) -> None:
     rep = _compare(runs, ["repeat", "delayed", "offset"])
-    table = render(rep, "table")  # type: ignore[arg-type]
+    table = render(rep, "table")
     for word in ("Decision rule", "Bonferroni", "alpha 0.05", "b-A1", "Weaknesses",
                  "Std. Test Statistic", "Adj. Sig.", "m/s", "HIGH", "LOW",
                  "Roundtrip delay"):  # fmt: skip
         assert word in table, word
-    md = render(rep, "md")  # type: ignore[arg-type]
+    md = render(rep, "md")
     assert "| Sample1–Sample2 |" in md and md.startswith("# Transparency comparison")
-    data = json.loads(render(rep, "json"))  # type: ignore[arg-type]
+    data = json.loads(render(rep, "json"))
     assert data["levels"]["vehicle_speed_mps"]["A3"] == "low"
     assert data["baseline"]["run_id"] == "b-A1"
-    rows = list(csv.DictReader(io.StringIO(render(rep, "csv"))))  # type: ignore[arg-type]
+    rows = list(csv.DictReader(io.StringIO(render(rep, "csv"))))
     assert {"section", "signal", "unit", "subject", "metric", "value"} == set(rows[0])
     assert any(r["metric"] == "adj_sig" and r["subject"] == "A1-A3" for r in rows)
-    scalars = rep.scalars()  # type: ignore[attr-defined]
+    scalars = rep.scalars()
     assert all(isinstance(v, float) for v in scalars.values())
     assert scalars["vehicle_speed_mps/A3/level"] == 0.0
-    assert "A3 low" in rep.summary_text()  # type: ignore[attr-defined]
+    assert "A3 low" in rep.summary_text()
 
 
 def test_refuses_different_cycles(runs: dict[str, Path], tmp_path: Path) -> None:
@@ -153,9 +154,21 @@ def test_refuses_baseline_of_another_group(runs: dict[str, Path], tmp_path: Path
         compare_runs([load_run(b2)], load_run(runs["base"]))
 
 
-def test_refuses_only_baseline_configuration(runs: dict[str, Path]) -> None:
-    with pytest.raises(AnalysisError, match="need at least one other configuration"):
-        _compare(runs, ["repeat"])
+def test_reruns_of_one_configuration_are_compared_run_by_run(
+    runs: dict[str, Path], tmp_path: Path
+) -> None:
+    other = write_synthetic_run(tmp_path, "p-A1", "A1", n=N, noise=0.2, seed=3,
+                                meta_extra={"preset": {"name": "paper"}})  # fmt: skip
+    rep = _compare(dict(runs, other=other), ["repeat", "other"], signals=[SPEED])
+    res = rep.results[SPEED]
+    assert res.labels == ("A1", "A1#2", "A1#3") and res.noise_floor_rmse is None
+    assert any("compared run by run" in w for w in rep.weaknesses)
+    assert any("has preset 'paper'" in w for w in rep.weaknesses)
+    assert rep.verdict.startswith("Verdict vs A1 (b-A1): vehicle_speed_mps: A1#2 high")
+    assert set(rep.tables) >= {"Transparency levels", f"{SPEED}: pairwise (SPSS)"}
+    assert rep.to_markdown().startswith("# Transparency comparison")
+    with pytest.raises(AnalysisError, match="only the baseline b-A1 is given"):
+        _compare(runs, ["base"])
 
 
 def test_refuses_duplicate_runs(runs: dict[str, Path]) -> None:
