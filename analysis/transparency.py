@@ -195,6 +195,17 @@ class ComparisonReport:
                 out[f"{p}/level"] = rank[d.level]
         return out
 
+    def bars(self) -> dict[str, dict[str, float]]:
+        """``signal/metric`` → configuration → value: ready for bar charts (level: 0/1/2)."""
+        rank = {"low": 0.0, "middle": 1.0, "high": 2.0}
+        out: dict[str, dict[str, float]] = {}
+        for s, r in self.results.items():
+            out[f"{s}/level"] = {d.config: rank[d.level] for d in r.deviations}
+            out[f"{s}/rmse"] = {d.config: d.errors.rmse for d in r.deviations}
+            out[f"{s}/deviation_sd"] = {d.config: d.errors.sd_diff for d in r.deviations}
+            out[f"{s}/lag_s"] = {d.config: d.lag.lag_s for d in r.deviations}
+        return out
+
     @property
     def verdict(self) -> str:
         """One line: the transparency level per signal and configuration."""

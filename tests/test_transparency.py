@@ -115,6 +115,9 @@ def test_renderings(runs: dict[str, Path]) -> None:
     scalars = rep.scalars()
     assert all(isinstance(v, float) for v in scalars.values())
     assert scalars["vehicle_speed_mps/A3/level"] == 0.0
+    bars = rep.bars()
+    assert bars["vehicle_speed_mps/level"] == {"A2": 2.0, "A3": 0.0}
+    assert bars["vehicle_speed_mps/rmse"]["A3"] == pytest.approx(1.5)
     assert "A3 low" in rep.summary_text()
 
 
