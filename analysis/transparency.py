@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -76,7 +76,9 @@ METHOD = (
     "Paper's method (SPSS): Levene's test centred on the mean; one-way ANOVA; Kruskal–Wallis H "
     "with tie correction; pairwise comparisons of mean ranks (Dunn, tie-corrected standard error, "
     "two-sided normal p) with Bonferroni adjustment (p × number of pairs, capped at 1); "
-    "deviation from the criterion as SD of the time-aligned difference (n − 1). "
+    "deviation from the criterion as SD (n − 1) of the time-aligned difference of each run "
+    "and the baseline run (the criterion's Test 1). Each configuration's group is its first "
+    "run. "
     "Beyond the paper: epsilon-squared for H, Vargha–Delaney A per pair, RMSE and NRMSE "
     "(RMSE / baseline range), best-aligning lag by cross-correlation, a t test of the mean "
     "difference on the effective sample size (Geyer initial positive sequence) with a seeded "
@@ -165,7 +167,6 @@ class ComparisonReport:
     dt_s: float = 0.01
     roundtrip: tuple[RoundtripRow, ...] = ()
     """Table 9 per configuration of the compared runs."""
-    extra: dict[str, str] = field(default_factory=dict)
 
     def levels(self) -> dict[str, dict[str, Level]]:
         """signal → configuration → transparency level (the Figure 18 matrix)."""
