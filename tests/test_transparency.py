@@ -186,6 +186,9 @@ def test_corrupt_and_missing_files_name_the_run(runs: dict[str, Path]) -> None:
     (runs["offset"] / "signals.parquet").unlink()
     with pytest.raises(RunStoreError, match=r"run o-A3: signals.parquet is missing"):
         _compare(runs, ["offset"])
+    (runs["repeat"] / "link.parquet").write_bytes(b"nope")
+    with pytest.raises(RunStoreError, match=r"run r-A1: link.parquet is corrupt"):
+        _compare(runs, ["repeat", "mid"])
     (runs["mid"] / "run.json").write_text("{broken")
     with pytest.raises(RunStoreError, match=r"run.json is corrupt"):
         load_run(runs["mid"])
