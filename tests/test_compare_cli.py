@@ -37,7 +37,7 @@ def test_table_on_terminal(runs_dir: Path, capsys: pytest.CaptureFixture[str]) -
 
 def test_json_is_machine_readable(runs_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["compare", "20261213-081", "--baseline", "20261213-080", "--runs-dir",
-               str(runs_dir), "--format", "json", "--signals", "fc_power_w", "--alpha", "0.01",
+               str(runs_dir), "--format", "json", "--signals", "fc_power_w,", "--alpha", "0.01",
                "--tolerance", "fc_power_w=100"])  # fmt: skip
     data = json.loads(capsys.readouterr().out)
     assert rc == 0

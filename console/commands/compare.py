@@ -59,7 +59,7 @@ def main(args: argparse.Namespace) -> int:
         args.runs,
         args.baseline,
         args.runs_dir,
-        signals=args.signals,
+        signals=[x for s in args.signals for x in s.split(",") if x] if args.signals else None,
         alpha=args.alpha,
         tolerances=tol,
         seed=args.seed,

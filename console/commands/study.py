@@ -138,7 +138,7 @@ def main(args: argparse.Namespace) -> int:
         repeat=args.repeat,
         cycle=args.cycle,
         duration_s=args.duration,
-        signals=args.signals,
+        signals=[x for s in args.signals for x in s.split(",") if x] if args.signals else None,
         alpha=args.alpha,
         tolerances=tol,
         seed=args.seed,
