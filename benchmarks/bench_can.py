@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -28,11 +29,12 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--timeout-ms", type=float, default=50.0, help="bench watchdog [ms]")
+    parser.add_argument("--emulator-log", type=Path, default=None, help="emulator stderr file")
     args = parser.parse_args()
     scaling = derive_scaling(VehicleMotorRating())
     exchange_periods: list[float] = []
     trips: list[str] = []
-    with embedded_bench(timeout_ms=args.timeout_ms) as bench:
+    with embedded_bench(timeout_ms=args.timeout_ms, emulator_log=args.emulator_log) as bench:
         client = BenchDrivetrain.open(bench.spec, scaling, ClientConfig())
         try:
             v, t0 = 0.0, time.monotonic()
@@ -92,7 +94,7 @@ def main() -> int:
     print(
         f"max gap between status frames [ms]: {gaps}; max exchange period: {p.max() * 1e3:.1f} ms"
     )
-    print(f"faults seen: {health['faults_seen'] or 'none'}  safe stops: {health['safe_stops']}")
+    print(f"faults seen: {health['fault_events'] or 'none'}  safe stops: {health['safe_stops']}")
     return 0
 
 

@@ -37,7 +37,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import can
-import numpy as np
 
 from hw.bench_physics import DEFAULT_BENCH, RPM_PER_RADPS, BenchParams, torque_envelope_nm
 from hw.bus import BusSpec, TrafficLog, open_bus
@@ -93,11 +92,20 @@ class _Setpoint:
 
 
 def _percentiles(values: array[float]) -> tuple[float | None, float | None]:
+    """(p50, p99) with linear interpolation, in plain Python: numpy's first ``percentile``
+    call takes about 0.1 s of lazy set-up with the GIL held, long enough to starve the sender
+    thread into the bench's watchdog."""
     if len(values) == 0:
         return None, None
-    data = np.array(values, dtype=np.float64)  # a copy: the sender keeps appending
-    p50, p99 = np.percentile(data, [50, 99])
-    return float(p50), float(p99)
+    data = sorted(values)
+
+    def pick(q: float) -> float:
+        pos = q * (len(data) - 1)
+        lo = math.floor(pos)
+        hi = min(lo + 1, len(data) - 1)
+        return data[lo] + (data[hi] - data[lo]) * (pos - lo)
+
+    return pick(0.50), pick(0.99)
 
 
 def _rate(count: int, first_s: float | None, last_s: float | None) -> float:
@@ -140,6 +148,7 @@ class BenchDrivetrain:
         self._mech_seq = 0
         self._returned_seq = 0
         self._faults_seen = Fault.NONE
+        self._fault_events: list[tuple[float, Fault]] = []
         self._errors: list[str] = []
         self._error_frames = 0
         self._stop = threading.Event()
@@ -221,6 +230,7 @@ class BenchDrivetrain:
                 self._fresh.wait(timeout=min(left, 0.05))
             self._setpoint = _Setpoint()
             self._faults_seen = Fault.NONE
+            self._fault_events.clear()
             self._returned_seq = self._mech_seq
 
     def close(self) -> None:
@@ -452,7 +462,10 @@ class BenchDrivetrain:
             with self._fresh:
                 self._latest[decoded.frame] = decoded
                 if decoded.frame == STATUS_ELEC:
-                    self._faults_seen |= self._faults_of(decoded)
+                    bits = self._faults_of(decoded)
+                    if bits & ~self._faults_seen:
+                        self._fault_events.append((now - (self._t_start or now), bits))
+                    self._faults_seen |= bits
                 if decoded.frame == STATUS_MECH:
                     self._mech_seq += 1
                     self._fresh.notify_all()
@@ -484,47 +497,70 @@ class BenchDrivetrain:
         return out
 
     def health(self) -> dict[str, Any]:
-        """Bench health for ``run.json``: frame rates, missed frames, faults, errors."""
-        elapsed = (self._clock() - self._t_start) if self._t_start is not None else 0.0
-        tx50, tx99 = _percentiles(self._tx_periods)
-        status: dict[str, Any] = {}
+        """Bench health for ``run.json``: frame rates, missed frames, faults, errors.
+
+        Copies under the lock and computes outside it: the sender thread takes the same lock
+        every cycle, and a slow ``health()`` once starved it into the bench's watchdog.
+        """
         with self._lock:
-            for name in STATUS_FRAMES:
-                stats = self._decoder.stats[name]
-                p50, p99 = _percentiles(self._rx_periods[name])
-                status[name] = {
-                    **stats.as_dict(),
-                    "nominal_hz": 1.0 / cycle_time_s(name),
-                    "rate_hz": _rate(stats.accepted, stats.first_time_s, stats.last_time_s),
-                    "period_p50_s": p50,
-                    "period_p99_s": p99,
-                }
+            elapsed = (self._clock() - self._t_start) if self._t_start is not None else 0.0
+            tx_periods = array("d", self._tx_periods)
+            rx_periods = {name: array("d", a) for name, a in self._rx_periods.items()}
+            stats = {name: self._decoder.stats[name].as_dict() for name in STATUS_FRAMES}
+            times = {
+                name: (
+                    self._decoder.stats[name].first_time_s,
+                    self._decoder.stats[name].last_time_s,
+                )
+                for name in STATUS_FRAMES
+            }
             mech = self._latest.get(STATUS_MECH)
             elec = self._latest.get(STATUS_ELEC)
-            faults_now = self._faults_of(elec) if elec else Fault.NONE
-            return {
-                "bus": self.spec.as_dict(),
-                "elapsed_s": elapsed,
-                "command": {
-                    "sent": self._sent,
-                    "nominal_hz": 1.0 / self.cycle_s,
-                    "rate_hz": _rate(len(self._tx_periods) + 1, 0.0, sum(self._tx_periods)),
-                    "period_p50_s": tx50,
-                    "period_p99_s": tx99,
-                    "late_cycles": self._late_cycles,
-                    "limited": self._limited,
-                },
-                "status": status,
-                "missed_frames": sum(s["missed"] for s in status.values()),
-                "rejected_frames": self._decoder.rejected_total(),
-                "error_frames": self._error_frames,
-                "bench_state": (
-                    BenchState(int(mech.signals["BenchState"])).name.lower() if mech else None
-                ),
-                "faults_now": fault_names(faults_now),
-                "faults_seen": fault_names(self._faults_seen),
-                "fault_text": describe_faults(self._faults_seen),
-                "safe_stops": dict(self._safe_stops),
-                "errors": list(self._errors),
-                "scaling": self.scaling.as_dict(),
+            faults_seen = self._faults_seen
+            fault_events = list(self._fault_events)
+            counters = (self._sent, self._late_cycles, self._limited, self._error_frames)
+            safe_stops = dict(self._safe_stops)
+            errors = list(self._errors)
+            rejected = self._decoder.rejected_total()
+        sent, late, limited, error_frames = counters
+        tx50, tx99 = _percentiles(tx_periods)
+        status: dict[str, Any] = {}
+        for name in STATUS_FRAMES:
+            p50, p99 = _percentiles(rx_periods[name])
+            status[name] = {
+                **stats[name],
+                "nominal_hz": 1.0 / cycle_time_s(name),
+                "rate_hz": _rate(stats[name]["accepted"], *times[name]),
+                "period_p50_s": p50,
+                "period_p99_s": p99,
             }
+        faults_now = self._faults_of(elec) if elec else Fault.NONE
+        return {
+            "bus": self.spec.as_dict(),
+            "elapsed_s": elapsed,
+            "command": {
+                "sent": sent,
+                "nominal_hz": 1.0 / self.cycle_s,
+                "rate_hz": _rate(len(tx_periods) + 1, 0.0, sum(tx_periods)),
+                "period_p50_s": tx50,
+                "period_p99_s": tx99,
+                "late_cycles": late,
+                "limited": limited,
+            },
+            "status": status,
+            "missed_frames": sum(s["missed"] for s in status.values()),
+            "rejected_frames": rejected,
+            "error_frames": error_frames,
+            "bench_state": (
+                BenchState(int(mech.signals["BenchState"])).name.lower() if mech else None
+            ),
+            "faults_now": fault_names(faults_now),
+            "faults_seen": fault_names(faults_seen),
+            "fault_text": describe_faults(faults_seen),
+            "fault_events": [
+                {"time_s": round(t, 3), "faults": fault_names(bits)} for t, bits in fault_events
+            ],
+            "safe_stops": safe_stops,
+            "errors": errors,
+            "scaling": self.scaling.as_dict(),
+        }

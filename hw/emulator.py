@@ -90,6 +90,11 @@ class BenchEmulator:
         """(time [s], bits) of every trip, for tests and the operator."""
 
     @property
+    def start_s(self) -> float:
+        """Time the bench started [s] (on the caller's clock)."""
+        return self._start_s
+
+    @property
     def time_s(self) -> float:
         """Time of the physics state [s] (start + steps·dt)."""
         return self._start_s + self._step * PHYSICS_DT_S

@@ -130,11 +130,12 @@ def emulator_process(
     seed: int = 0,
     log: Path | None = None,
     extra_args: Sequence[str] = (),
+    stderr_path: Path | None = None,
 ) -> Iterator[subprocess.Popen[bytes]]:
     """The software bench as a process on ``spec``; returns once it reports ready."""
     cmd = [*emulator_command(spec, timeout_ms=timeout_ms, seed=seed, log=log), *extra_args]
     # stderr goes to a file, not a pipe: nobody drains a pipe while the run goes on.
-    errors = tempfile.TemporaryFile()
+    errors = open(stderr_path, "w+b") if stderr_path else tempfile.TemporaryFile()
     try:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=errors, env=_child_env())
     except OSError as err:
@@ -176,11 +177,17 @@ def embedded_bench(
     bitrate: int = DEFAULT_BITRATE,
     server_log: Path | None = None,
     can_log: Path | None = None,
+    emulator_log: Path | None = None,
 ) -> Iterator[EmbeddedBench]:
-    """python-can-remote server + bench emulator on 127.0.0.1, stopped when the block ends."""
+    """python-can-remote server + bench emulator on 127.0.0.1, stopped when the block ends.
+
+    ``emulator_log`` keeps the emulator's standard error (its fault reports) in a file.
+    """
     with remote_server(bitrate=bitrate, log_path=server_log) as server:
         spec = BusSpec(interface="remote", channel=server.url, bitrate=bitrate)
-        with emulator_process(spec, timeout_ms=timeout_ms, seed=seed, log=can_log) as proc:
+        with emulator_process(
+            spec, timeout_ms=timeout_ms, seed=seed, log=can_log, stderr_path=emulator_log
+        ) as proc:
             yield EmbeddedBench(
                 spec=spec, server_url=server.url, server_pid=server.pid, emulator_pid=proc.pid
             )

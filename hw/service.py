@@ -20,6 +20,7 @@ import can
 
 from hw.bus import DEFAULT_BITRATE, BusSpec, TrafficLog, open_bus
 from hw.emulator import DEFAULT_WATCHDOG_S, PHYSICS_DT_S, BenchEmulator, EmulatorConfig
+from hw.protocol import describe_faults
 from sim.errors import BenchError
 
 READY_LINE = "bench-emulator ready"
@@ -40,20 +41,35 @@ def serve(
     """Run the software bench on ``spec`` until ``stop`` is set; return its final state."""
     bus = open_bus(spec)
     log = TrafficLog(log_path) if log_path is not None else None
+
+    def recv(timeout: float) -> can.Message | None:
+        try:
+            msg = bus.recv(timeout=timeout)
+        except can.CanError as err:
+            raise BenchError(f"{spec.describe()}: receive failed: {err}") from err
+        if msg is not None and log is not None:
+            log.log(msg)
+        return msg
+
     try:
         emulator = BenchEmulator(config, start_s=clock())
+        reported = 0
         if on_ready is not None:
             on_ready()
         while not stop.is_set():
             wait = min(MAX_WAIT_S, max(0.0, emulator.next_due_s() - clock()))
-            try:
-                msg = bus.recv(timeout=wait)
-            except can.CanError as err:
-                raise BenchError(f"{spec.describe()}: receive failed: {err}") from err
-            now = clock()
-            out = emulator.receive(msg, now) if msg is not None else emulator.advance(now)
-            if msg is not None and log is not None:
-                log.log(msg)
+            msg = recv(wait)
+            if msg is not None:
+                out = emulator.receive(msg, clock())
+            else:
+                # Read the time first, then drain what is queued: every frame that arrived by
+                # ``now`` is handled before the watchdog judges ``now``, so a stall of this
+                # process between the empty wait and the clock cannot pass for host silence.
+                now = clock()
+                out = []
+                while (late := recv(0.0)) is not None:
+                    out += emulator.receive(late, clock())
+                out += emulator.advance(now)
             for frame in out:
                 frame.timestamp = time.time()  # python-can's time base for received frames
                 try:
@@ -62,6 +78,14 @@ def serve(
                     raise BenchError(f"{spec.describe()}: send failed: {err}") from err
                 if log is not None:
                     log.log(frame)
+            for at_s, bits in emulator.fault_log[reported:]:
+                print(
+                    f"bench-emulator: safe state at t={at_s - emulator.start_s:.3f} s: "
+                    f"{describe_faults(bits)}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+            reported = len(emulator.fault_log)
         return emulator
     finally:
         if log is not None:

@@ -116,3 +116,16 @@ def test_malformed_status_frames_are_rejected_and_counted(bench: Bench) -> None:
             assert client.latest_signals()["bench_shaft_speed_rpm"] < 1000  # not the forgery
     finally:
         intruder.shutdown()
+
+
+def test_health_percentiles_agree_with_numpy() -> None:
+    from array import array
+
+    import numpy as np
+
+    from hw.client import _percentiles
+
+    values = array("d", np.random.default_rng(1).exponential(0.01, 999))
+    p50, p99 = _percentiles(values)
+    assert (p50, p99) == pytest.approx(tuple(np.percentile(np.asarray(values), [50, 99])))
+    assert _percentiles(array("d")) == (None, None)
