@@ -34,6 +34,7 @@ import time
 from array import array
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import can
@@ -57,7 +58,7 @@ from hw.protocol import (
     fault_names,
 )
 from hw.scaling import BenchScaling
-from sim.coupling import DrivetrainCommand, DrivetrainState
+from sim.coupling import Drivetrain, DrivetrainCommand, DrivetrainState
 from sim.errors import BenchError
 
 CAN_ERR_BUSOFF = 0x40
@@ -176,7 +177,7 @@ class BenchDrivetrain:
         scaling: BenchScaling,
         config: ClientConfig = DEFAULT_CLIENT,
         *,
-        log_path: Any = None,
+        log_path: Path | str | None = None,
         bench: BenchParams = DEFAULT_BENCH,
     ) -> BenchDrivetrain:
         """Open ``spec``'s bus, connect to the bench (reset, standby) and return the client."""
@@ -564,3 +565,8 @@ class BenchDrivetrain:
             "errors": errors,
             "scaling": self.scaling.as_dict(),
         }
+
+
+def _is_a_drivetrain(client: BenchDrivetrain) -> Drivetrain:
+    """Never called: makes mypy check ``BenchDrivetrain`` against the ``Drivetrain`` protocol."""
+    return client
