@@ -201,7 +201,15 @@ class BenchDrivetrain:
             thread = threading.Thread(target=target, name=name, daemon=True)
             thread.start()
             self._threads.append(thread)
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear the bench's latched faults (reset with enable off) and wait for standby.
+
+        Raises ``BenchError`` if the bench does not answer or a fault's cause persists.
+        """
         with self._lock:
+            self._estop = False
             self._setpoint = _Setpoint(reset=True, time_s=math.inf)
         deadline = self._clock() + self.config.connect_timeout_s
         with self._fresh:

@@ -151,6 +151,9 @@ def test_bench_faults_reach_the_operator_in_plain_words(bench: EmbeddedBench) ->
             for _ in range(200):
                 drive(client, 100.0, 1)
         assert "estop" in client.health()["faults_seen"]
+        client.reset()  # the operator clears it
+        drive(client, 100.0, 10)
+        assert client.health()["bench_state"] == "running"
 
 
 def test_cli_emulator_stops_on_sigterm_and_the_client_reports_the_lost_bench() -> None:
