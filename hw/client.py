@@ -77,6 +77,12 @@ class ClientConfig:
     """``exchange`` not called for this long: command zero torque and enable off [s]."""
     speed_follow_hz: float = 5.0
     """Bandwidth of the load motor's speed-follow term [Hz]."""
+    wait_for_fresh_status: bool = True
+    """``exchange`` waits for a status frame newer than the one it returned last, which paces
+    a loop that has no clock of its own to the bench's 10 ms cycle. A loop paced by its own
+    real-time clock (the Module II node) sets False: ``exchange`` then returns the newest
+    measurement at once (at most one status cycle old) and never eats into the loop's budget.
+    """
 
 
 DEFAULT_CLIENT = ClientConfig()
@@ -288,8 +294,13 @@ class BenchDrivetrain:
             speed_radps = (mech.signals["ShaftSpeed"] / RPM_PER_RADPS) if mech else 0.0
             self._setpoint = self._setpoints_for(command, speed_radps)
             # Wait for a measurement this exchange has not returned yet (paces a loop that
-            # runs faster than the bench's 10 ms status cycle).
-            while self._mech_seq <= self._returned_seq:
+            # runs faster than the bench's 10 ms status cycle), or, in a self-paced loop, only
+            # when the newest one is more than two cycles old.
+            mech_age = self._clock() - mech.time_s if mech else math.inf
+            must_wait = self.config.wait_for_fresh_status or mech_age > self.cycle_s * 2
+            if must_wait and not self.config.wait_for_fresh_status:
+                self._returned_seq = self._mech_seq  # too old to return: wait for a new one
+            while must_wait and self._mech_seq <= self._returned_seq:
                 left = deadline - self._clock()
                 if left <= 0:
                     self._setpoint = _Setpoint(time_s=self._clock())

@@ -129,3 +129,16 @@ def test_health_percentiles_agree_with_numpy() -> None:
     p50, p99 = _percentiles(values)
     assert (p50, p99) == pytest.approx(tuple(np.percentile(np.asarray(values), [50, 99])))
     assert _percentiles(array("d")) == (None, None)
+
+
+def test_a_self_paced_loop_gets_the_newest_measurement_without_waiting(bench: Bench) -> None:
+    config = ClientConfig(status_timeout_s=2.0, stale_command_s=0.5, wait_for_fresh_status=False)
+    with BenchDrivetrain.open(bench.spec, SCALING, config) as client:
+        states = [client.exchange(DrivetrainCommand(100.0, 0.0, 0.0, 0.01)) for _ in range(200)]
+        # 200 calls back to back: far fewer status frames than calls, the same one repeated.
+        assert len({s.wheel_torque_nm for s in states}) < 200
+        for _ in range(30):  # paced by the caller's clock
+            time.sleep(0.01)
+            state = client.exchange(DrivetrainCommand(100.0, 0.0, 0.0, 0.01))
+        assert state.wheel_torque_nm == pytest.approx(100.0, rel=0.05)
+        assert client.health()["faults_seen"] == []
