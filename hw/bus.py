@@ -15,7 +15,7 @@ from typing import Any
 
 import can
 
-from sim.errors import BenchError
+from sim.errors import BenchError, ConfigError
 
 DEFAULT_BITRATE = 500_000
 """Bit rate of the MiniHiL bus [bit/s]."""
@@ -108,3 +108,31 @@ def read_log(path: Path | str) -> list[can.Message]:
         return list(can.LogReader(str(path)))
     except (OSError, ValueError) as err:
         raise BenchError(f"{path}: cannot read the CAN log: {err}") from err
+
+
+def spec_from_options(
+    interface: str | None,
+    channel: str | None,
+    bitrate: int | None = None,
+    *,
+    where: str = "options",
+) -> BusSpec | None:
+    """The bench's bus from ``--can-interface/--can-channel/--can-bitrate`` (or a config file).
+
+    Both None: ``None`` (start the embedded software bench). One without the other is a
+    ``ConfigError`` naming ``where``.
+    """
+    if interface is None and channel is None:
+        if bitrate is not None:
+            raise ConfigError(f"{where}: a CAN bitrate needs --can-interface and --can-channel")
+        return None
+    if interface is None or channel is None:
+        missing = "--can-interface" if interface is None else "--can-channel"
+        raise ConfigError(
+            f"{where}: {missing} is missing (give both, or neither for the built-in software bench)"
+        )
+    if interface == "udp_multicast":
+        raise ConfigError(f"{where}: udp_multicast leaves this machine; use remote or an adapter")
+    if bitrate is not None and bitrate <= 0:
+        raise ConfigError(f"{where}: CAN bitrate {bitrate} must be positive")
+    return BusSpec(interface=interface, channel=channel, bitrate=bitrate or DEFAULT_BITRATE)

@@ -18,12 +18,12 @@ import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from hw.bus import DEFAULT_BITRATE, BusSpec
 from hw.client import DEFAULT_CLIENT, BenchDrivetrain, ClientConfig
 from hw.emulator import DEFAULT_WATCHDOG_S
-from hw.scaling import BenchScaling
+from hw.scaling import BenchScaling, VehicleMotorRating, derive_scaling
 from hw.service import READY_LINE
 from sim.errors import BenchError
 
@@ -215,3 +215,57 @@ def bench_drivetrain(
         client = BenchDrivetrain.open(spec, scaling, config, log_path=can_log)
         stack.callback(client.close)
         yield client
+
+
+class BenchSession:
+    """What Module II's node holds for a bench run: the drivetrain, its signals, its health.
+
+    ``BenchSession.open(preset)`` derives the scaling from the preset's motor and vehicle,
+    starts the embedded software bench when ``spec`` is None, connects and resets the bench;
+    ``close()`` commands zero torque, disconnects and stops what it started. For a node loop
+    that has no ``with`` around it.
+    """
+
+    def __init__(self, stack: contextlib.ExitStack, drivetrain: BenchDrivetrain) -> None:
+        self._stack = stack
+        self.drivetrain = drivetrain
+        self.embedded = (
+            drivetrain.spec.interface == "remote"
+            and drivetrain.spec.channel.startswith(f"ws://{LOOPBACK}:")
+        )
+
+    @classmethod
+    def open(
+        cls,
+        preset: Any,
+        spec: BusSpec | None = None,
+        *,
+        config: ClientConfig = DEFAULT_CLIENT,
+        can_log: Path | None = None,
+        seed: int = 0,
+        timeout_ms: float = DEFAULT_WATCHDOG_S * 1000.0,
+    ) -> BenchSession:
+        scaling = derive_scaling(VehicleMotorRating.from_preset(preset))
+        stack = contextlib.ExitStack()
+        try:
+            drivetrain = stack.enter_context(
+                bench_drivetrain(
+                    scaling, spec, config=config, can_log=can_log, seed=seed, timeout_ms=timeout_ms
+                )
+            )
+        except BaseException:
+            stack.close()
+            raise
+        return cls(stack, drivetrain)
+
+    def signals(self) -> dict[str, float]:
+        """Bench signals of the newest measurement, for ``signals.parquet``."""
+        return self.drivetrain.latest_signals()
+
+    def health(self) -> dict[str, Any]:
+        """Bench health for ``run.json`` (frame rates, missed frames, faults, scaling)."""
+        return {**self.drivetrain.health(), "embedded": self.embedded}
+
+    def close(self) -> None:
+        """Zero torque, disconnect, and stop the embedded bench if this session started it."""
+        self._stack.close()

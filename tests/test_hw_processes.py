@@ -222,3 +222,19 @@ def test_embedded_default_starts_and_stops_both_processes() -> None:
         pids = (bench.server_pid, bench.emulator_pid)
         assert all(_alive(p) for p in pids)
     assert not any(_alive(p) for p in pids)
+
+
+def test_bench_session_for_a_module_ii_node() -> None:
+    from hw.launch import BenchSession
+    from sim.presets import load_preset
+
+    session = BenchSession.open(load_preset("paper"), config=CLIENT, timeout_ms=WATCHDOG_MS)
+    try:
+        drive(session.drivetrain, 150.0, 20)
+        assert "bench_shaft_speed_rpm" in session.signals()
+        health = session.health()
+        assert health["embedded"] is True
+        assert health["scaling"]["vehicle_motor"]["peak_torque_nm"] == 100.0
+    finally:
+        session.close()
+    session.close()  # idempotent

@@ -77,3 +77,16 @@ def test_from_preset_and_as_dict() -> None:
         VehicleMotorRating.from_preset(SimpleNamespace(name="x"))
     with pytest.raises(ConfigError, match="peak_torque_nm"):
         derive_scaling(VehicleMotorRating(peak_torque_nm=0.0))
+
+
+def test_can_options_give_a_bus_spec_or_the_embedded_default() -> None:
+    from hw.bus import BusSpec, spec_from_options
+
+    assert spec_from_options(None, None) is None
+    assert spec_from_options("pcan", "PCAN_USBBUS1", 250_000) == BusSpec(
+        "pcan", "PCAN_USBBUS1", 250_000
+    )
+    with pytest.raises(ConfigError, match="--can-channel is missing"):
+        spec_from_options("socketcan", None, where="xilbench run B1")
+    with pytest.raises(ConfigError, match="udp_multicast"):
+        spec_from_options("udp_multicast", "239.0.0.1")
