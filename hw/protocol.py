@@ -176,7 +176,10 @@ class FrameEncoder:
             frame_checksum(message.frame_id, payload) if checksum is None else checksum
         )
         payload = message.encode(values)
-        return can.Message(arbitration_id=message.frame_id, data=payload, is_extended_id=False)
+        # is_rx=False: the encoder makes what this node transmits (the log shows its direction).
+        return can.Message(
+            arbitration_id=message.frame_id, data=payload, is_extended_id=False, is_rx=False
+        )
 
 
 class Reject(enum.Enum):

@@ -225,6 +225,9 @@ def test_can_log_reads_back(tmp_path: Path, suffix: str) -> None:
     assert len(frames) == log.frames == 20 + 20 + 20 + 2  # commands, mech, elec, therm
     ids = {f.arbitration_id for f in frames}
     assert ids == {0x100, 0x200, 0x201, 0x202}
+    # The host logged its commands as transmitted and the bench's status as received.
+    assert all(not f.is_rx for f in frames if f.arbitration_id == 0x100)
+    assert all(f.is_rx for f in frames if f.arbitration_id != 0x100)
     decoder = FrameDecoder((CMD,))
     commands = [decoder.decode(f, 0.0) for f in frames if f.arbitration_id == 0x100]
     assert all(c is not None and c.signals["CmdDriveTorque"] == 1.0 for c in commands)
