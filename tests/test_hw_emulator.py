@@ -6,6 +6,7 @@ that instant, so the results do not depend on how fast this machine is.
 """
 
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from uuid import uuid4
 
@@ -28,16 +29,17 @@ from hw.protocol import (
 )
 
 TICK = 0.001
+RIG_CONFIG = EmulatorConfig(seed=3)
 
 
 class Rig:
     """Host and bench on one virtual channel; ``run`` steps the injected time."""
 
-    def __init__(self, log: TrafficLog | None = None) -> None:
+    def __init__(self, log: TrafficLog | None = None, config: EmulatorConfig = RIG_CONFIG) -> None:
         channel = f"hw-test-{uuid4()}"
         self.host = can.Bus(interface="virtual", channel=channel)
         self.bench_bus = can.Bus(interface="virtual", channel=channel)
-        self.emulator = BenchEmulator(EmulatorConfig(seed=3))
+        self.emulator = BenchEmulator(config)
         self.encoder = FrameEncoder()
         self.decoder = FrameDecoder(STATUS_FRAMES)
         self.log = log
@@ -175,6 +177,29 @@ def test_overspeed_trips_the_bench() -> None:
         assert r.fault_bit("FaultOverSpeed") == 1
         peak = max(d.signals["ShaftSpeed"] for d in r.mech)
         assert peak < 6200
+    finally:
+        r.close()
+
+
+def test_overtemperature_trips_and_resets_only_once_cooled() -> None:
+    # A small heat capacity (τ_th = 1.2 K/W · 5 J/K = 6 s) so that it happens in seconds.
+    params = replace(DEFAULT_BENCH, thermal_capacitance_j_per_k=5.0)
+    r = Rig(config=EmulatorConfig(params=params, seed=1))
+    try:
+        hold = {"CmdEnable": 1.0, "CmdDriveTorque": 10.0, "CmdLoadTorque": 10.0}  # stalled
+        for _ in range(100):
+            r.run(0.1, hold)
+            if r.emulator.state is BenchState.FAULT:
+                break
+        r.run(0.02, hold)
+        assert r.state() is BenchState.FAULT
+        assert r.fault_bit("FaultOverTemp") == 1
+        assert r.emulator.shaft.drive_winding_c > params.overtemp_c - 1
+        r.run(0.05, {"CmdReset": 1.0})
+        assert r.state() is BenchState.FAULT  # still hot: the cause is not gone
+        r.run(10.0, {})  # cool down with torque off (commands keep coming, enable off)
+        r.run(0.05, {"CmdReset": 1.0})
+        assert r.state() is BenchState.STANDBY
     finally:
         r.close()
 
