@@ -168,6 +168,14 @@ def test_setpoint_beyond_table7_trips_the_bench(rig: Rig) -> None:
     assert rig.emulator.shaft.drive_torque_nm == pytest.approx(0.0, abs=1e-3)
 
 
+def test_speed_mode_follows_the_setpoint_and_refuses_one_beyond_6000(rig: Rig) -> None:
+    rig.run(1.0, {"CmdEnable": 1.0, "CmdDriveMode": 1.0, "CmdDriveSpeed": 1500.0})
+    assert rig.mech[-1].signals["ShaftSpeed"] == pytest.approx(1500.0, abs=5.0)
+    rig.run(0.05, {"CmdEnable": 1.0, "CmdDriveMode": 1.0, "CmdDriveSpeed": 7000.0})
+    assert rig.state() is BenchState.FAULT
+    assert rig.fault_bit("FaultSetpointLimit") == 1
+
+
 def test_overspeed_trips_the_bench() -> None:
     r = Rig()
     try:
