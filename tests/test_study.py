@@ -76,6 +76,11 @@ def test_study_report_has_every_table(runs: dict[str, list[StoredRun]], tmp_path
     assert "![Figure 14: vehicle speed](boxplot_vehicle_speed_mps.png)" in report.read_text()
     assert json.loads((report.parent / "study.json").read_text())["levels"]
     assert not list((tmp_path / "out").glob(".*"))
+    # A second study into the same folder replaces the report whole.
+    (report.parent / "stale.txt").write_text("old")
+    assert write_study(study, tmp_path / "out") == report
+    assert not (report.parent / "stale.txt").exists()
+    assert not list((tmp_path / "out").glob(".*"))
 
 
 def test_a_group_that_cannot_be_compared_is_said_not_fatal(
