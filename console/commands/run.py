@@ -6,11 +6,12 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-from console.recording import RerunRecorder
-from link.run import FanOut, RunRequest, SampleBatch, execute_run
 from sim.errors import ConfigError, RunAbortedError
+
+if TYPE_CHECKING:  # the run's own modules load in main(): `xilbench --help` stays fast
+    from link.run import SampleBatch
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -80,6 +81,9 @@ def _options(pairs: list[str]) -> dict[str, str]:
 
 
 def main(args: argparse.Namespace) -> int:
+    from console.recording import RerunRecorder
+    from link.run import FanOut, RunRequest, execute_run
+
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(f"--duration must be positive, got {args.duration:g}")
     viewer = None if args.viewer in ("", "none") else args.viewer
