@@ -101,6 +101,8 @@ class ProfileDelay:
     loss_rate: float
     target_mean_s: float
     target_sd_s: float
+    correlation_time_s: float = 0.0
+    """Time constant of the body's slow wander [s]; 0: independent draws per exchange."""
     spec: str = "profile"
 
     def draw(self, n: int, seed: int) -> LinkDraw:
@@ -110,7 +112,12 @@ class ProfileDelay:
         excess = self.body_mean_s - self.min_s
         shape = (excess / self.body_sd_s) ** 2
         scale = self.body_sd_s**2 / excess
-        rtt = self.min_s + r_body.gamma(shape, scale, n)
+        if self.correlation_time_s > 0:
+            rtt = self.min_s + _correlated_gamma(
+                r_body, n, shape, scale, math.exp(-EXCHANGE_S / self.correlation_time_s)
+            )
+        else:
+            rtt = self.min_s + r_body.gamma(shape, scale, n)
         spikes = r_spike.random(n) < self.spike_prob
         rtt[spikes] = r_spike.uniform(self.spike_min_s, self.max_s, int(spikes.sum()))
         rtt = np.clip(rtt, self.min_s, self.max_s)
@@ -137,6 +144,22 @@ class ReplayDelay:
 
 
 DelayModel = NoDelay | FixedDelay | ProfileDelay | ReplayDelay
+EXCHANGE_S = 0.01
+
+
+def _correlated_gamma(
+    rng: np.random.Generator, n: int, shape: float, scale: float, rho: float
+) -> np.ndarray:
+    """Gamma-distributed draws that wander slowly: a Gaussian AR(1) with lag-one correlation
+    ``rho`` mapped through the normal CDF and the gamma quantile (a Gaussian copula), so the
+    marginal distribution is exactly the gamma body, whatever ``rho``."""
+    from scipy.signal import lfilter
+    from scipy.stats import gamma, norm
+
+    e = rng.standard_normal(n)
+    z = lfilter([math.sqrt(1.0 - rho * rho)], [1.0, -rho], e, zi=[rho * e[0]])[0]
+    z[0] = e[0]
+    return np.asarray(gamma.ppf(norm.cdf(z), shape, scale=scale))
 
 
 def fit_profile(
@@ -171,6 +194,7 @@ _PROFILE_KEYS = {
     "spike_min_s": float,
     "loss_rate": float,
 }
+_OPTIONAL_KEYS = {"correlation_time_s": 0.0}
 
 
 def load_profile(ref: str) -> ProfileDelay:
@@ -205,9 +229,10 @@ def load_profile(ref: str) -> ProfileDelay:
 
 def _profile_from_table(source: str, name: str, table: dict[str, Any]) -> ProfileDelay:
     vals: dict[str, Any] = {}
-    for key in sorted(set(table) - set(_PROFILE_KEYS)):
+    for key in sorted(set(table) - set(_PROFILE_KEYS) - set(_OPTIONAL_KEYS)):
         raise ConfigError(f"{source}: [profile] unknown key {key!r}")
-    for key, typ in _PROFILE_KEYS.items():
+    table = {**_OPTIONAL_KEYS, **table}
+    for key, typ in {**_PROFILE_KEYS, **dict.fromkeys(_OPTIONAL_KEYS, float)}.items():
         if key not in table:
             raise ConfigError(f"{source}: [profile] missing key {key!r}")
         v = table[key]
@@ -251,6 +276,7 @@ def _profile_from_table(source: str, name: str, table: dict[str, Any]) -> Profil
         loss_rate=vals["loss_rate"],
         target_mean_s=vals["mean_s"],
         target_sd_s=vals["sd_s"],
+        correlation_time_s=vals["correlation_time_s"],
     )
 
 

@@ -88,3 +88,20 @@ def test_bad_profile_values(tmp_path: Path) -> None:
 def test_bad_specs(spec: str) -> None:
     with pytest.raises(ConfigError):
         parse_link_spec(spec, where="configs.toml [X].link")
+
+
+def test_correlated_profile_keeps_the_distribution_and_reorders_less(tmp_path: Path) -> None:
+    from link.node import newest_usable, usable_from
+
+    good = (Path(__file__).parents[1] / "link/profiles/internet-cn-de.toml").read_text()
+    path = tmp_path / "slow.toml"
+    path.write_text(good + "correlation_time_s = 2.0\n")
+    slow, fast = parse_link_spec(f"profile:{path}"), parse_link_spec("profile:internet-cn-de")
+    used = {}
+    for name, model in (("slow", slow), ("fast", fast)):
+        d = model.draw(180_001, seed=1)
+        assert d.roundtrip_s.mean() == pytest.approx(0.5205, rel=0.05)
+        assert d.roundtrip_s.std() == pytest.approx(0.2513, rel=0.05)
+        need = newest_usable(usable_from(d.forward_ns), d.lost_forward, 180_001)
+        used[name] = len(np.unique(need[need >= 0]))
+    assert used["slow"] > 2 * used["fast"]
