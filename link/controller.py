@@ -156,7 +156,7 @@ class Controller:
         self.done: dict[str, dict[str, Any]] = {}
         self.aborted: dict[str, str] = {}
         self.abort_reason: str | None = None
-        self._lost_first = False
+        self._lost_first: str | None = None
         self.bad_messages = 0
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.running = False
@@ -202,9 +202,9 @@ class Controller:
                 self.aborted[who] = msg.body
                 # A node that gives up says why, and then leaves: its reason is the better one
                 # even if its liveliness token was seen to go first.
-                if self.abort_reason is None or self._lost_first:
+                if self.abort_reason is None or self._lost_first == who:
                     self.abort_reason = f"node {who}: {msg.body}"
-                    self._lost_first = False
+                    self._lost_first = None
             else:
                 self.bad_messages += 1
             self.cond.notify_all()
@@ -223,7 +223,7 @@ class Controller:
                     and self.abort_reason is None
                 ):
                     self.abort_reason = f"lost node {who} (it stopped answering)"
-                    self._lost_first = True
+                    self._lost_first = who
             self.cond.notify_all()
 
     # ------------------------------------------------------------ processes

@@ -113,8 +113,8 @@ def test_short_real_time_run_records_loop_health(tmp_path: Path) -> None:
     assert len(rtt) >= 195 and (rtt >= 0.4).all() and (rtt < 0.6).all()
 
 
-@pytest.mark.parametrize("how", ["kill", "hang"])
-def test_lost_node_aborts_the_run_and_keeps_the_data(tmp_path: Path, how: str) -> None:
+@pytest.mark.parametrize(("how", "role"), [("kill", "II"), ("hang", "II"), ("kill", "I")])
+def test_lost_node_aborts_the_run_and_keeps_the_data(tmp_path: Path, how: str, role: str) -> None:
     obs = Recorder()
     errors: list[RunAbortedError] = []
 
@@ -128,20 +128,20 @@ def test_lost_node_aborts_the_run_and_keeps_the_data(tmp_path: Path, how: str) -
     th.start()
     try:
         assert obs.samples.wait(30), obs.events
-        pid = obs.pid("II")
+        pid = obs.pid(role)
         os.kill(pid, signal.SIGKILL if how == "kill" else signal.SIGSTOP)
         th.join(30)
         assert not th.is_alive()
     finally:
         if how == "hang":  # the controller kills a node that does not exit; make sure
             with contextlib.suppress(ProcessLookupError):
-                os.kill(obs.pid("II"), signal.SIGKILL)
+                os.kill(obs.pid(role), signal.SIGKILL)
         th.join(10)
     assert errors, "the run should end with RunAbortedError"
-    assert "node II" in str(errors[0])
+    assert f"node {role}" in str(errors[0])
     stored = load_run(errors[0].run_dir)  # type: ignore[arg-type]
     assert stored.status == "aborted"
-    assert "node II" in stored.meta["reason"]
+    assert stored.meta["reason"].startswith(f"lost node {role} ")
     assert 100 <= len(stored.signals) < 6001
     assert len(stored.link) > 0 and stored.meta["link"]["received"] > 0
 
