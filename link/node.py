@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 import heapq
+import itertools
 import os
 import sys
 import threading
@@ -287,7 +288,7 @@ class _Run:
         self.start_wall_ns: int | None = None
         self.peer_seen = False
         self.last_rx_ns = node.clock()
-        self.seq = 0
+        self._seqs = itertools.count(1)
         model = parse_link_spec(setup.link) if setup.emulate else NoDelay()
         self.draw: LinkDraw = model.draw(self.n + 1, setup.seed)
         if self.role == w.Role.I:
@@ -322,8 +323,7 @@ class _Run:
     # ------------------------------------------------------------ plumbing
 
     def _next_seq(self) -> int:
-        self.seq += 1
-        return self.seq
+        return next(self._seqs)  # called from several threads; next() on a count is atomic
 
     def _decode(self, sample: zenoh.Sample) -> w.Message | None:
         try:
@@ -456,10 +456,7 @@ class _Run:
                 self._publish_echo(echoes)
 
     def _publish_echo(self, echoes: list[w.EchoRecord]) -> None:
-        step = 0
-        self.pub_echo.put(
-            w.encode_echo(self.rid, self._next_seq(), step, self.node.clock(), echoes)
-        )
+        self.pub_echo.put(w.encode_echo(self.rid, self._next_seq(), 0, self.node.clock(), echoes))
 
     def _on_echo(self, sample: zenoh.Sample) -> None:
         msg = self._decode(sample)
@@ -581,7 +578,6 @@ class _Run:
             subs.append(s.declare_subscriber(keys.coupling(rid, "echo"), self._on_echo))
         token = s.liveliness().declare_token(keys.run_alive(rid, self.role.name))
         delivery: threading.Thread | None = None
-        t0 = time.perf_counter()
         try:
             timeout = self.setup.peer_timeout_s
             with self.cond:
@@ -634,7 +630,6 @@ class _Run:
                 sub.undeclare()
             self.pub_out.undeclare()
             self.pub_echo.undeclare()
-            _ = t0
 
     def _check_abort(self) -> None:
         if self.abort_reason is not None:

@@ -136,6 +136,23 @@ def test_remote_node_over_tls(tmp_path: Path, test_ca: Path, procs: list) -> Non
     assert procs[0].wait(15) == 0  # the remote node ran its one run and left
 
 
+def test_remote_node_in_real_time_uses_the_real_network(tmp_path: Path, procs: list) -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    procs.append(_start("node", "II", "--listen", ep, "--wait", "60"))
+    req = RunRequest(
+        config="A4",
+        duration_s=2.0,
+        mode="realtime",
+        runs_dir=tmp_path / "runs",
+        options={"model": "toy", "endpoint": ep},
+    )
+    run = load_run(execute_run(req))
+    assert run.status == "complete" and run.meta["link"]["model"] == "real network"
+    rtt = run.link["rtt_s"].dropna()
+    assert len(rtt) >= 190 and (rtt < 0.2).all()  # loopback, not the emulated A4 profile
+    assert set(run.health["node"]) == {"I", "II"}
+
+
 def test_tls_without_the_ca_does_not_connect(tmp_path: Path, test_ca: Path, procs: list) -> None:
     ep = f"tls/localhost:{free_port()}"
     procs.append(
