@@ -427,6 +427,7 @@ class Controller:
             if self._wait(lambda: len(self.done) == 2, 0.2):
                 break
             if self.abort_reason is not None:
+                self.on_event("error", f"fault: {self.abort_reason}; stopping the run")
                 return
             if self.stop_event.is_set() and not stop_sent:
                 self._ctl(session, w.Kind.STOP, "stopped by the operator")
