@@ -650,6 +650,8 @@ class _Run:
         got = self.in_got
         clock = self.node.clock
         progress_timeout_ns = int(self.setup.peer_timeout_s * 1e9)
+        with self.cond:
+            self.last_rx_ns = clock()  # the silence clock starts with the run, not the setup
         for k in range(self.n):
             s = int(need[k])
             if s >= 0 and not got[s]:
