@@ -48,7 +48,7 @@ def default_recorder(request: RunRequest) -> RunObserver | None:
 
 
 class XilbenchApp(App[None]):
-    CSS_PATH = "console.tcss"
+    CSS_PATH = Path(__file__).with_name("console.tcss")  # absolute: subclasses live elsewhere
     TITLE = "xilbench"
     SUB_TITLE = "distributed XiL console"
     BINDINGS: ClassVar[list[BindingType]] = [

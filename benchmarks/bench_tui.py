@@ -1,0 +1,143 @@
+"""The console's cost: an accelerated A1 run with the TUI open and streaming to a Rerun viewer
+against the same run headless (goal: at most 20 % less real-time factor), and in real time how
+far the screen trails the newest sample (goal: at most 0.5 s). Both measured in this script.
+
+    uv run python benchmarks/bench_tui.py [--duration 300] [--realtime 20]
+
+The TUI runs in Textual's headless test driver (all widgets update and render; no terminal
+output). The real-time source is A1 paced to the wall clock sample by sample (0.1 s chunks):
+A1 itself only runs accelerated, the real-time configurations need the link nodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import statistics
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from analysis.runstore import load_run
+from console.recording import RerunRecorder
+from console.tui.app import XilbenchApp
+from console.viewer import ViewerServer
+from link.run import RunObserver, RunRequest, SampleBatch, execute_run
+
+
+def headless(duration: float, runs: Path) -> float:
+    """Real-time factor of a headless run that writes its recording (as `xilbench run`)."""
+    path = execute_run(RunRequest("A1", duration_s=duration, runs_dir=runs), RerunRecorder())
+    return float(load_run(path).meta["realtime_factor"])
+
+
+async def with_tui(duration: float, runs: Path, viewer: ViewerServer) -> float:
+    app = XilbenchApp(runs_dir=runs)
+    async with app.run_test(size=(100, 30)) as pilot:
+        app.query_one("#duration").value = f"{duration:g}"  # type: ignore[attr-defined]
+        app.query_one("#viewer").value = viewer.grpc_url  # type: ignore[attr-defined]
+        await pilot.press("s")
+        await app.workers.wait_for_complete()
+        await pilot.pause()
+        assert app.model.state == "complete", app.model.reason
+        return float(load_run(app.model.run_dir.parent / app.model.run_id).meta["realtime_factor"])  # type: ignore[union-attr]
+
+
+class Paced:
+    """Delivers each batch in 0.1 s chunks at the wall time of its samples (a real-time run)."""
+
+    def __init__(self, inner: RunObserver) -> None:
+        self.inner = inner
+        self.t0 = 0.0
+
+    def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
+        self.t0 = time.monotonic()
+        self.inner.on_start(run_id, run_dir, duration_s)
+
+    def on_samples(self, batch: SampleBatch) -> None:
+        for i in range(0, len(batch.time_s), 10):
+            part = slice(i, i + 10)
+            t_last = float(batch.time_s[part][-1])
+            delay = self.t0 + t_last - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            self.inner.on_samples(
+                SampleBatch(batch.time_s[part], {k: v[part] for k, v in batch.columns.items()})
+            )
+
+    def on_event(self, level, text):  # type: ignore[no-untyped-def]
+        self.inner.on_event(level, text)
+
+    def on_finish(self, status: str, reason: str | None) -> None:
+        self.inner.on_finish(status, reason)
+
+
+class LagApp(XilbenchApp):
+    """Records, at every screen update, how old the newest shown sample is."""
+
+    def __init__(self, runs: Path, pacer: list[Paced]) -> None:
+        def run_fn(req: RunRequest, obs: RunObserver | None, stop: threading.Event | None) -> Path:
+            assert obs is not None
+            pacer.append(Paced(obs))
+            return execute_run(req, pacer[-1], stop)
+
+        super().__init__(runs_dir=runs, run_fn=run_fn)
+        self.pacer = pacer
+        self.sample_age: list[float] = []
+
+    def _refresh_live(self, extra):  # type: ignore[no-untyped-def]
+        super()._refresh_live(extra)
+        if self.pacer and self.model.samples and self.model.state == "running":
+            self.sample_age.append(time.monotonic() - (self.pacer[-1].t0 + self.model.sim_time_s))
+
+
+async def realtime_lag(
+    duration: float, runs: Path, viewer: ViewerServer
+) -> tuple[list[float], list[float]]:
+    app = LagApp(runs, [])
+    async with app.run_test(size=(100, 30)) as pilot:
+        app.query_one("#duration").value = f"{duration:g}"  # type: ignore[attr-defined]
+        app.query_one("#viewer").value = viewer.grpc_url  # type: ignore[attr-defined]
+        await pilot.press("s")
+        await app.workers.wait_for_complete()
+        await pilot.pause()
+        return app.display_lags, app.sample_age
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--duration", type=float, default=300.0, help="accelerated run, sim s")
+    ap.add_argument("--realtime", type=float, default=20.0, help="real-time run, s")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp, ViewerServer() as viewer:
+        runs = Path(tmp)
+        headless(5.0, runs)  # compile (numba) and warm caches first
+        rtf_h, rtf_t = [], []
+        for _ in range(args.repeat):  # interleaved, so drift in machine load hits both
+            rtf_h.append(headless(args.duration, runs))
+            rtf_t.append(asyncio.run(with_tui(args.duration, runs, viewer)))
+        h, t = statistics.median(rtf_h), statistics.median(rtf_t)
+        loss = 1.0 - t / h
+        print(f"accelerated A1, {args.duration:g} s of cycle, median of {args.repeat}:")
+        print(f"  headless (recording.rrd)             RTF {h:7.1f}x  {[round(x) for x in rtf_h]}")
+        print(f"  TUI + Rerun streaming to a viewer    RTF {t:7.1f}x  {[round(x) for x in rtf_t]}")
+        print(f"  loss of real-time factor             {100 * loss:5.1f} %   (goal <= 20 %)")
+        lags, ages = asyncio.run(realtime_lag(args.realtime, runs, viewer))
+        lag, age = np.array(lags), np.array(ages)
+        print(f"real time, {args.realtime:g} s, {len(lag)} screen updates:")
+        print(
+            f"  sample reaches observer -> on screen  median {np.median(lag):.3f} s, "
+            f"p99 {np.percentile(lag, 99):.3f} s, max {lag.max():.3f} s"
+        )
+        print(
+            f"  newest sample's age when shown        median {np.median(age):.3f} s, "
+            f"p99 {np.percentile(age, 99):.3f} s, max {age.max():.3f} s   (goal <= 0.5 s)"
+        )
+
+
+if __name__ == "__main__":
+    main()
