@@ -167,6 +167,12 @@ def execute_run(
     meta = base_meta(
         run_id, cfg, cycle, preset, mode=request.mode, seed=request.seed, duration_s=duration
     )
+    if cfg.coupling == "network":
+        from link.netrun import run_network
+
+        return run_network(
+            request, cfg, observer, stop, writer=writer, meta=meta, duration_s=duration
+        )
     meta["sites"] = [{"module": "I+II", "site": "local", "process": os.getpid()}]
     writer.write_meta(meta)
     observer.on_start(run_id, writer.dir, duration)
