@@ -15,7 +15,7 @@ import numpy as np
 from scipy import stats
 
 from analysis.runstore import StoredRun, load_run
-from analysis.synthetic import synthetic_signals, write_synthetic_run
+from analysis.synthetic import write_synthetic_run
 from analysis.transparency import DEFAULT_SIGNALS, compare_runs
 
 N = 180_001

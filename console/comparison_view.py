@@ -49,21 +49,76 @@ def box_data(runs: list[tuple[str, StoredRun]]) -> dict[str, dict[str, np.ndarra
 def compare(run_ref: str | Path, baseline_ref: str | Path, runs_dir: Path) -> ComparisonView:
     """Compare one run against a baseline; ``AnalysisError`` if it cannot be done."""
     try:
-        from analysis import transparency  # type: ignore[attr-defined,unused-ignore]
+        from analysis.report import render
+        from analysis.transparency import compare_runs
     except ImportError as err:
         raise AnalysisUnavailableError("analysis not available in this build") from err
     run = load_run(run_ref, runs_dir)
     baseline = load_run(baseline_ref, runs_dir)
-    result = transparency.compare_runs([baseline, run], baseline=baseline)
-    return _view(result, run, baseline)
-
-
-def _view(result: Any, run: StoredRun, baseline: StoredRun) -> ComparisonView:
-    tables = [(str(k), v) for k, v in dict(getattr(result, "tables", {})).items()]
+    report = compare_runs([run], baseline)
     return ComparisonView(
         title=f"{run.run_id} ({run.config}) vs baseline {baseline.run_id} ({baseline.config})",
-        verdict=str(getattr(result, "verdict", "")),
-        tables=tables,
+        verdict=verdict_text(report, run.config),
+        tables=result_tables(report),
         boxes=box_data([(f"{baseline.config} base", baseline), (run.config, run)]),
-        report_md=str(result.to_markdown()) if hasattr(result, "to_markdown") else "",
+        report_md=render(report, "md"),
     )
+
+
+def verdict_text(report: Any, config: str) -> str:
+    """Transparency level per signal for ``config`` (Figure 18's row), then the weaknesses."""
+    levels = report.levels()
+    parts = [f"{_short(sig)} {by.get(config, '?').upper()}" for sig, by in levels.items()]
+    text = f"{config}: " + " · ".join(parts)
+    if report.weaknesses:
+        text += "\n" + "\n".join(f"weakness: {w}" for w in report.weaknesses)
+    return text
+
+
+def _short(signal: str) -> str:
+    return {
+        "vehicle_speed_mps": "speed",
+        "fc_power_w": "FC power",
+        "battery_power_w": "battery power",
+        "motor_torque_nm": "motor torque",
+    }.get(signal, signal)
+
+
+def result_tables(report: Any) -> list[tuple[str, pd.DataFrame]]:
+    """The report's results as tables the screen shows (the full text goes to the export)."""
+    # p(ac): the autocorrelation-aware test of the mean difference; VD A: Vargha–Delaney A.
+    dev_rows, test_rows = [], []
+    for sig, r in report.results.items():
+        test_rows.append(
+            {
+                "signal": _short(sig),
+                "Levene F": r.levene.statistic,
+                "Levene p": r.levene.pvalue,
+                "KW H": r.kruskal.statistic,
+                "KW p": r.kruskal.pvalue,
+                "ε²": r.kruskal.epsilon_squared,
+            }
+        )
+        for d in r.deviations:
+            dev_rows.append(
+                {
+                    "signal [unit]": f"{_short(sig)} [{r.unit}]",
+                    "config": d.config,
+                    "SD diff": d.errors.sd_diff,
+                    "RMSE": d.errors.rmse,
+                    "NRMSE": "n/a" if d.errors.nrmse is None else d.errors.nrmse,
+                    "lag s": d.lag.lag_s,
+                    "p(ac)": d.mean_test.pvalue,
+                    "VD A": d.vd_a,
+                    "Adj.Sig": d.adj_sig,
+                    "equiv": "yes" if d.equivalent else "no",
+                    "level": d.level.upper(),
+                }
+            )
+    return [
+        (
+            "Deviation from the baseline, per signal (Tables 10–13 and beyond)",
+            pd.DataFrame(dev_rows),
+        ),
+        ("Variance and distribution tests (Tables 14–17)", pd.DataFrame(test_rows)),
+    ]

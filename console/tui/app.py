@@ -162,7 +162,7 @@ class XilbenchApp(App[None]):
             return
         cfg = self.configs[request.config]
         nodes = {"I+II": "in-process"} if cfg.coupling == "direct" else {}
-        self.model.begin(request.config, request.mode, nodes)
+        self.model.begin(request.config, request.mode, nodes, networked=cfg.coupling != "direct")
         self.live_pane.clear()
         self.observer = TuiObserver(self.post_message, self.update_interval_s, self.clock)
         self.recorder = recorder
@@ -209,8 +209,8 @@ class XilbenchApp(App[None]):
             meta = load_run(path).meta
             status, reason = str(meta.get("status", "?")), meta.get("reason")
         except XilbenchError as err:
-            status, reason = "failed", str(err)
-        self.post_message(RunFinished(status, reason, path=path))
+            meta, status, reason = {}, "failed", str(err)
+        self.post_message(RunFinished(status, reason, path=path, link=meta.get("link")))
 
     def action_stop(self) -> None:
         if not self.model.active or self.stop_event is None:
@@ -272,6 +272,8 @@ class XilbenchApp(App[None]):
     def on_run_finished(self, message: RunFinished) -> None:
         self._refresh_live([])
         self.model.finished(message.status, message.reason)
+        if message.link:
+            self.model.link_summary(message.link)
         lines = []  # the run itself logs how it ended
         if message.error:
             lines = [LogLine("error", message.error, self.model.sim_time_s)]

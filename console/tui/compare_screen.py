@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
+from rich.text import Text
 from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
@@ -15,6 +16,7 @@ from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, Static
 from textual_plotext import PlotextPlot
 
+from analysis.files import write_text_atomic
 from console.comparison_view import AnalysisUnavailableError, ComparisonView, compare
 from sim.errors import XilbenchError
 
@@ -44,8 +46,8 @@ class CompareScreen(Screen[None]):
                 f"[b]{self.run_id}[/] vs baseline [b]{self.baseline_id}[/]", id="cmp-title"
             )
             yield Static("comparing …", id="verdict")
-            yield Grid(id="cmp-boxes")
             yield VerticalScroll(id="cmp-tables")
+            yield Grid(id="cmp-boxes")
         yield Footer()
 
     def on_mount(self) -> None:
@@ -86,22 +88,23 @@ class CompareScreen(Screen[None]):
             boxes.mount(plot)
         holder = self.query_one("#cmp-tables", VerticalScroll)
         for title, frame in view.tables:
-            table: DataTable[str] = DataTable(classes="cmp-table", zebra_stripes=True)
+            table: DataTable[Text] = DataTable(classes="cmp-table", zebra_stripes=True)
             table.border_title = title
             holder.mount(table)
-            table.add_columns(*[str(c) for c in frame.columns])
+            # Text, not markup: units such as "[m/s]" would read as style tags.
+            table.add_columns(*[Text(str(c)) for c in frame.columns])
             for row in frame.itertuples(index=False):
-                table.add_row(*[_cell(v) for v in row])
+                table.add_row(*[Text(_cell(v)) for v in row])
 
     def action_export(self) -> None:
         if self.view is None or not self.view.report_md:
             self.notify("no report to export", severity="warning")
             return
-        path = self.runs_dir / f"compare-{self.run_id}-vs-{self.baseline_id}.md"
+        path = self.runs_dir / "reports" / f"compare-{self.run_id}-vs-{self.baseline_id}.md"
         try:
-            path.write_text(self.view.report_md)
-        except OSError as err:
-            self.notify(f"{path}: {err.strerror}", severity="error")
+            write_text_atomic(path, self.view.report_md)
+        except XilbenchError as err:
+            self.notify(str(err), severity="error")
             return
         self.notify(f"report written to {path}", title="Export")
 

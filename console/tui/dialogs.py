@@ -23,7 +23,7 @@ HELP = """\
   [b]e[/]       export the selected run as a Rerun recording (runs/exports/RUN.rrd)
   [b]r[/]       reload the runs folder                   [b]?[/] this help   [b]q[/] quit
 
-Compare screen: [b]x[/] writes the report (Markdown) into the runs folder, [b]escape[/] goes back.
+Compare screen: [b]x[/] writes the report (Markdown) to runs/reports/, [b]escape[/] goes back.
 
 Run options: mode [i]accelerated[/] runs in virtual time as fast as the CPU allows;
 [i]real time[/] paces the loop by the wall clock. Rerun viewer: empty or [i]none[/] writes only

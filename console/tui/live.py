@@ -25,6 +25,7 @@ SPIKE_MIN_S = 0.05
 """A roundtrip delay counts as a spike above max(3 × median, median + 50 ms)."""
 
 _NODE_EVENT = re.compile(r"^(?:node|peer) (?P<name>\S+) (?P<state>online|offline)\b")
+_NODE_STARTED = re.compile(r"^started node (?P<name>\S+) \(pid (?P<pid>\d+)\)")
 
 # The signals the live view plots (DESIGN.md names), with the display unit and scale.
 PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
@@ -78,6 +79,8 @@ class LiveModel:
     newest_arrival: float | None = None
     """Clock time at which the newest ingested batch reached the observer."""
     rtt: RttStats = field(default_factory=RttStats)
+    networked: bool = False
+    """The modules talk over a link (else both run in one process)."""
     nodes: dict[str, str] = field(default_factory=dict)
     """Node or peer name -> state (``online``, ``offline``, ``in-process``)."""
     health: dict[str, float] = field(default_factory=dict)
@@ -89,10 +92,17 @@ class LiveModel:
     _in_spike: bool = False
 
     # -- lifecycle ------------------------------------------------------------------------
-    def begin(self, config: str, mode: str, nodes: dict[str, str] | None = None) -> None:
+    def begin(
+        self, config: str, mode: str, nodes: dict[str, str] | None = None, networked: bool = False
+    ) -> None:
         clock = self.clock
         self.__init__(  # type: ignore[misc]
-            config=config, mode=mode, state="starting", clock=clock, nodes=dict(nodes or {})
+            config=config,
+            mode=mode,
+            state="starting",
+            clock=clock,
+            nodes=dict(nodes or {}),
+            networked=networked,
         )
         self.started_at = clock()
 
@@ -103,6 +113,26 @@ class LiveModel:
     def finished(self, status: str, reason: str | None) -> None:
         self.state, self.reason = status, reason
         self.finished_at = self.clock()
+        for name, state in self.nodes.items():
+            if state != "in-process":
+                self.nodes[name] = "exited"
+
+    def link_summary(self, summary: dict[str, object]) -> None:
+        """Take the roundtrip statistics from run.json when the live stream had none."""
+        if self.rtt.received or not isinstance(summary, dict):
+            return
+
+        def num(key: str) -> float | None:
+            v = summary.get(key)
+            return float(v) if isinstance(v, int | float) else None
+
+        self.rtt = RttStats(
+            current_s=None,
+            mean_s=num("mean_s"),
+            p99_s=num("p99_s"),
+            received=int(num("received") or 0),
+            lost=int(num("lost") or 0),
+        )
 
     @property
     def active(self) -> bool:
@@ -146,6 +176,9 @@ class LiveModel:
             m = _NODE_EVENT.match(text)
             if m:
                 self.nodes[m["name"]] = m["state"]
+            m = _NODE_STARTED.match(text)
+            if m:
+                self.nodes[m["name"]] = f"started (pid {m['pid']})"
             if text.startswith(WLTP_EVENT):
                 self.violations += 1
         batches = [b for b in batches if len(b.time_s)]

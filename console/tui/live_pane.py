@@ -79,6 +79,8 @@ class LivePane(Vertical):
                 f"RTT now {_fmt_ms(r.current_s)} · mean {_fmt_ms(r.mean_s)} · "
                 f"p99 {_fmt_ms(r.p99_s)} ms · loss {r.loss_pct:.2f} %"
             )
+        elif model.networked:
+            link = "RTT — (from the run's link table when it ends)"
         else:
             link = "RTT — (no link in this run)"
         health = ", ".join(

@@ -30,9 +30,16 @@ class RunFinished(Message):
     """The run thread is done: ``path`` is the committed run folder, or ``error`` says why not."""
 
     def __init__(
-        self, status: str, reason: str | None, path: Path | None = None, error: str | None = None
+        self,
+        status: str,
+        reason: str | None,
+        path: Path | None = None,
+        error: str | None = None,
+        link: dict[str, object] | None = None,
     ) -> None:
         super().__init__()
+        self.link = link
+        """run.json's link summary (roundtrip statistics over the whole run)."""
         self.status = status
         self.reason = reason
         self.path = path

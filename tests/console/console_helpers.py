@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import time
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -70,10 +72,65 @@ def read_scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
     return t, col.flatten().to_numpy()
 
 
-def read_text_log(path: Path, entity: str = "/events") -> list[str]:
+def read_events(path: Path, entity: str = "/events") -> list[tuple[float, str]]:
+    """Every text log entry of ``entity`` as (sim_time in s, text), in time then log order.
+
+    Read chunk by chunk: a dataframe query keeps only the last of several rows that share a
+    time, and a run logs several events at 0 s.
+    """
     import rerun as rr
 
-    store = rr.chunk.RrdReader(str(path)).store().stream().collect()
-    tbl = store.reader(index="sim_time", contents=entity).to_arrow_table()
-    col = tbl.column(f"{entity}:TextLog:text").combine_chunks()
-    return [str(x) for x in col.flatten().to_pylist()]
+    rows: list[tuple[float, bytes, str]] = []
+    for chunk in rr.chunk.RrdReader(str(path)).store().stream().to_chunks():
+        if str(chunk.entity_path) != entity or chunk.is_static:
+            continue
+        d = chunk.to_record_batch().to_pydict()
+        for row_id, t, texts in zip(
+            d["rerun.controls.RowId"], d["sim_time"], d["TextLog:text"], strict=True
+        ):
+            rows.append((t.total_seconds(), bytes(row_id), str(texts[0])))
+    rows.sort()
+    return [(t, text) for t, _, text in rows]
+
+
+def read_text_log(path: Path, entity: str = "/events") -> list[str]:
+    return [text for _, text in read_events(path, entity)]
+
+
+class Paced:
+    """Passes a run's batches on no faster than their simulated time: a real-time A1.
+
+    A1 only runs accelerated (both modules in one process); pacing its observer makes a run
+    last as long as a real-time one, so that stop and abort meet it running.
+    """
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.t0 = 0.0
+
+    def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
+        self.t0 = time.monotonic()
+        self.inner.on_start(run_id, run_dir, duration_s)
+
+    def on_samples(self, batch: Any) -> None:
+        from link.run import SampleBatch
+
+        for i in range(0, len(batch.time_s), 10):
+            part = slice(i, i + 10)
+            delay = self.t0 + float(batch.time_s[part][-1]) - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            cols = {k: v[part] for k, v in batch.columns.items()}
+            self.inner.on_samples(SampleBatch(batch.time_s[part], cols))
+
+    def on_event(self, level: Any, text: str) -> None:
+        self.inner.on_event(level, text)
+
+    def on_finish(self, status: str, reason: str | None) -> None:
+        self.inner.on_finish(status, reason)
+
+
+def paced_run(request: Any, observer: Any, stop: Any) -> Path:
+    from link.run import execute_run
+
+    return execute_run(request, Paced(observer), stop)

@@ -32,9 +32,7 @@ def test_setup_screen(snap_compare: Callable[..., bool], in_tmp: Path) -> None:
 
 
 def test_setup_screen_not_yet_config(snap_compare: Callable[..., bool], in_tmp: Path) -> None:
-    assert snap_compare(
-        XilbenchApp(runs_dir=Path("runs")), press=["down", "down", "down"], terminal_size=SIZE
-    )
+    assert snap_compare(XilbenchApp(runs_dir=Path("runs")), press=["down"] * 4, terminal_size=SIZE)
 
 
 def test_runs_screen(snap_compare: Callable[..., bool], in_tmp: Path) -> None:

@@ -35,7 +35,11 @@ class Terminal:
         self.tmux("new-session", "-d", "-x", "100", "-y", "30", "-c", str(cwd), command)
 
     def keys(self, *keys: str) -> None:
-        self.tmux("send-keys", *keys)
+        # One key at a time with a pause, as a person types: a busy app (the suite runs on
+        # two cores) then sees each key after the previous one took effect.
+        for key in keys:
+            self.tmux("send-keys", key)
+            time.sleep(0.3)
 
     def screen(self) -> str:
         return self.tmux("capture-pane", "-p")

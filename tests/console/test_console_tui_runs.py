@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from console_helpers import read_scalars, read_text_log
+from console_helpers import paced_run, read_scalars, read_text_log
 from textual.widgets import Input, Static
 
 from analysis.runstore import RECORDING, iter_runs
@@ -59,25 +59,37 @@ async def test_run_baseline_second_run_and_compare(tmp_path: Path) -> None:
         await pilot.pause()
         assert load_baselines(tmp_path) == {"A1": first.run_id}
 
-        await pilot.press("1")
-        await set_field(app, "preset", "paper")  # the second run: another preset
+        await pilot.press("1", "down")  # A2: the same models over two node processes
         await pilot.press("s")
         await finish(app, pilot)
         assert app.model.state == "complete", notes(app)
-        assert app.last_run != first.run_id and app.last_run is not None
+        assert screen_text(app, "#run-status").startswith("A2 · complete")
+        assert app.model.rtt.mean_s is not None  # from run.json's link summary
+        assert "RTT now — · mean 4" in screen_text(app, "#run-side")  # fixed 0.2 s each way
+        second = app.last_run
+        assert second is not None and second != first.run_id
 
         await pilot.press("c")  # compare the just-finished run with the baseline
         assert isinstance(app.screen, CompareScreen)
-        assert app.screen.run_id == app.last_run and app.screen.baseline_id == first.run_id
+        assert app.screen.run_id == second and app.screen.baseline_id == first.run_id
         await finish(app, pilot)
         verdict = screen_text(app, "#verdict")
-        assert verdict.startswith(("Verdict:", "analysis not available in this build")), verdict
+        # 6 s of WLTC class 3b is standstill: the delay cannot change anything yet.
+        assert verdict.startswith(
+            "Verdict: A2: speed HIGH · FC power HIGH · battery power HIGH · motor torque HIGH"
+        ), verdict
+        tables = app.screen.query(".cmp-table")
+        assert len(tables) == 2 and tables.first().row_count == 4
+        await pilot.press("x")
+        await pilot.pause()
+        (report,) = (tmp_path / "reports").iterdir()
+        assert report.read_text().startswith("# Transparency comparison")
 
 
 async def test_stop_with_marker_keeps_the_data(tmp_path: Path) -> None:
-    app = XilbenchApp(runs_dir=tmp_path)
+    app = XilbenchApp(runs_dir=tmp_path, run_fn=paced_run)
     async with app.run_test(size=SIZE) as pilot:
-        await pilot.press("s")  # the whole cycle: long enough to stop
+        await pilot.press("s")  # the whole cycle in real time: it meets the stop running
         while app.model.run_id is None:  # wait for on_start: the recorder is open
             await pilot.pause(0.05)
         await pilot.press("m", "t")
@@ -92,7 +104,7 @@ async def test_stop_with_marker_keeps_the_data(tmp_path: Path) -> None:
 
 
 async def test_abort_asks_first(tmp_path: Path) -> None:
-    app = XilbenchApp(runs_dir=tmp_path)
+    app = XilbenchApp(runs_dir=tmp_path, run_fn=paced_run)
     async with app.run_test(size=SIZE) as pilot:
         await pilot.press("s")
         await pilot.press("a")

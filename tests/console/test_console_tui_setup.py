@@ -11,6 +11,7 @@ from console.baselines import load_baselines
 from console.tui.app import XilbenchApp
 from console.tui.compare_screen import CompareScreen
 from console.tui.dialogs import HelpScreen
+from link.runnable import runnable_reason
 
 SIZE = (100, 30)
 
@@ -32,16 +33,16 @@ async def test_table8_details_and_not_yet_configs(tmp_path: Path) -> None:
             "Config", "Location", "Roundtrip delay", "Operating environment", "Here",
         ]  # fmt: skip
         assert "runs here    yes" in text(app, "#config-details")
-        await pilot.press("down")  # A2
+        await pilot.press(*["down"] * 4)  # B1
         details = text(app, "#config-details")
-        assert details.startswith("A2") and "not yet: needs the Zenoh link" in details
-        await pilot.press("s")
-        await pilot.pause()
-        assert notes(app) == [
-            "A2 cannot run in this build: not yet: needs the Zenoh link (issue 3)"
-        ]
-        assert app.model.state == "idle"
-        await pilot.press(*["down"] * 5)  # B3: remote site and bench
+        reason = runnable_reason(app.configs["B1"])
+        assert details.startswith("B1") and f"runs here    {reason or 'yes'}" in details
+        if reason is not None:  # until the bench is in the build
+            await pilot.press("s")
+            await pilot.pause()
+            assert notes(app) == [f"B1 cannot run in this build: {reason}"]
+            assert app.model.state == "idle"
+        await pilot.press(*["down"] * 2)  # B3: remote site and bench
         assert not app.query_one("#endpoint", Input).disabled
         assert not app.query_one("#can", Input).disabled
 
@@ -77,7 +78,7 @@ async def test_mark_baseline_and_compare_from_runs_tab(
     tmp_path: Path, make_run: Callable[..., Path]
 ) -> None:
     make_run("20261213-080000-A1-aaaa")
-    make_run("20261213-080100-A1-bbbb", offset=0.1)
+    make_run("20261213-080100-A2-bbbb", config="A2", offset=0.1)
     make_run("20261213-080200-A1-cccc", status="aborted")
     runs_dir = tmp_path / "runs"
     app = XilbenchApp(runs_dir=runs_dir)
@@ -101,6 +102,7 @@ async def test_mark_baseline_and_compare_from_runs_tab(
         await app.workers.wait_for_complete()
         await pilot.pause()
         verdict = text(app, "#verdict")
-        assert "analysis not available in this build" in verdict or "Verdict" in verdict
+        # Speed 0.1 m/s off everywhere: within the ±2 km/h tolerance, but shifted throughout.
+        assert verdict.startswith("Verdict: A2: speed "), verdict
         await pilot.press("escape")
         assert not isinstance(app.screen, CompareScreen)
