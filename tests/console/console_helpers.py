@@ -134,3 +134,29 @@ def paced_run(request: Any, observer: Any, stop: Any) -> Path:
     from link.run import execute_run
 
     return execute_run(request, Paced(observer), stop)
+
+
+def blueprint_time_ranges(path: Path) -> list[dict[str, Any]]:
+    """The visible time ranges of every view in the file's blueprint(s)."""
+    import rerun as rr
+
+    reader = rr.chunk.RrdReader(str(path))
+    out: list[dict[str, Any]] = []
+    for entry in reader.blueprints():
+        for chunk in reader.store(store=entry).stream().to_chunks():
+            d = chunk.to_record_batch().to_pydict()
+            for cell in d.get("VisibleTimeRanges:ranges", []):
+                out.extend(cell)
+    return out
+
+
+def listening_addresses(port: int) -> set[str]:
+    """Local addresses of the TCP sockets listening on ``port`` (from /proc/net/tcp{,6})."""
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            addr, hexport = local.rsplit(":", 1)
+            if state == "0A" and int(hexport, 16) == port:  # 0A: LISTEN
+                found.add(addr)
+    return found
