@@ -28,12 +28,12 @@ from console.tui.dialogs import ConfirmScreen, HelpScreen
 from console.tui.live import LiveModel, LogLine
 from console.tui.live_pane import LivePane
 from console.tui.messages import RunFinished, RunStarted, RunUpdated
-from console.tui.observer import FanoutObserver, TuiObserver
+from console.tui.observer import TuiObserver
 from console.tui.runs_pane import RunsPane
 from console.tui.setup_pane import SetupPane
 from console.viewer import ViewerServer
 from link.configs import load_configurations
-from link.run import RunObserver, RunRequest, StopRequest, execute_run
+from link.run import FanOut, RunObserver, RunRequest, StopRequest, execute_run
 from sim.errors import RunAbortedError, XilbenchError
 
 RunFn = Callable[[RunRequest, RunObserver | None, threading.Event | None], Path]
@@ -175,7 +175,8 @@ class XilbenchApp(App[None]):
         elif request.viewer:
             lines.append(LogLine("info", f"streaming to Rerun viewer {request.viewer}", 0.0))
         self.live_pane.show(self.model, lines)
-        self._run(request, FanoutObserver(self.observer, recorder), self.stop_event)
+        observers = [self.observer] if recorder is None else [self.observer, recorder]
+        self._run(request, FanOut(*observers), self.stop_event)
 
     def _served_viewer(self) -> ViewerServer:
         """The loopback web viewer, started on first use and stopped when the console exits."""
@@ -210,7 +211,7 @@ class XilbenchApp(App[None]):
             status, reason = str(meta.get("status", "?")), meta.get("reason")
         except XilbenchError as err:
             meta, status, reason = {}, "failed", str(err)
-        self.post_message(RunFinished(status, reason, path=path, link=meta.get("link")))
+        self.post_message(RunFinished(status, reason, path=path, meta=meta))
 
     def action_stop(self) -> None:
         if not self.model.active or self.stop_event is None:
@@ -272,8 +273,8 @@ class XilbenchApp(App[None]):
     def on_run_finished(self, message: RunFinished) -> None:
         self._refresh_live([])
         self.model.finished(message.status, message.reason)
-        if message.link:
-            self.model.link_summary(message.link)
+        self.model.link_summary(message.meta.get("link"))
+        self.model.health_summary(message.meta.get("health"))
         lines = []  # the run itself logs how it ended
         if message.error:
             lines = [LogLine("error", message.error, self.model.sim_time_s)]

@@ -117,7 +117,16 @@ class LiveModel:
             if state != "in-process":
                 self.nodes[name] = "exited"
 
-    def link_summary(self, summary: dict[str, object]) -> None:
+    def health_summary(self, summary: object) -> None:
+        """Loop health per node from run.json (real-time runs): late steps and overruns."""
+        if not isinstance(summary, dict):
+            return
+        for node, h in summary.items():
+            if isinstance(h, dict):
+                self.health[f"{node} late"] = float(h.get("late_steps", 0))
+                self.health[f"{node} overruns"] = float(h.get("overruns", 0))
+
+    def link_summary(self, summary: object) -> None:
         """Take the roundtrip statistics from run.json when the live stream had none."""
         if self.rtt.received or not isinstance(summary, dict):
             return

@@ -35,11 +35,11 @@ class RunFinished(Message):
         reason: str | None,
         path: Path | None = None,
         error: str | None = None,
-        link: dict[str, object] | None = None,
+        meta: dict[str, object] | None = None,
     ) -> None:
         super().__init__()
-        self.link = link
-        """run.json's link summary (roundtrip statistics over the whole run)."""
+        self.meta = meta or {}
+        """The committed run's run.json (link and health summaries over the whole run)."""
         self.status = status
         self.reason = reason
         self.path = path

@@ -16,8 +16,8 @@ from typing import Literal
 
 from textual.message import Message
 
-from console.tui.messages import RunFinished, RunStarted, RunUpdated
-from link.run import RunObserver, SampleBatch
+from console.tui.messages import RunStarted, RunUpdated
+from link.run import SampleBatch
 
 Level = Literal["info", "warning", "error"]
 
@@ -82,36 +82,3 @@ class TuiObserver:
         with self._lock:
             out, self._pending = self._pending, Drained()
         return out
-
-
-class FanoutObserver:
-    """Calls several observers in order (the UI's and the Rerun recorder)."""
-
-    def __init__(self, *observers: RunObserver | None) -> None:
-        self.observers: list[RunObserver] = [o for o in observers if o is not None]
-
-    def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
-        for o in self.observers:
-            o.on_start(run_id, run_dir, duration_s)
-
-    def on_samples(self, batch: SampleBatch) -> None:
-        for o in self.observers:
-            o.on_samples(batch)
-
-    def on_event(self, level: Level, text: str) -> None:
-        for o in self.observers:
-            o.on_event(level, text)
-
-    def on_finish(self, status: str, reason: str | None) -> None:
-        # Every observer gets to close its files even if an earlier one fails.
-        errors: list[BaseException] = []
-        for o in self.observers:
-            try:
-                o.on_finish(status, reason)
-            except Exception as err:
-                errors.append(err)
-        if errors:
-            raise errors[0]
-
-
-__all__ = ["Drained", "FanoutObserver", "RunFinished", "TuiObserver"]

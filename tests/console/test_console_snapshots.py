@@ -65,3 +65,17 @@ def test_abort_confirmation(snap_compare: Callable[..., bool], in_tmp: Path) -> 
         await pilot.press("a")
 
     assert snap_compare(XilbenchApp(runs_dir=Path("runs")), run_before=running, terminal_size=SIZE)
+
+
+def test_compare_screen(snap_compare: Callable[..., bool], in_tmp: Path) -> None:
+    runs = Path("runs")
+    write_run(runs, "20261213-080000-A1-aaaa")
+    write_run(runs, "20261213-080100-A2-bbbb", config="A2", offset=0.1)
+    set_baseline(runs, "A1", "20261213-080000-A1-aaaa")
+
+    async def compared(pilot: Pilot[Any]) -> None:
+        await pilot.press("3", "c")
+        await pilot.app.workers.wait_for_complete()
+        await pilot.pause()
+
+    assert snap_compare(XilbenchApp(runs_dir=runs), run_before=compared, terminal_size=SIZE)
