@@ -34,11 +34,11 @@ def headless(duration: float, runs: Path) -> float:
     return float(load_run(path).meta["realtime_factor"])
 
 
-async def with_tui(duration: float, runs: Path, viewer: ViewerServer) -> float:
+async def with_tui(duration: float, runs: Path, viewer: ViewerServer | None) -> float:
     app = XilbenchApp(runs_dir=runs)
     async with app.run_test(size=(100, 30)) as pilot:
         app.query_one("#duration").value = f"{duration:g}"  # type: ignore[attr-defined]
-        app.query_one("#viewer").value = viewer.grpc_url  # type: ignore[attr-defined]
+        app.query_one("#viewer").value = viewer.grpc_url if viewer else ""  # type: ignore[attr-defined]
         await pilot.press("s")
         await app.workers.wait_for_complete()
         await pilot.pause()
@@ -113,20 +113,26 @@ def main() -> None:
     ap.add_argument("--realtime", type=float, default=20.0, help="real-time run, s")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp, ViewerServer() as viewer:
+    with tempfile.TemporaryDirectory() as tmp:
         runs = Path(tmp)
         headless(5.0, runs)  # compile (numba) and warm caches first
-        rtf_h, rtf_t = [], []
-        for _ in range(args.repeat):  # interleaved, so drift in machine load hits both
+        rtf_h, rtf_u, rtf_t = [], [], []
+        for _ in range(args.repeat):  # interleaved, so drift in machine load hits all
             rtf_h.append(headless(args.duration, runs))
-            rtf_t.append(asyncio.run(with_tui(args.duration, runs, viewer)))
-        h, t = statistics.median(rtf_h), statistics.median(rtf_t)
-        loss = 1.0 - t / h
+            rtf_u.append(asyncio.run(with_tui(args.duration, runs, None)))
+            # A fresh viewer each time, as after opening the console: a viewer that holds
+            # earlier runs costs more CPU to feed (it is a process on the same 2 cores).
+            with ViewerServer() as viewer:
+                rtf_t.append(asyncio.run(with_tui(args.duration, runs, viewer)))
+        h, u, t = (statistics.median(x) for x in (rtf_h, rtf_u, rtf_t))
         print(f"accelerated A1, {args.duration:g} s of cycle, median of {args.repeat}:")
         print(f"  headless (recording.rrd)             RTF {h:7.1f}x  {[round(x) for x in rtf_h]}")
+        print(f"  TUI, recording.rrd only              RTF {u:7.1f}x  {[round(x) for x in rtf_u]}")
         print(f"  TUI + Rerun streaming to a viewer    RTF {t:7.1f}x  {[round(x) for x in rtf_t]}")
-        print(f"  loss of real-time factor             {100 * loss:5.1f} %   (goal <= 20 %)")
-        lags, ages = asyncio.run(realtime_lag(args.realtime, runs, viewer))
+        print(f"  loss of real-time factor, TUI only   {100 * (1 - u / h):5.1f} %")
+        print(f"  loss of real-time factor, TUI+Rerun  {100 * (1 - t / h):5.1f} %   (goal <= 20 %)")
+        with ViewerServer() as viewer:
+            lags, ages = asyncio.run(realtime_lag(args.realtime, runs, viewer))
         lag, age = np.array(lags), np.array(ages)
         print(f"real time, {args.realtime:g} s, {len(lag)} screen updates:")
         print(

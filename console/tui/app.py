@@ -75,8 +75,8 @@ class XilbenchApp(App[None]):
         config_file: Path | None = None,
         run_fn: RunFn = execute_run,
         recorder_factory: RecorderFactory = default_recorder,
-        update_interval_s: float = 0.2,
-        plot_interval_s: float = 0.5,
+        update_interval_s: float = 0.25,
+        plot_interval_s: float | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         super().__init__()
@@ -263,7 +263,10 @@ class XilbenchApp(App[None]):
         drained = self.observer.drain()
         lines = extra + self.model.ingest(drained.batches, drained.events)  # type: ignore[arg-type]
         now = self.clock()
-        plots = now - self._last_plot >= self.plot_interval_s or not self.model.active
+        # Plots cost the most to draw: twice a second in real time, once when accelerated
+        # (where every redraw takes the interpreter from the run thread).
+        every = self.plot_interval_s or (0.5 if self.model.mode == "realtime" else 1.0)
+        plots = now - self._last_plot >= every or not self.model.active
         if plots:
             self._last_plot = now
         self.live_pane.show(self.model, lines, plots=plots)

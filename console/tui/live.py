@@ -38,6 +38,9 @@ PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
 }
 
 
+PLOTTED = tuple(name for _title, names, _scale, _unit in PLOTS.values() for name in names)
+
+
 @dataclass
 class LogLine:
     level: str
@@ -57,6 +60,33 @@ class RttStats:
     def loss_pct(self) -> float:
         total = self.received + self.lost
         return 100.0 * self.lost / total if total else 0.0
+
+
+class RttHistogram:
+    """Quantiles of all roundtrip delays so far in constant time per update.
+
+    Log-spaced bins from 1 µs to 100 s, 1.5 % wide: a p99 to within 1.5 % is plenty on a
+    screen, and sorting 180,001 values at every update would take the run's time.
+    """
+
+    EDGES = np.geomspace(1e-6, 100.0, 1201)
+
+    def __init__(self) -> None:
+        self.counts = np.zeros(len(self.EDGES) + 1, dtype=np.int64)
+
+    def add(self, values: np.ndarray) -> None:
+        np.add.at(self.counts, np.searchsorted(self.EDGES, values, side="right"), 1)
+
+    def quantile(self, q: float) -> float | None:
+        n = int(self.counts.sum())
+        if n == 0:
+            return None
+        k = int(np.searchsorted(np.cumsum(self.counts), q * n))
+        if k == 0:
+            return 0.0  # below 1 µs: a direct coupling
+        if k >= len(self.EDGES):
+            return float(self.EDGES[-1])
+        return float(np.sqrt(self.EDGES[k - 1] * self.EDGES[k]))  # the bin's geometric centre
 
 
 @dataclass
@@ -88,7 +118,8 @@ class LiveModel:
     violations: int = 0
     spikes: int = 0
     _window: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    _rtt_all: list[np.ndarray] = field(default_factory=list, repr=False)
+    _rtt_hist: RttHistogram = field(default_factory=RttHistogram, repr=False)
+    _rtt_sum: float = 0.0
     _in_spike: bool = False
 
     # -- lifecycle ------------------------------------------------------------------------
@@ -200,7 +231,9 @@ class LiveModel:
         cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in sorted(names)}
         self.samples += len(t)
         self.sim_time_s = float(t[-1])
-        self._append_window(t, cols)
+        # Only the plotted signals are kept for the window: copying all of them each update
+        # costs the run thread time for nothing.
+        self._append_window(t, {n: cols[n] for n in PLOTTED if n in cols})
         if "rtt_s" in cols:
             lines += self._ingest_rtt(t, cols["rtt_s"], cols.get("link_lost"))
         for name, v in cols.items():
@@ -229,13 +262,12 @@ class LiveModel:
         self.rtt.received += len(got)
         if not len(got):
             return []
-        self._rtt_all.append(got)
-        every = np.concatenate(self._rtt_all)
-        self._rtt_all = [every]
+        self._rtt_hist.add(got)
+        self._rtt_sum += float(got.sum())
         self.rtt.current_s = float(got[-1])
-        self.rtt.mean_s = float(every.mean())
-        self.rtt.p99_s = float(np.percentile(every, 99))
-        median = float(np.median(every))
+        self.rtt.mean_s = self._rtt_sum / self.rtt.received
+        self.rtt.p99_s = self._rtt_hist.quantile(0.99)
+        median = self._rtt_hist.quantile(0.5) or 0.0
         threshold = max(3 * median, median + SPIKE_MIN_S)
         over = (rtt > threshold) & ~lost
         starts, self._in_spike = _episode_starts(over, self._in_spike)

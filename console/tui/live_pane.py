@@ -5,13 +5,17 @@ from __future__ import annotations
 import numpy as np
 from textual.app import ComposeResult
 from textual.containers import Grid, Horizontal, Vertical
-from textual.widgets import ProgressBar, RichLog, Static
+from textual.content import Content
+from textual.reactive import reactive
+from textual.widget import Widget
+from textual.widgets import ProgressBar, RichLog
 from textual_plotext import PlotextPlot
 
 from console.tui.live import PLOTS, LiveModel, LogLine
 
-MAX_POINTS = 240
-"""Points per plotted line: more than a terminal cell row can show, fewer than costs time."""
+MAX_POINTS = 150
+"""Points per plotted line: a plot is about 30 cells (60 braille dots) wide at 100 columns,
+70 at 200; more points only cost drawing time."""
 STATE_STYLE = {
     "idle": "dim",
     "starting": "yellow",
@@ -28,15 +32,35 @@ def _fmt_ms(seconds: float | None) -> str:
     return "—" if seconds is None else f"{1e3 * seconds:.1f}"
 
 
+class Readout(Widget):
+    """A few lines of text that change several times a second.
+
+    Unlike ``Static.update`` (which asks for a new layout of the whole screen), setting
+    ``text`` only repaints this widget: its size is fixed in the stylesheet.
+    """
+
+    text: reactive[str] = reactive("", layout=False)
+
+    def __init__(self, text: str = "", *, id: str | None = None) -> None:  # noqa: A002
+        super().__init__(id=id)
+        self.set_reactive(Readout.text, text)
+
+    def render(self) -> Content:
+        return Content.from_markup(self.text)
+
+    def update(self, text: str) -> None:
+        self.text = text
+
+
 class LivePane(Vertical):
     def compose(self) -> ComposeResult:
         with Horizontal(id="live-top"):
             with Vertical(id="run-box") as box:
                 box.border_title = "Run"
-                yield Static("no run yet — choose a configuration and press s", id="run-status")
+                yield Readout("no run yet — choose a configuration and press s", id="run-status")
                 yield ProgressBar(total=1.0, show_eta=False, id="progress")
-                yield Static("", id="run-times")
-            state = Static("", id="run-side")
+                yield Readout("", id="run-times")
+            state = Readout("", id="run-side")
             state.border_title = "Nodes · link · health"
             yield state
         with Grid(id="plots"):
@@ -56,14 +80,14 @@ class LivePane(Vertical):
             head += f" · {model.mode}"
         if model.reason:
             head += f" · {model.reason}"
-        self.query_one("#run-status", Static).update(head)
+        self.query_one("#run-status", Readout).update(head)
         self.query_one("#progress", ProgressBar).update(progress=model.progress)
         rtf = model.realtime_factor
-        self.query_one("#run-times", Static).update(
+        self.query_one("#run-times", Readout).update(
             f"sim  {model.sim_time_s:8.2f} / {model.duration_s:.0f} s\n"
             f"wall {model.wall_time_s:8.2f} s   RTF {'—' if rtf is None else f'{rtf:.1f}×'}"
         )
-        self.query_one("#run-side", Static).update(self._side_text(model))
+        self.query_one("#run-side", Readout).update(self._side_text(model))
         if plots:
             self._plot(model)
         log = self.query_one("#log", RichLog)

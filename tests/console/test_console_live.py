@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from console.tui.live import LiveModel
+from console.tui.live import LiveModel, RttHistogram
 from console.tui.messages import RunStarted, RunUpdated
 from console.tui.observer import TuiObserver
 from link.run import SampleBatch
@@ -72,11 +72,25 @@ def test_rtt_stats_loss_and_spikes() -> None:
     assert m.rtt.lost == 10 and m.rtt.received == 990
     assert abs(m.rtt.loss_pct - 1.0) < 1e-12
     assert m.rtt.current_s == 0.4
-    assert m.rtt.p99_s == 0.4  # 3 spikes in 990 are under the top 1 %
+    assert abs(m.rtt.p99_s - 0.4) < 0.4 * 0.01  # type: ignore[operator]  # 3 in 990: < 1 %
     assert abs(m.rtt.mean_s - (987 * 0.4 + 3 * 2.0) / 990) < 1e-12  # type: ignore[operator]
     assert m.spikes == 1
     assert [ln.text for ln in lines] == ["node I online", "link spike: RTT 2000 ms"]
     assert m.nodes == {"I": "online"}
+
+
+def test_rtt_quantiles_from_histogram_match_numpy() -> None:
+    rng = np.random.default_rng(1)
+    values = rng.lognormal(np.log(0.05), 0.5, 20_000)
+    h = RttHistogram()
+    for part in np.array_split(values, 7):
+        h.add(part)
+    for q in (0.5, 0.9, 0.99):
+        exact = float(np.quantile(values, q))
+        assert abs(h.quantile(q) - exact) < 0.01 * exact  # type: ignore[operator]
+    zeros = RttHistogram()
+    zeros.add(np.zeros(5))
+    assert zeros.quantile(0.99) == 0.0 and RttHistogram().quantile(0.5) is None
 
 
 def test_observer_throttles_and_drains_losslessly() -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 from console_helpers import paced_run, read_scalars, read_text_log
-from textual.widgets import Input, Static
+from textual.widgets import Input
 
 from analysis.runstore import RECORDING, iter_runs
 from console.baselines import load_baselines
@@ -24,7 +24,7 @@ def notes(app: XilbenchApp) -> list[str]:
 
 
 def screen_text(app: XilbenchApp, selector: str) -> str:
-    return str(app.screen.query_one(selector, Static).render())
+    return str(app.screen.query_one(selector).render())
 
 
 async def set_field(app: XilbenchApp, field: str, value: str) -> None:

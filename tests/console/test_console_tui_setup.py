@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from textual.widgets import DataTable, Input, Static, TabbedContent
+from textual.widgets import DataTable, Input, TabbedContent
 
 from console.baselines import load_baselines
 from console.tui.app import XilbenchApp
@@ -21,7 +21,7 @@ def notes(app: XilbenchApp) -> list[str]:
 
 
 def text(app: XilbenchApp, selector: str) -> str:
-    return str(app.screen.query_one(selector, Static).render())
+    return str(app.screen.query_one(selector).render())
 
 
 async def test_table8_details_and_not_yet_configs(tmp_path: Path) -> None:
