@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Literal
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
@@ -20,7 +21,8 @@ import pyarrow.parquet as pq
 
 from analysis.effect import BoxSummary, box_summary
 from analysis.posthoc import PairwiseRow, pairwise_comparisons
-from analysis.runstore import SIGNALS, StoredRun
+from analysis.roundtrip import RoundtripRow, roundtrip_row
+from analysis.runstore import SIGNALS, StoredRun, load_run
 from analysis.stats import (
     AnovaResult,
     KruskalResult,
@@ -74,7 +76,9 @@ METHOD = (
     "Paper's method (SPSS): Levene's test centred on the mean; one-way ANOVA; Kruskal–Wallis H "
     "with tie correction; pairwise comparisons of mean ranks (Dunn, tie-corrected standard error, "
     "two-sided normal p) with Bonferroni adjustment (p × number of pairs, capped at 1); "
-    "deviation from the criterion as SD of the time-aligned difference (n − 1). "
+    "deviation from the criterion as SD (n − 1) of the time-aligned difference of each run "
+    "and the baseline run (the criterion's Test 1). Each configuration's group is its first "
+    "run. "
     "Beyond the paper: epsilon-squared for H, Vargha–Delaney A per pair, RMSE and NRMSE "
     "(RMSE / baseline range), best-aligning lag by cross-correlation, a t test of the mean "
     "difference on the effective sample size (Geyer initial positive sequence) with a seeded "
@@ -161,7 +165,8 @@ class ComparisonReport:
     correction: str = CORRECTION
     samples: int = 0
     dt_s: float = 0.01
-    extra: dict[str, str] = field(default_factory=dict)
+    roundtrip: tuple[RoundtripRow, ...] = ()
+    """Table 9 per configuration of the compared runs."""
 
     def levels(self) -> dict[str, dict[str, Level]]:
         """signal → configuration → transparency level (the Figure 18 matrix)."""
@@ -189,6 +194,69 @@ class ComparisonReport:
                 out[f"{p}/vd_a"] = d.vd_a
                 out[f"{p}/adj_sig"] = d.adj_sig
                 out[f"{p}/level"] = rank[d.level]
+        return out
+
+    def bars(self) -> dict[str, dict[str, float]]:
+        """``signal/metric`` → configuration → value: ready for bar charts (level: 0/1/2)."""
+        rank = {"low": 0.0, "middle": 1.0, "high": 2.0}
+        out: dict[str, dict[str, float]] = {}
+        for s, r in self.results.items():
+            out[f"{s}/level"] = {d.config: rank[d.level] for d in r.deviations}
+            out[f"{s}/rmse"] = {d.config: d.errors.rmse for d in r.deviations}
+            out[f"{s}/deviation_sd"] = {d.config: d.errors.sd_diff for d in r.deviations}
+            out[f"{s}/lag_s"] = {d.config: d.lag.lag_s for d in r.deviations}
+        return out
+
+    @property
+    def verdict(self) -> str:
+        """One line: the transparency level per signal and configuration."""
+        parts = []
+        for s, r in self.results.items():
+            levels = ", ".join(f"{d.config} {d.level}" for d in r.deviations)
+            parts.append(f"{s}: {levels}")
+        return f"Verdict vs {self.baseline.config} ({self.baseline.run_id}): " + "; ".join(parts)
+
+    def to_markdown(self) -> str:
+        from analysis.report import render
+
+        return render(self, "md")
+
+    @property
+    def tables(self) -> dict[str, pd.DataFrame]:
+        """The main tables as DataFrames (for a UI): levels, per-signal pairs and errors."""
+        out = {
+            "Transparency levels": pd.DataFrame(self.levels()).T.rename_axis("signal"),
+        }
+        for s, r in self.results.items():
+            out[f"{s}: against the baseline"] = pd.DataFrame(
+                [
+                    {
+                        "config": d.config,
+                        "level": d.level,
+                        f"rmse ({r.unit})": d.errors.rmse,
+                        "nrmse": d.errors.nrmse,
+                        "lag (s)": d.lag.lag_s,
+                        f"deviation sd ({r.unit})": d.errors.sd_diff,
+                        "p (autocorr.)": d.mean_test.pvalue,
+                        "Adj. Sig.": d.adj_sig,
+                        "VD A": d.vd_a,
+                    }
+                    for d in r.deviations
+                ]
+            )
+            out[f"{s}: pairwise (SPSS)"] = pd.DataFrame(
+                [
+                    {
+                        "Sample1-Sample2": f"{p.sample1}-{p.sample2}",
+                        "Test Statistic": p.test_statistic,
+                        "Std. Error": p.std_error,
+                        "Std. Test Statistic": p.std_test_statistic,
+                        "Sig.": p.sig,
+                        "Adj. Sig.": p.adj_sig,
+                    }
+                    for p in r.pairs
+                ]
+            )
         return out
 
     def summary_text(self) -> str:
@@ -242,7 +310,12 @@ def _run_weaknesses(run: StoredRun) -> list[str]:
     if late:
         out.append(f"{tag}: {late} packets late")
     health = run.meta.get("health")
-    overruns = health.get("overruns") if isinstance(health, dict) else None
+    overruns = None
+    if isinstance(health, dict) and health:
+        # link/summary.py: one summary per node, each with its "overruns".
+        per_node = [v.get("overruns") for v in health.values() if isinstance(v, dict)]
+        if any(isinstance(v, int) for v in per_node):
+            overruns = sum(v for v in per_node if isinstance(v, int))
     if overruns is None and run.has("health"):
         table = run.health
         for col in ("overrun", "overruns"):
@@ -250,6 +323,18 @@ def _run_weaknesses(run: StoredRun) -> list[str]:
                 overruns = int(table[col].sum())
     if overruns:
         out.append(f"{tag}: {overruns} loop overruns (real time not kept)")
+    return out
+
+
+def _setting_differences(baseline: StoredRun, others: Sequence[StoredRun]) -> list[str]:
+    """Runs that differ from the baseline in preset or time mode: said, not refused."""
+    out = []
+    for key in ("preset", "mode"):
+        base = _meta_name(baseline.meta, key)
+        for r in others:
+            v = _meta_name(r.meta, key)
+            if v != base:
+                out.append(f"run {r.run_id} ({r.config}) has {key} {v!r}, the baseline {base!r}")
     return out
 
 
@@ -311,6 +396,17 @@ def _level(
     return "low", f"RMSE {err.rmse:.4g} > {f:g}τ = {f * tol:g}"
 
 
+def compare_paths(
+    refs: Sequence[str | Path], baseline: str | Path, runs_dir: Path | None = None, **kw: Any
+) -> ComparisonReport:
+    """``compare_runs`` from run folders or run ids (what the CLI and the TUI have in hand)."""
+    base = load_run(baseline, runs_dir)
+    runs = [load_run(r, runs_dir) for r in refs]
+    # The same folder named as a run and as the baseline is one run, not two.
+    runs = [r for r in runs if r.path.resolve() != base.path.resolve()]
+    return compare_runs(runs, base, **kw)
+
+
 def compare_runs(
     runs: Sequence[StoredRun],
     baseline: StoredRun,
@@ -353,18 +449,25 @@ def compare_runs(
                 f"{baseline.run_id} is {baseline.config}: the baseline is not in its group"
             )
 
+    weaknesses: list[str] = []
     # Configurations in order, the baseline's first; its first run is the baseline itself.
     by_config: dict[str, list[StoredRun]] = {baseline.config: [baseline]}
-    for r in runs:
-        if r is baseline or r.run_id == baseline.run_id:
-            continue
-        by_config.setdefault(r.config, []).append(r)
-    if len(by_config) < 2:
-        raise AnalysisError(
-            f"all runs are configuration {baseline.config}: need at least one other configuration"
+    others = [r for r in runs if r.run_id != baseline.run_id]
+    if not others:
+        raise AnalysisError(f"only the baseline {baseline.run_id} is given: nothing to compare")
+    if all(r.config == baseline.config for r in others):
+        # Reruns of one configuration (another preset, seed, day): each run is its own group.
+        for k, r in enumerate(others, start=2):
+            by_config[f"{r.config}#{k}"] = [r]
+        weaknesses.append(
+            f"all runs are configuration {baseline.config}: compared run by run "
+            f"({baseline.config} is the baseline, {baseline.config}#2… the others)"
         )
+    else:
+        for r in others:
+            by_config.setdefault(r.config, []).append(r)
+    weaknesses.extend(_setting_differences(baseline, others))
 
-    weaknesses: list[str] = []
     data: dict[str, dict[str, np.ndarray]] = {}
     times: dict[str, np.ndarray] = {}
     for r in runs:
@@ -499,6 +602,7 @@ def compare_runs(
         decision_rule=decision_rule(tol, alpha),
         results=results,
         weaknesses=tuple(dict.fromkeys(weaknesses)),
+        roundtrip=tuple(roundtrip_row(c, rs) for c, rs in by_config.items()),
         samples=n,
         dt_s=dt if math.isfinite(dt) else 0.01,
     )
