@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from textual import work
 from textual.app import App, ComposeResult
@@ -20,10 +20,7 @@ from textual.binding import Binding, BindingType
 from textual.notifications import SeverityLevel
 from textual.widgets import Footer, Header, TabbedContent, TabPane
 
-from analysis.runstore import load_run
 from console.baselines import set_baseline
-from console.recording import recorder_for
-from console.tui.compare_screen import CompareScreen
 from console.tui.dialogs import ConfirmScreen, HelpScreen
 from console.tui.live import LiveModel, LogLine
 from console.tui.live_pane import LivePane
@@ -31,20 +28,33 @@ from console.tui.messages import RunFinished, RunStarted, RunUpdated
 from console.tui.observer import TuiObserver
 from console.tui.runs_pane import RunsPane
 from console.tui.setup_pane import SetupPane
-from console.viewer import ViewerServer
 from link.configs import load_configurations
-from link.run import FanOut, RunObserver, RunRequest, StopRequest, execute_run
 from sim.errors import RunAbortedError, XilbenchError
 
-RunFn = Callable[[RunRequest, RunObserver | None, threading.Event | None], Path]
+if TYPE_CHECKING:
+    from console.viewer import ViewerServer
+    from link.run import RunObserver, RunRequest, StopRequest
+
+    RunFn = Callable[[RunRequest, RunObserver | None, threading.Event | None], Path]
+    RecorderFactory = Callable[[RunRequest], RunObserver | None]
+
 SERVE = "serve"
 """The viewer option that serves a web viewer on 127.0.0.1 for the console's lifetime."""
-RecorderFactory = Callable[[RunRequest], RunObserver | None]
 
 
 def default_recorder(request: RunRequest) -> RunObserver | None:
     """The Rerun recorder: the run's ``recording.rrd`` and, if asked, a live viewer."""
+    from console.recording import recorder_for
+
     return recorder_for(request)
+
+
+def default_run(
+    request: RunRequest, observer: RunObserver | None, stop: threading.Event | None
+) -> Path:
+    from link.run import execute_run  # loaded on the first run, not before the first screen
+
+    return execute_run(request, observer, stop)
 
 
 class XilbenchApp(App[None]):
@@ -73,7 +83,7 @@ class XilbenchApp(App[None]):
         *,
         runs_dir: Path = Path("runs"),
         config_file: Path | None = None,
-        run_fn: RunFn = execute_run,
+        run_fn: RunFn = default_run,
         recorder_factory: RecorderFactory = default_recorder,
         update_interval_s: float = 0.25,
         plot_interval_s: float | None = None,
@@ -166,6 +176,8 @@ class XilbenchApp(App[None]):
         self.live_pane.clear()
         self.observer = TuiObserver(self.post_message, self.update_interval_s, self.clock)
         self.recorder = recorder
+        from link.run import StopRequest
+
         self.stop_event = StopRequest()
         self._last_plot = -float("inf")
         self.action_tab("live")
@@ -176,11 +188,15 @@ class XilbenchApp(App[None]):
             lines.append(LogLine("info", f"streaming to Rerun viewer {request.viewer}", 0.0))
         self.live_pane.show(self.model, lines)
         observers = [self.observer] if recorder is None else [self.observer, recorder]
+        from link.run import FanOut
+
         self._run(request, FanOut(*observers), self.stop_event)
 
     def _served_viewer(self) -> ViewerServer:
         """The loopback web viewer, started on first use and stopped when the console exits."""
         if self.viewer_server is None:
+            from console.viewer import ViewerServer
+
             self.viewer_server = ViewerServer().start()
         return self.viewer_server
 
@@ -207,6 +223,8 @@ class XilbenchApp(App[None]):
             self.post_message(RunFinished("failed", text, error=text))
             return
         try:
+            from analysis.runstore import load_run
+
             meta = load_run(path).meta
             status, reason = str(meta.get("status", "?")), meta.get("reason")
         except XilbenchError as err:
@@ -333,6 +351,8 @@ class XilbenchApp(App[None]):
         if base.run_id == run.run_id:
             self.notify(f"{run.run_id} is the baseline itself", severity="warning")
             return
+        from console.tui.compare_screen import CompareScreen
+
         self.push_screen(CompareScreen(run.run_id, base.run_id, self.runs_dir))
 
     def action_export(self) -> None:
@@ -345,6 +365,7 @@ class XilbenchApp(App[None]):
     @work(thread=True, exit_on_error=False, group="export")
     def _export(self, run_id: str, path: Path) -> None:
         try:
+            from analysis.runstore import load_run
             from console.recording import export_run
 
             export_run(load_run(run_id, self.runs_dir), path)

@@ -12,10 +12,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from link.run import SampleBatch
+if TYPE_CHECKING:
+    from link.run import SampleBatch
 
 WINDOW_S = 60.0
 """Seconds of signal history the live plots show."""

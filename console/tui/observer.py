@@ -12,12 +12,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from textual.message import Message
 
 from console.tui.messages import RunStarted, RunUpdated
-from link.run import SampleBatch
+
+if TYPE_CHECKING:
+    from link.run import SampleBatch
 
 Level = Literal["info", "warning", "error"]
 

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from textual.app import ComposeResult
 from textual.containers import Vertical
 from textual.widgets import DataTable, Static
 
-from console.run_summary import RunSummary, list_runs
+if TYPE_CHECKING:
+    from console.run_summary import RunSummary
 
 STATUS_STYLE = {"complete": "green", "aborted": "yellow"}
 
@@ -28,10 +30,13 @@ class RunsPane(Vertical):
     def on_mount(self) -> None:
         table: DataTable[str] = self.query_one("#runs-table", DataTable)
         table.add_columns("Base", "Run", "Config", "Cycle", "Status", "Date (UTC)")
-        self.reload()
+        # After the first paint: reading the runs folder loads pandas (about a second).
+        self.call_after_refresh(self.reload)
 
     def reload(self, select: str | None = None) -> None:
         """Re-read the runs folder; keep the cursor on ``select`` (or the current run)."""
+        from console.run_summary import list_runs
+
         table: DataTable[str] = self.query_one("#runs-table", DataTable)
         keep = select or (self.selected.run_id if self.selected else None)
         table.clear()

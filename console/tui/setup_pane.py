@@ -4,13 +4,16 @@ run options (cycle, mode, duration, preset, seed, remote endpoint, CAN interface
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from textual.app import ComposeResult
 from textual.containers import Grid, Horizontal, Vertical
 from textual.widgets import DataTable, Input, Label, Select, Static
 
 from link.configs import TestConfiguration
-from link.run import Mode, RunRequest
+
+if TYPE_CHECKING:
+    from link.run import Mode, RunRequest
 from link.runnable import runnable_reason
 from sim.errors import ConfigError
 
@@ -128,6 +131,8 @@ class SetupPane(Vertical):
 
     def request(self) -> RunRequest:
         """The form as a ``RunRequest``; ``ConfigError`` names the field that is wrong."""
+        from link.run import RunRequest  # the run machinery loads after the first screen
+
         cfg = self.selected
         if cfg is None:
             raise ConfigError("no configuration selected")
