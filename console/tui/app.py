@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from textual import work
 from textual.app import App, ComposeResult
@@ -20,35 +20,45 @@ from textual.binding import Binding, BindingType
 from textual.notifications import SeverityLevel
 from textual.widgets import Footer, Header, TabbedContent, TabPane
 
-from analysis.runstore import load_run
 from console.baselines import set_baseline
-from console.recording import recorder_for
-from console.tui.compare_screen import CompareScreen
 from console.tui.dialogs import ConfirmScreen, HelpScreen
 from console.tui.live import LiveModel, LogLine
 from console.tui.live_pane import LivePane
 from console.tui.messages import RunFinished, RunStarted, RunUpdated
-from console.tui.observer import FanoutObserver, TuiObserver
+from console.tui.observer import TuiObserver
 from console.tui.runs_pane import RunsPane
 from console.tui.setup_pane import SetupPane
-from console.viewer import ViewerServer
 from link.configs import load_configurations
-from link.run import RunObserver, RunRequest, StopRequest, execute_run
 from sim.errors import RunAbortedError, XilbenchError
 
-RunFn = Callable[[RunRequest, RunObserver | None, threading.Event | None], Path]
+if TYPE_CHECKING:
+    from console.viewer import ViewerServer
+    from link.run import RunObserver, RunRequest, StopRequest
+
+    RunFn = Callable[[RunRequest, RunObserver | None, threading.Event | None], Path]
+    RecorderFactory = Callable[[RunRequest], RunObserver | None]
+
 SERVE = "serve"
 """The viewer option that serves a web viewer on 127.0.0.1 for the console's lifetime."""
-RecorderFactory = Callable[[RunRequest], RunObserver | None]
 
 
 def default_recorder(request: RunRequest) -> RunObserver | None:
     """The Rerun recorder: the run's ``recording.rrd`` and, if asked, a live viewer."""
+    from console.recording import recorder_for
+
     return recorder_for(request)
 
 
+def default_run(
+    request: RunRequest, observer: RunObserver | None, stop: threading.Event | None
+) -> Path:
+    from link.run import execute_run  # loaded on the first run, not before the first screen
+
+    return execute_run(request, observer, stop)
+
+
 class XilbenchApp(App[None]):
-    CSS_PATH = "console.tcss"
+    CSS_PATH = Path(__file__).with_name("console.tcss")  # absolute: subclasses live elsewhere
     TITLE = "xilbench"
     SUB_TITLE = "distributed XiL console"
     BINDINGS: ClassVar[list[BindingType]] = [
@@ -73,10 +83,10 @@ class XilbenchApp(App[None]):
         *,
         runs_dir: Path = Path("runs"),
         config_file: Path | None = None,
-        run_fn: RunFn = execute_run,
+        run_fn: RunFn = default_run,
         recorder_factory: RecorderFactory = default_recorder,
-        update_interval_s: float = 0.2,
-        plot_interval_s: float = 0.5,
+        update_interval_s: float = 0.25,
+        plot_interval_s: float | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         super().__init__()
@@ -162,10 +172,12 @@ class XilbenchApp(App[None]):
             return
         cfg = self.configs[request.config]
         nodes = {"I+II": "in-process"} if cfg.coupling == "direct" else {}
-        self.model.begin(request.config, request.mode, nodes)
+        self.model.begin(request.config, request.mode, nodes, networked=cfg.coupling != "direct")
         self.live_pane.clear()
         self.observer = TuiObserver(self.post_message, self.update_interval_s, self.clock)
         self.recorder = recorder
+        from link.run import StopRequest
+
         self.stop_event = StopRequest()
         self._last_plot = -float("inf")
         self.action_tab("live")
@@ -175,11 +187,16 @@ class XilbenchApp(App[None]):
         elif request.viewer:
             lines.append(LogLine("info", f"streaming to Rerun viewer {request.viewer}", 0.0))
         self.live_pane.show(self.model, lines)
-        self._run(request, FanoutObserver(self.observer, recorder), self.stop_event)
+        observers = [self.observer] if recorder is None else [self.observer, recorder]
+        from link.run import FanOut
+
+        self._run(request, FanOut(*observers), self.stop_event)
 
     def _served_viewer(self) -> ViewerServer:
         """The loopback web viewer, started on first use and stopped when the console exits."""
         if self.viewer_server is None:
+            from console.viewer import ViewerServer
+
             self.viewer_server = ViewerServer().start()
         return self.viewer_server
 
@@ -206,11 +223,13 @@ class XilbenchApp(App[None]):
             self.post_message(RunFinished("failed", text, error=text))
             return
         try:
+            from analysis.runstore import load_run
+
             meta = load_run(path).meta
             status, reason = str(meta.get("status", "?")), meta.get("reason")
         except XilbenchError as err:
-            status, reason = "failed", str(err)
-        self.post_message(RunFinished(status, reason, path=path))
+            meta, status, reason = {}, "failed", str(err)
+        self.post_message(RunFinished(status, reason, path=path, meta=meta))
 
     def action_stop(self) -> None:
         if not self.model.active or self.stop_event is None:
@@ -262,7 +281,10 @@ class XilbenchApp(App[None]):
         drained = self.observer.drain()
         lines = extra + self.model.ingest(drained.batches, drained.events)  # type: ignore[arg-type]
         now = self.clock()
-        plots = now - self._last_plot >= self.plot_interval_s or not self.model.active
+        # Plots cost the most to draw: twice a second in real time, once when accelerated
+        # (where every redraw takes the interpreter from the run thread).
+        every = self.plot_interval_s or (0.5 if self.model.mode == "realtime" else 1.0)
+        plots = now - self._last_plot >= every or not self.model.active
         if plots:
             self._last_plot = now
         self.live_pane.show(self.model, lines, plots=plots)
@@ -272,6 +294,8 @@ class XilbenchApp(App[None]):
     def on_run_finished(self, message: RunFinished) -> None:
         self._refresh_live([])
         self.model.finished(message.status, message.reason)
+        self.model.link_summary(message.meta.get("link"))
+        self.model.health_summary(message.meta.get("health"))
         lines = []  # the run itself logs how it ended
         if message.error:
             lines = [LogLine("error", message.error, self.model.sim_time_s)]
@@ -327,6 +351,8 @@ class XilbenchApp(App[None]):
         if base.run_id == run.run_id:
             self.notify(f"{run.run_id} is the baseline itself", severity="warning")
             return
+        from console.tui.compare_screen import CompareScreen
+
         self.push_screen(CompareScreen(run.run_id, base.run_id, self.runs_dir))
 
     def action_export(self) -> None:
@@ -339,6 +365,7 @@ class XilbenchApp(App[None]):
     @work(thread=True, exit_on_error=False, group="export")
     def _export(self, run_id: str, path: Path) -> None:
         try:
+            from analysis.runstore import load_run
             from console.recording import export_run
 
             export_run(load_run(run_id, self.runs_dir), path)

@@ -12,10 +12,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from link.run import SampleBatch
+if TYPE_CHECKING:
+    from link.run import SampleBatch
 
 WINDOW_S = 60.0
 """Seconds of signal history the live plots show."""
@@ -25,6 +27,7 @@ SPIKE_MIN_S = 0.05
 """A roundtrip delay counts as a spike above max(3 × median, median + 50 ms)."""
 
 _NODE_EVENT = re.compile(r"^(?:node|peer) (?P<name>\S+) (?P<state>online|offline)\b")
+_NODE_STARTED = re.compile(r"^started node (?P<name>\S+) \(pid (?P<pid>\d+)\)")
 
 # The signals the live view plots (DESIGN.md names), with the display unit and scale.
 PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
@@ -35,6 +38,9 @@ PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
     "torque": ("Motor torque", ("motor_torque_nm",), 1.0, "N·m"),
     "rtt": ("Roundtrip delay", ("rtt_s",), 1e3, "ms"),
 }
+
+
+PLOTTED = tuple(name for _title, names, _scale, _unit in PLOTS.values() for name in names)
 
 
 @dataclass
@@ -58,6 +64,33 @@ class RttStats:
         return 100.0 * self.lost / total if total else 0.0
 
 
+class RttHistogram:
+    """Quantiles of all roundtrip delays so far in constant time per update.
+
+    Log-spaced bins from 1 µs to 100 s, 1.5 % wide: a p99 to within 1.5 % is plenty on a
+    screen, and sorting 180,001 values at every update would take the run's time.
+    """
+
+    EDGES = np.geomspace(1e-6, 100.0, 1201)
+
+    def __init__(self) -> None:
+        self.counts = np.zeros(len(self.EDGES) + 1, dtype=np.int64)
+
+    def add(self, values: np.ndarray) -> None:
+        np.add.at(self.counts, np.searchsorted(self.EDGES, values, side="right"), 1)
+
+    def quantile(self, q: float) -> float | None:
+        n = int(self.counts.sum())
+        if n == 0:
+            return None
+        k = int(np.searchsorted(np.cumsum(self.counts), q * n))
+        if k == 0:
+            return 0.0  # below 1 µs: a direct coupling
+        if k >= len(self.EDGES):
+            return float(self.EDGES[-1])
+        return float(np.sqrt(self.EDGES[k - 1] * self.EDGES[k]))  # the bin's geometric centre
+
+
 @dataclass
 class LiveModel:
     """What the console knows about the current (or last) run."""
@@ -78,6 +111,8 @@ class LiveModel:
     newest_arrival: float | None = None
     """Clock time at which the newest ingested batch reached the observer."""
     rtt: RttStats = field(default_factory=RttStats)
+    networked: bool = False
+    """The modules talk over a link (else both run in one process)."""
     nodes: dict[str, str] = field(default_factory=dict)
     """Node or peer name -> state (``online``, ``offline``, ``in-process``)."""
     health: dict[str, float] = field(default_factory=dict)
@@ -85,14 +120,22 @@ class LiveModel:
     violations: int = 0
     spikes: int = 0
     _window: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    _rtt_all: list[np.ndarray] = field(default_factory=list, repr=False)
+    _rtt_hist: RttHistogram = field(default_factory=RttHistogram, repr=False)
+    _rtt_sum: float = 0.0
     _in_spike: bool = False
 
     # -- lifecycle ------------------------------------------------------------------------
-    def begin(self, config: str, mode: str, nodes: dict[str, str] | None = None) -> None:
+    def begin(
+        self, config: str, mode: str, nodes: dict[str, str] | None = None, networked: bool = False
+    ) -> None:
         clock = self.clock
         self.__init__(  # type: ignore[misc]
-            config=config, mode=mode, state="starting", clock=clock, nodes=dict(nodes or {})
+            config=config,
+            mode=mode,
+            state="starting",
+            clock=clock,
+            nodes=dict(nodes or {}),
+            networked=networked,
         )
         self.started_at = clock()
 
@@ -103,6 +146,35 @@ class LiveModel:
     def finished(self, status: str, reason: str | None) -> None:
         self.state, self.reason = status, reason
         self.finished_at = self.clock()
+        for name, state in self.nodes.items():
+            if state != "in-process":
+                self.nodes[name] = "exited"
+
+    def health_summary(self, summary: object) -> None:
+        """Loop health per node from run.json (real-time runs): late steps and overruns."""
+        if not isinstance(summary, dict):
+            return
+        for node, h in summary.items():
+            if isinstance(h, dict):
+                self.health[f"{node} late"] = float(h.get("late_steps", 0))
+                self.health[f"{node} overruns"] = float(h.get("overruns", 0))
+
+    def link_summary(self, summary: object) -> None:
+        """Take the roundtrip statistics from run.json when the live stream had none."""
+        if self.rtt.received or not isinstance(summary, dict):
+            return
+
+        def num(key: str) -> float | None:
+            v = summary.get(key)
+            return float(v) if isinstance(v, int | float) else None
+
+        self.rtt = RttStats(
+            current_s=None,
+            mean_s=num("mean_s"),
+            p99_s=num("p99_s"),
+            received=int(num("received") or 0),
+            lost=int(num("lost") or 0),
+        )
 
     @property
     def active(self) -> bool:
@@ -146,6 +218,9 @@ class LiveModel:
             m = _NODE_EVENT.match(text)
             if m:
                 self.nodes[m["name"]] = m["state"]
+            m = _NODE_STARTED.match(text)
+            if m:
+                self.nodes[m["name"]] = f"started (pid {m['pid']})"
             if text.startswith(WLTP_EVENT):
                 self.violations += 1
         batches = [b for b in batches if len(b.time_s)]
@@ -158,7 +233,9 @@ class LiveModel:
         cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in sorted(names)}
         self.samples += len(t)
         self.sim_time_s = float(t[-1])
-        self._append_window(t, cols)
+        # Only the plotted signals are kept for the window: copying all of them each update
+        # costs the run thread time for nothing.
+        self._append_window(t, {n: cols[n] for n in PLOTTED if n in cols})
         if "rtt_s" in cols:
             lines += self._ingest_rtt(t, cols["rtt_s"], cols.get("link_lost"))
         for name, v in cols.items():
@@ -187,13 +264,12 @@ class LiveModel:
         self.rtt.received += len(got)
         if not len(got):
             return []
-        self._rtt_all.append(got)
-        every = np.concatenate(self._rtt_all)
-        self._rtt_all = [every]
+        self._rtt_hist.add(got)
+        self._rtt_sum += float(got.sum())
         self.rtt.current_s = float(got[-1])
-        self.rtt.mean_s = float(every.mean())
-        self.rtt.p99_s = float(np.percentile(every, 99))
-        median = float(np.median(every))
+        self.rtt.mean_s = self._rtt_sum / self.rtt.received
+        self.rtt.p99_s = self._rtt_hist.quantile(0.99)
+        median = self._rtt_hist.quantile(0.5) or 0.0
         threshold = max(3 * median, median + SPIKE_MIN_S)
         over = (rtt > threshold) & ~lost
         starts, self._in_spike = _episode_starts(over, self._in_spike)
