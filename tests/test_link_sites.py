@@ -26,7 +26,7 @@ def _openssl(*args: str, cwd: Path) -> None:
 
 @pytest.fixture(scope="module")
 def test_ca(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A CA and a leaf certificate for localhost / 127.0.0.1 (the commands of link/TLS.md)."""
+    """A CA and a leaf certificate for localhost / 127.0.0.1 (the commands in the README)."""
     if shutil.which("openssl") is None:
         pytest.skip("openssl is not installed")
     d = tmp_path_factory.mktemp("ca")
