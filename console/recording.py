@@ -30,6 +30,8 @@ TIMELINE = "sim_time"
 APP_ID = "xilbench"
 LIVE_WINDOW_S = 60.0
 """Seconds of data the views show while following a live run."""
+FILE_CHUNK_SAMPLES = 6000
+"""Samples sent at once when only files are written (60 s of a run)."""
 _VIEWS = (
     ("Speed", ("vehicle_speed_mps", "vehicle_speed_ref_mps")),
     ("Powers", ("fc_power_w", "battery_power_w", "motor_power_w")),
@@ -81,7 +83,9 @@ class RerunRecorder:
 
     With a ``viewer_url`` the views follow the newest ``window_s`` seconds (default
     ``LIVE_WINDOW_S``); an unreachable viewer fails here, before the run starts
-    (``LinkError``), not silently later.
+    (``LinkError``), not silently later. Without a viewer nobody watches the stream, so
+    samples are held and sent ``FILE_CHUNK_SAMPLES`` at a time: one ``send_columns`` per
+    signal costs about the same for 200 samples as for 6,000.
     """
 
     def __init__(
@@ -99,6 +103,9 @@ class RerunRecorder:
         self.rec: rr.RecordingStream | None = None
         self.path: Path | None = None
         self._last_time = 0.0
+        self._chunk = 1 if viewer_url else FILE_CHUNK_SAMPLES
+        self._held: list[SampleBatch] = []
+        self._held_samples = 0
 
     def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
         rec = rr.RecordingStream(APP_ID, recording_id=run_id)
@@ -116,8 +123,20 @@ class RerunRecorder:
     def on_samples(self, batch: SampleBatch) -> None:
         if self.rec is None or len(batch.time_s) == 0:
             return
-        send_batch(self.rec, batch.time_s, batch.columns)
+        self._held.append(batch)
+        self._held_samples += len(batch.time_s)
         self._last_time = float(batch.time_s[-1])
+        if self._held_samples >= self._chunk:
+            self._send_held()
+
+    def _send_held(self) -> None:
+        if self.rec is None or not self._held:
+            return
+        held, self._held, self._held_samples = self._held, [], 0
+        columns = {
+            name: np.concatenate([b.columns[name] for b in held]) for name in held[0].columns
+        }
+        send_batch(self.rec, np.concatenate([b.time_s for b in held]), columns)
 
     def on_event(self, level: Literal["info", "warning", "error"], text: str) -> None:
         self.mark(level, text, self._last_time)
@@ -132,6 +151,7 @@ class RerunRecorder:
     def on_finish(self, status: str, reason: str | None) -> None:
         if self.rec is None:
             return
+        self._send_held()
         self.on_event("info", f"run {status}" + (f": {reason}" if reason else ""))
         self.rec.flush()
         self.rec.disconnect()
