@@ -56,6 +56,9 @@ def compare(run_ref: str | Path, baseline_ref: str | Path, runs_dir: Path) -> Co
     run = load_run(run_ref, runs_dir)
     baseline = load_run(baseline_ref, runs_dir)
     report = compare_runs([run], baseline)
+    from console.comparison_log import log_comparison
+
+    log_comparison(report)  # the verdict travels with the run's recording
     return ComparisonView(
         title=f"{run.run_id} ({run.config}) vs baseline {baseline.run_id} ({baseline.config})",
         verdict=verdict_text(report, run.config),

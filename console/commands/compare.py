@@ -43,6 +43,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="compare the common first span of runs of different lengths",
     )
     p.add_argument("--output", type=Path, metavar="FILE", help="write the report to FILE")
+    p.add_argument(
+        "--no-rrd",
+        dest="log_rrd",
+        action="store_false",
+        help="do not add the verdict to the compared runs' recording.rrd",
+    )
     p.set_defaults(func=main)
 
 
@@ -65,6 +71,10 @@ def main(args: argparse.Namespace) -> int:
         seed=args.seed,
         truncate=args.truncate,
     )
+    if args.log_rrd:
+        from console.comparison_log import log_comparison
+
+        log_comparison(report)
     text = render(report, args.format)
     if args.output is not None:
         from analysis.files import write_text_atomic
