@@ -64,6 +64,11 @@ def stop_process(proc: subprocess.Popen[bytes], grace_s: float = STOP_GRACE_S) -
     return int(proc.returncode)
 
 
+def _with_parent(cmd: list[str]) -> list[str]:
+    """``cmd`` (``python -m ...``) behind ``hw.die_with_parent``: it dies with this process."""
+    return [sys.executable, "-m", "hw.die_with_parent", str(os.getpid()), *cmd[1:]]
+
+
 def _child_env() -> dict[str, str]:
     env = dict(os.environ)
     # Make the child import the same xilbench as this process, installed or not.
@@ -98,7 +103,12 @@ def remote_server(
     # The server logs every connection at DEBUG; keep it out of the operator's terminal.
     sink: IO[bytes] | int = open(log_path, "wb") if log_path else subprocess.DEVNULL
     try:
-        proc = subprocess.Popen(cmd, stdout=sink, stderr=subprocess.STDOUT, env=_child_env())
+        proc = subprocess.Popen(
+            _with_parent(cmd),
+            stdout=sink,
+            stderr=subprocess.STDOUT,
+            env=_child_env(),
+        )
     except OSError as err:
         raise BenchError(f"cannot start python-can-remote on {LOOPBACK}:{port}: {err}") from err
     try:
@@ -137,7 +147,12 @@ def emulator_process(
     # stderr goes to a file, not a pipe: nobody drains a pipe while the run goes on.
     errors = open(stderr_path, "w+b") if stderr_path else tempfile.TemporaryFile()
     try:
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=errors, env=_child_env())
+        proc = subprocess.Popen(
+            _with_parent(cmd),
+            stdout=subprocess.PIPE,
+            stderr=errors,
+            env=_child_env(),
+        )
     except OSError as err:
         errors.close()
         raise BenchError(f"cannot start the bench emulator on {spec.describe()}: {err}") from err
@@ -226,10 +241,17 @@ class BenchSession:
     that has no ``with`` around it.
     """
 
-    def __init__(self, stack: contextlib.ExitStack, drivetrain: BenchDrivetrain) -> None:
+    def __init__(
+        self,
+        stack: contextlib.ExitStack,
+        drivetrain: BenchDrivetrain,
+        bench: EmbeddedBench | None = None,
+    ) -> None:
         self._stack = stack
         self.drivetrain = drivetrain
-        self.embedded = (
+        self.bench = bench
+        """The embedded software bench this session started (its pids), or None."""
+        self.embedded = bench is not None or (
             drivetrain.spec.interface == "remote"
             and drivetrain.spec.channel.startswith(f"ws://{LOOPBACK}:")
         )
@@ -244,10 +266,17 @@ class BenchSession:
         can_log: Path | None = None,
         seed: int = 0,
         timeout_ms: float = DEFAULT_WATCHDOG_S * 1000.0,
+        emulator_log: Path | None = None,
     ) -> BenchSession:
         scaling = derive_scaling(VehicleMotorRating.from_preset(preset))
         stack = contextlib.ExitStack()
+        bench = None
         try:
+            if spec is None:
+                bench = stack.enter_context(
+                    embedded_bench(timeout_ms=timeout_ms, seed=seed, emulator_log=emulator_log)
+                )
+                spec = bench.spec
             drivetrain = stack.enter_context(
                 bench_drivetrain(
                     scaling, spec, config=config, can_log=can_log, seed=seed, timeout_ms=timeout_ms
@@ -256,7 +285,7 @@ class BenchSession:
         except BaseException:
             stack.close()
             raise
-        return cls(stack, drivetrain)
+        return cls(stack, drivetrain, bench)
 
     def signals(self) -> dict[str, float]:
         """Bench signals of the newest measurement, for ``signals.parquet``."""
@@ -264,7 +293,13 @@ class BenchSession:
 
     def health(self) -> dict[str, Any]:
         """Bench health for ``run.json`` (frame rates, missed frames, faults, scaling)."""
-        return {**self.drivetrain.health(), "embedded": self.embedded}
+        out = {**self.drivetrain.health(), "embedded": self.embedded}
+        if self.bench is not None:
+            out["embedded_pids"] = {
+                "can_remote_server": self.bench.server_pid,
+                "emulator": self.bench.emulator_pid,
+            }
+        return out
 
     def close(self) -> None:
         """Zero torque, disconnect, and stop the embedded bench if this session started it."""

@@ -12,6 +12,10 @@ Options (``RunRequest.options``):
 ``appear_timeout_s``  how long to wait for a node to appear (default 20, remote 120)
 ``peer_timeout_s``    give up when a peer shows no progress for this long (default 10)
 ``model``         ``fcev`` (default) or ``toy`` (a trivial stand-in, for link tests)
+``can_interface``, ``can_channel``, ``can_bitrate``  B1–B3: the bench's CAN adapter (the
+                  ``--can-*`` flags of ``xilbench run``); without them Module II's node starts
+                  the embedded software bench (a python-can-remote server on 127.0.0.1 and the
+                  bench emulator, both stopped when the node closes the bench)
 
 With a remote node in real time the real network is the link (no emulation); in accelerated
 mode the configured link model is applied in simulated time in any case (the network then only
@@ -50,7 +54,11 @@ OPTIONS = (
     "peer_timeout_s",
     "model",
     "router",
+    "can_interface",
+    "can_channel",
+    "can_bitrate",
 )
+CAN_OPTIONS = ("can_interface", "can_channel", "can_bitrate")
 
 
 def _float_option(opts: dict[str, str], key: str, default: float) -> float:
@@ -63,6 +71,31 @@ def _float_option(opts: dict[str, str], key: str, default: float) -> float:
     if not value > 0:
         raise ConfigError(f"option {key}={opts[key]!r}: must be > 0")
     return value
+
+
+def _can_options(cfg: TestConfiguration, opts: dict[str, str]) -> dict[str, Any]:
+    """RunSetup's CAN fields from the options (checked as ``xilbench run`` flags)."""
+    from hw.bus import spec_from_options
+
+    given = [k for k in CAN_OPTIONS if k in opts]
+    if given and cfg.drivetrain != "bench":
+        raise ConfigError(
+            f"configuration {cfg.name} has no bench (drivetrain {cfg.drivetrain!r}): "
+            f"--{given[0].replace('_', '-')} does not apply"
+        )
+    bitrate = None
+    if "can_bitrate" in opts:
+        try:
+            bitrate = int(opts["can_bitrate"])
+        except ValueError as err:
+            raise ConfigError(f"--can-bitrate {opts['can_bitrate']!r}: expected bit/s") from err
+    where = f"xilbench run {cfg.name}"
+    spec_from_options(opts.get("can_interface"), opts.get("can_channel"), bitrate, where=where)
+    return {
+        "can_interface": opts.get("can_interface"),
+        "can_channel": opts.get("can_channel"),
+        "can_bitrate": bitrate,
+    }
 
 
 def placement_from_options(opts: dict[str, str]) -> NodePlacement:
@@ -103,6 +136,26 @@ def placement_from_options(opts: dict[str, str]) -> NodePlacement:
     )
 
 
+def _report_bench(bench: dict[str, Any], observer: RunObserver) -> None:
+    """Bench faults, CAN errors and missed frames of the run, told to the operator."""
+    if bench.get("faults_seen"):
+        observer.on_event("error", f"MiniHiL bench reported faults: {bench.get('fault_text')}")
+    for text in bench.get("errors", [])[:3]:
+        observer.on_event("error", f"MiniHiL CAN bus: {text}")
+    missed = int(bench.get("missed_frames", 0) or 0)
+    rejected = int(bench.get("rejected_frames", 0) or 0)
+    if missed or rejected:
+        observer.on_event(
+            "warning", f"MiniHiL bench: {missed} status frames missed, {rejected} rejected"
+        )
+    status = bench.get("status", {})
+    rates = ", ".join(
+        f"{name} {info.get('rate_hz', 0):.0f}/{info.get('nominal_hz', 0):.0f} Hz"
+        for name, info in status.items()
+    )
+    observer.on_event("info", f"MiniHiL bench frame rates (measured/nominal): {rates}")
+
+
 def run_network(
     request: RunRequest,
     cfg: TestConfiguration,
@@ -127,8 +180,7 @@ def run_network(
         model = opts.get("model", "fcev")
         if model not in ("fcev", "toy"):
             raise ConfigError(f"option model={model!r}: expected fcev or toy")
-        if cfg.drivetrain == "bench":
-            raise ConfigError(f"configuration {cfg.name}: the MiniHiL bench is not wired in yet")
+        can = _can_options(cfg, opts)
         parse_link_spec(cfg.link, where=f"configuration {cfg.name}: link")
         peer_timeout = _float_option(opts, "peer_timeout_s", 10.0)
     except ConfigError:
@@ -148,6 +200,12 @@ def run_network(
         preset=request.preset,
         cycle=request.cycle,
         peer_timeout_s=peer_timeout,
+        drivetrain=cfg.drivetrain,
+        **can,
+        # A local Module II node logs the bench's CAN traffic next to the run's data.
+        can_log=str(writer.dir / "can.blf")
+        if cfg.drivetrain == "bench" and placement.remote_role != Role.II
+        else None,
     )
     observer.on_start(run_id, writer.dir, duration_s)
     observer.on_event("info", f"run {run_id}: {cfg.name} over two nodes, {duration_s:g} s")
@@ -176,6 +234,10 @@ def run_network(
         writer.discard()
         raise
     status, reason = result.status, result.reason
+    bench = result.nodes.get("II", {}).pop("bench", None)
+    result.nodes.get("II", {}).pop("aborted", None)
+    if bench is not None:
+        _report_bench(bench, observer)
     if status != "complete" and stop.is_set() and reason == "stopped by the operator":
         reason = getattr(stop, "reason", reason)
     packets = int(result.nodes.get("I", {}).get("steps", len(result.signals)))
@@ -217,6 +279,8 @@ def run_network(
             for role, info in result.nodes.items()
         ],
     )
+    if cfg.drivetrain == "bench":
+        meta["bench"] = bench
     if len(signals) and "vehicle_speed_ref_mps" in signals and "vehicle_speed_mps" in signals:
         meta["wltp"] = trace_check(signals.dropna()).as_dict()
     observer.on_event(

@@ -36,7 +36,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import zenoh
@@ -47,6 +47,9 @@ from link.delay import LinkDraw, NoDelay, parse_link_spec
 from link.session import SessionOptions, open_session
 from link.setup import EXCHANGE_NS, RunSetup
 from sim.errors import LinkError, RunAbortedError, XilbenchError
+
+if TYPE_CHECKING:
+    from link.bench import BenchOptions
 
 DT_NS = EXCHANGE_NS
 EXCHANGE_S = 0.01
@@ -110,12 +113,45 @@ class _SimII:
         return dict(self.m.signals())
 
 
-def build_stepper(role: w.Role, setup: RunSetup) -> Stepper:
+def build_stepper(
+    role: w.Role,
+    setup: RunSetup,
+    *,
+    bench: BenchOptions | None = None,
+    warmup: bool = False,
+    log: Callable[[str], None] = lambda text: None,
+) -> Stepper:
+    """The module of ``role``; ``warmup``: a throwaway one (never the bench, only the models)."""
     if setup.model == "toy":
         from link.toy import ToyI, ToyII
 
         return ToyI() if role == w.Role.I else ToyII()
-    return _SimI(setup) if role == w.Role.I else _SimII(setup)
+    if role == w.Role.I:
+        return _SimI(setup)
+    if setup.drivetrain == "bench" and not warmup:
+        from link.bench import BenchII
+
+        return BenchII(setup.preset, bench_options(setup, bench), log=log)
+    return _SimII(setup)
+
+
+def bench_options(setup: RunSetup, local: BenchOptions | None) -> BenchOptions:
+    """The node's own CAN options (``xilbench node II --can-...``) beat the run setup's."""
+    from pathlib import Path
+
+    from link.bench import BenchOptions
+
+    log = Path(setup.can_log) if setup.can_log else None
+    if local is not None and local.can_interface is not None:
+        return BenchOptions(
+            local.can_interface, local.can_channel, local.can_bitrate, local.can_log or log
+        )
+    return BenchOptions(
+        setup.can_interface,
+        setup.can_channel,
+        setup.can_bitrate,
+        local.can_log if local is not None and local.can_log else log,
+    )
 
 
 # Until the peer's first packet arrives a module holds the peer's initial state: the vehicle
@@ -192,8 +228,11 @@ class Node:
         wall: Callable[[], int] = time.time_ns,
         sleep: Callable[[float], None] = time.sleep,
         log: Callable[[str], None] | None = None,
+        bench: BenchOptions | None = None,
     ) -> None:
         self.role = role
+        self.bench = bench
+        """Module II's own bench options (a site whose bench is here), or None."""
         self.peer = w.Role.II if role == w.Role.I else w.Role.I
         self.opts = opts
         self.clock = clock
@@ -553,8 +592,9 @@ class _Run:
         log(f"run {rid}: building the module ({self.setup.model})")
         # One throwaway step on a second instance loads the compiled kernels (about 1.5 s)
         # before READY, so the run's first exchange does not stall the peer.
-        build_stepper(self.role, self.setup).step(INITIAL_INCOMING)
-        self.stepper = build_stepper(self.role, self.setup)
+        build_stepper(self.role, self.setup, warmup=True).step(INITIAL_INCOMING)
+        self.stepper = build_stepper(self.role, self.setup, bench=self.node.bench, log=log)
+        self.bench_health: dict[str, Any] | None = None
         log("module built")
         out_key = "demand" if self.role == w.Role.I else "feedback"
         in_key = "feedback" if self.role == w.Role.I else "demand"
@@ -597,6 +637,8 @@ class _Run:
             t0 = time.perf_counter()
             log(f"started ({self.setup.mode})")
             steps = self._loop_accelerated() if self.accel else self._loop_realtime()
+            # The bench goes to zero torque the moment the loop ends (end of run or stop).
+            self._close_stepper()
             self._finish()
             summary = {
                 "role": self.role.name,
@@ -609,6 +651,8 @@ class _Run:
                 },
                 **self.c.as_dict(),
             }
+            if self.bench_health is not None:
+                summary["bench"] = self.bench_health
             self._ctl(w.Kind.DONE, summary)
             log(f"done: {steps} exchanges in {summary['wall_s']:.2f} s")
             # Stay until the controller has everything (its STOP) or is gone.
@@ -616,10 +660,18 @@ class _Run:
                 self.cond.wait_for(lambda: self.stop_requested or self.abort_reason, 30.0)
             return summary
         except RunAbortedError as err:
+            self._close_stepper()  # zero torque first, then tell
             self._flush_all()
             self._ctl(w.Kind.ABORT, str(err))
+            if self.bench_health is not None:
+                # After the ABORT (whose reason the controller keeps): the bench's health.
+                self._ctl(
+                    w.Kind.DONE,
+                    {"role": self.role.name, "aborted": True, "bench": self.bench_health},
+                )
             raise
         finally:
+            self._close_stepper()
             with self.cond:
                 self._delivery_stop = True
                 self.cond.notify_all()
@@ -630,6 +682,18 @@ class _Run:
                 sub.undeclare()
             self.pub_out.undeclare()
             self.pub_echo.undeclare()
+
+    def _close_stepper(self) -> None:
+        """Close a stepper that holds hardware (the bench); keep its final health."""
+        close = getattr(self.stepper, "close", None)
+        if close is None or self.bench_health is not None:
+            return
+        try:
+            close()
+        finally:
+            health = getattr(self.stepper, "health", None)
+            self.bench_health = health() if health is not None else {}
+        self.node.log("bench closed: zero torque, disconnected")
 
     def _check_abort(self) -> None:
         if self.abort_reason is not None:

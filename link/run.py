@@ -25,7 +25,7 @@ from analysis.runstore import RunWriter, new_run_id
 from link.configs import get_configuration
 from link.direct import SIGNALS, run_direct
 from link.record import base_meta, link_summary, now_iso, trace_check
-from link.runnable import runnable_reason
+from link.runnable import mode_error, runnable_reason
 from sim.cycles import load_cycle
 from sim.errors import ConfigError, RunAbortedError
 from sim.modules import EXCHANGE_DT
@@ -152,6 +152,9 @@ def execute_run(
     reason = runnable_reason(cfg)
     if reason is not None:
         raise ConfigError(f"configuration {cfg.name} cannot run in this build: {reason}")
+    reason = mode_error(cfg, request.mode)
+    if reason is not None:
+        raise ConfigError(reason)
     if request.mode != "accelerated" and cfg.coupling == "direct":
         raise ConfigError(f"configuration {cfg.name}: mode {request.mode!r} needs the link nodes")
     preset = load_preset(request.preset)

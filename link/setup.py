@@ -30,6 +30,16 @@ class RunSetup:
     """Rows per published TABLE batch (0: 500 accelerated, 10 real time)."""
     peer_timeout_s: float = 10.0
     """Give up when the peer shows no sign of life for this long (its lease is 1 s)."""
+    drivetrain: Literal["model", "bench"] = "model"
+    """Module II's drivetrain: the in-wheel motor model or the MiniHiL bench (B1–B3)."""
+    can_interface: str | None = None
+    """The bench's CAN adapter (python-can interface); None: the embedded software bench.
+    A node started with its own ``--can-interface`` uses that instead."""
+    can_channel: str | None = None
+    can_bitrate: int | None = None
+    can_log: str | None = None
+    """Where a local Module II node writes the bench's CAN traffic (``can.blf`` in the run
+    folder); None for a remote node, whose file system the controller does not know."""
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -46,6 +56,10 @@ class RunSetup:
             raise ConfigError(f"run setup: {err}") from err
         if setup.mode not in ("accelerated", "realtime"):
             raise ConfigError(f"run setup: mode {setup.mode!r}")
+        if setup.drivetrain not in ("model", "bench"):
+            raise ConfigError(f"run setup: drivetrain {setup.drivetrain!r}")
+        if setup.drivetrain == "bench" and setup.mode != "realtime":
+            raise ConfigError("run setup: the bench runs in real time only")
         if setup.model not in ("fcev", "toy"):
             raise ConfigError(f"run setup: model {setup.model!r}")
         if not isinstance(setup.n_exchanges, int) or setup.n_exchanges < 1:

@@ -82,7 +82,19 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="give up if no run controller comes within S seconds (default 600)",
     )
     p.add_argument("--runs", type=int, default=1, help="runs to serve before exiting")
+    add_can_options(p, "Module II's MiniHiL bench at this site (B1-B3)")
+    p.add_argument("--can-log", type=Path, help="write the bench's CAN traffic here (.blf/.asc)")
     p.set_defaults(func=main)
+
+
+def add_can_options(p: argparse.ArgumentParser, what: str) -> None:
+    """``--can-interface/--can-channel/--can-bitrate``: where the bench is (none: embedded)."""
+    g = p.add_argument_group(
+        "bench", f"{what}; without these the embedded software bench is started"
+    )
+    g.add_argument("--can-interface", help="python-can interface, e.g. socketcan, pcan, remote")
+    g.add_argument("--can-channel", help="CAN channel, e.g. can0, PCAN_USBBUS1, ws://host:port/")
+    g.add_argument("--can-bitrate", type=int, help="CAN bitrate [bit/s] (default 500000)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -92,7 +104,18 @@ def main(args: argparse.Namespace) -> int:
 
     if not args.listen and not args.connect:
         raise ConfigError("node: give --listen and/or --connect endpoints")
-    node = Node(Role[args.role], session_options(args))
+    bench = None
+    if args.can_interface or args.can_channel or args.can_bitrate or args.can_log:
+        from hw.bus import spec_from_options
+        from link.bench import BenchOptions
+
+        if args.role != "II":
+            raise ConfigError("node I: the --can-* options belong to node II (the bench)")
+        spec_from_options(
+            args.can_interface, args.can_channel, args.can_bitrate, where="xilbench node II"
+        )
+        bench = BenchOptions(args.can_interface, args.can_channel, args.can_bitrate, args.can_log)
+    node = Node(Role[args.role], session_options(args), bench=bench)
     return node.serve(hello_timeout_s=args.wait, runs=args.runs)
 
 

@@ -19,7 +19,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("config", help="configuration name, e.g. A1 (see 'xilbench configs')")
     p.add_argument("--cycle", default="wltc-class3b", help="cycle name or a time_s,speed_kmh CSV")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the whole cycle)")
-    p.add_argument("--mode", choices=("accelerated", "realtime"), default="accelerated")
+    p.add_argument(
+        "--mode",
+        choices=("accelerated", "realtime"),
+        help="default: accelerated; real time for configurations with the MiniHiL bench (B1-B3)",
+    )
     p.add_argument("--preset", default="default", help="preset name (default, paper) or a TOML")
     p.add_argument("--runs-dir", type=Path, default=Path("runs"))
     p.add_argument("--seed", type=int, default=0)
@@ -35,6 +39,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="configuration option, e.g. endpoint=tls/siteb:7447 (a remote node), "
         "tls_root_ca=ca.pem, remote=II, appear_timeout_s=120",
     )
+    from console.commands.node import add_can_options
+
+    add_can_options(p, "the MiniHiL bench of B1-B3 (maps to --option can_interface=... etc.)")
     p.set_defaults(func=main)
 
 
@@ -87,18 +94,29 @@ def main(args: argparse.Namespace) -> int:
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(f"--duration must be positive, got {args.duration:g}")
     viewer = None if args.viewer in ("", "none") else args.viewer
+    options = _options(args.option)
+    for key in ("can_interface", "can_channel", "can_bitrate"):
+        value = getattr(args, key)
+        if value is not None:
+            options[key] = str(value)
+    mode = args.mode
+    if mode is None:
+        from link.configs import get_configuration
+        from link.runnable import default_mode
+
+        mode = default_mode(get_configuration(args.config, args.configs_file))
     request = RunRequest(
         config=args.config,
         cycle=args.cycle,
         duration_s=args.duration,
-        mode=args.mode,
+        mode=mode,
         preset=args.preset,
         runs_dir=args.runs_dir,
         seed=args.seed,
         rrd=args.rrd,
         viewer=viewer,
         config_file=args.configs_file,
-        options=_options(args.option),
+        options=options,
     )
     progress = ProgressBar(enabled=sys.stderr.isatty() and not args.quiet)
     observer = FanOut(RerunRecorder(viewer_url=viewer, extra_rrd=args.rrd), progress)

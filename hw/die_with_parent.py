@@ -1,0 +1,32 @@
+"""``python -m hw.die_with_parent PID ARGS...``: exec ``python ARGS...`` that dies with ``PID``.
+
+The embedded bench's processes belong to the process that started them (a Module II node). If
+that process is killed (``kill -9``) its clean-up never runs; with this prelude the kernel
+sends SIGTERM to the child the moment its parent dies (Linux ``PR_SET_PDEATHSIG``, kept across
+``exec``), so no server or emulator is left behind. Done in the child rather than in a
+``preexec_fn``, which is unsafe in a parent with threads (Zenoh's, the bench client's).
+Elsewhere than Linux it only execs.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+
+PR_SET_PDEATHSIG = 1
+
+
+def main(argv: list[str]) -> None:
+    parent = int(argv[0])
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
+        if os.getppid() != parent:  # the parent died before the prctl: nothing to serve
+            sys.exit(1)
+    os.execv(sys.executable, [sys.executable, *argv[1:]])
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
