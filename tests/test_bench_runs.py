@@ -1,0 +1,147 @@
+"""B1–B3 end to end: the real `xilbench run` with the MiniHiL bench in the loop, in real time.
+
+Every run starts two node processes (Zenoh on 127.0.0.1) and Module II's node starts the
+embedded software bench: a python-can-remote server on a free loopback port and the bench
+emulator, two more processes. Short ramp cycles (no WLTC idle at the start) so the vehicle
+moves within seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tests.conftest import run_folder, xilbench
+
+pytestmark = pytest.mark.slow
+
+BENCH_COLUMNS = ("bench_shaft_speed_rpm", "bench_drive_torque_nm", "bench_load_torque_nm")
+
+
+@pytest.fixture
+def ramp(tmp_path: Path) -> Path:
+    # Stand 0.5 s, then 1 m/s² up to 5 m/s.
+    path = tmp_path / "ramp.csv"
+    path.write_text("time_s,speed_kmh\n0,0\n0.5,0\n5.5,18\n20,18\n")
+    return path
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # A zombie (exited, not yet reaped by its parent) is gone for our purpose.
+    stat = Path(f"/proc/{pid}/stat")
+    return not (stat.exists() and stat.read_text().split(") ")[-1].startswith("Z"))
+
+
+def _all_pids(meta: dict) -> list[int]:
+    pids = [int(site["pid"]) for site in meta["sites"] if site.get("pid")]
+    return pids + [int(p) for p in meta["bench"]["embedded_pids"].values()]
+
+
+def test_b1_real_time_with_the_embedded_bench(tmp_path: Path, ramp: Path) -> None:
+    runs = tmp_path / "runs"
+    # No --mode: a bench configuration runs in real time.
+    proc = xilbench("run", "B1", "--cycle", ramp, "--duration", "3", "--runs-dir", runs, "--quiet")
+    run = run_folder(proc)
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["status"] == "complete" and meta["mode"] == "realtime"
+    bench = meta["bench"]
+    assert bench["embedded"] is True and bench["faults_seen"] == []
+    assert bench["missed_frames"] == 0 and bench["error_frames"] == 0
+    assert bench["status"]["BENCH_STATUS_MECH"]["accepted"] > 100  # 3 s at 100 Hz
+    assert bench["command"]["sent"] > 100
+    assert bench["safe_stops"].get("close") == 1  # zero torque at the end
+    assert bench["scaling"]  # the factors between vehicle and bench
+    signals = pd.read_parquet(run / "signals.parquet")
+    assert set(BENCH_COLUMNS) <= set(signals.columns)
+    assert len(signals) == 301
+    end = signals.iloc[-1]
+    # The vehicle follows the ramp (2.5 m/s at 3 s) and the shaft turns with it.
+    assert end["vehicle_speed_mps"] == pytest.approx(2.5, abs=0.8)
+    assert end["bench_shaft_speed_rpm"] > 100
+    assert signals["bench_drive_torque_nm"].max() > 0
+    assert (run / "can.blf").stat().st_size > 0
+    health = pd.read_parquet(run / "health.parquet")
+    assert set(health["node"]) == {"I", "II"}
+    # Nothing left running: both nodes, the can_remote server and the emulator.
+    time.sleep(0.2)
+    assert [pid for pid in _all_pids(meta) if _alive(pid)] == []
+
+
+def test_bench_kill_aborts_the_b2_run_with_data_kept(tmp_path: Path, ramp: Path) -> None:
+    """B2 (0.2 s each way): the roundtrip is 0.4 s; kill -9 of the bench emulator aborts it."""
+    runs = tmp_path / "runs"
+    cmd = [sys.executable, "-m", "console.cli", "run", "B2", "--cycle", str(ramp)]
+    cmd += ["--duration", "15", "--runs-dir", str(runs), "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        emulator = None
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            logs = list(runs.glob(".*.partial/node-II.log")) if runs.exists() else []
+            text = logs[0].read_text() if logs else ""
+            found = re.search(r"emulator pid (\d+)", text)
+            if found and "started (realtime)" in text:
+                emulator = int(found.group(1))
+                break
+            time.sleep(0.1)
+        assert emulator is not None, "the B2 run did not start"
+        time.sleep(2.5)  # real time: 2.5 s of the run, a few roundtrips of 0.4 s
+        os.kill(emulator, signal.SIGKILL)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode != 0
+    assert "Traceback" not in err
+    run = run_folder(subprocess.CompletedProcess(cmd, proc.returncode, out, err))
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["status"] == "aborted"
+    reason = meta["reason"]
+    assert "MiniHiL bench" in reason and "zero torque" in reason and "no status frame" in reason
+    assert "MiniHiL bench" in err  # the operator is told in the same words
+    # Data up to the fault is kept, bench health included.
+    signals = pd.read_parquet(run / "signals.parquet")
+    assert 100 < len(signals) < 1501 and set(BENCH_COLUMNS) <= set(signals.columns)
+    assert meta["bench"]["embedded"] is True
+    link = pd.read_parquet(run / "link.parquet")
+    rtt = link["rtt_s"].dropna().to_numpy()
+    assert len(rtt) > 50
+    assert np.median(rtt) == pytest.approx(0.4, abs=0.05)
+    time.sleep(0.2)
+    assert [pid for pid in _all_pids(meta) if _alive(pid)] == []
+
+
+def test_bench_configuration_refuses_accelerated_mode(tmp_path: Path) -> None:
+    proc = xilbench("run", "B1", "--mode", "accelerated", "--runs-dir", tmp_path, check=False)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert "real time only" in proc.stderr and "--mode realtime" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not any(tmp_path.iterdir())
+
+
+def test_can_options_are_checked(tmp_path: Path) -> None:
+    proc = xilbench(
+        "run", "B1", "--can-interface", "socketcan", "--runs-dir", tmp_path, check=False
+    )
+    assert proc.returncode != 0 and "--can-channel is missing" in proc.stderr
+    proc = xilbench(
+        "run", "A2", "--can-interface", "pcan", "--can-channel", "PCAN_USBBUS1",
+        "--runs-dir", tmp_path, check=False,
+    )  # fmt: skip
+    assert proc.returncode != 0 and "has no bench" in proc.stderr
+    assert not any(tmp_path.iterdir())
