@@ -145,3 +145,33 @@ def test_can_options_are_checked(tmp_path: Path) -> None:
     )  # fmt: skip
     assert proc.returncode != 0 and "has no bench" in proc.stderr
     assert not any(tmp_path.iterdir())
+
+
+ORPHAN_SCRIPT = """
+import sys, time
+from hw.launch import embedded_bench
+with embedded_bench() as bench:
+    print(bench.server_pid, bench.emulator_pid, flush=True)
+    time.sleep(60)
+"""
+
+
+def test_embedded_bench_dies_with_its_owner() -> None:
+    """kill -9 of the process that started the embedded bench (a Module II node) leaves no
+    can_remote server or emulator behind: its clean-up never runs, the kernel's does."""
+    owner = subprocess.Popen(
+        [sys.executable, "-c", ORPHAN_SCRIPT], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert owner.stdout is not None
+        pids = [int(p) for p in owner.stdout.readline().split()]
+        assert len(pids) == 2 and all(_alive(p) for p in pids)
+    finally:
+        owner.kill()
+        owner.wait(10)
+        if owner.stdout is not None:
+            owner.stdout.close()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.05)
+    assert [p for p in pids if _alive(p)] == []

@@ -134,8 +134,9 @@ def test_study_end_to_end_on_real_short_runs(
     assert a2["runs"] == 2 and a2["mean_s"] == pytest.approx(0.4, abs=0.05)
     # B2 needs its criterion B1 (added) and the MiniHiL bench: skipped with the reason.
     skipped = {s["config"]: s["reason"] for s in data["skipped"]}
-    if "B1" in skipped:  # until the bench lands
-        assert "- B1: not yet" in md and "B2" in skipped
+    # A study runs accelerated; the bench runs in real time only: skipped, saying so.
+    assert "real time only" in skipped["B1"] and "real time only" in skipped["B2"]
+    assert "- B1: configuration B1 has the MiniHiL bench" in md
     runs = sorted((out / "runs").iterdir())
     assert len([r for r in runs if "-A1x-" in r.name]) == 2
     assert all((r / "recording.rrd").exists() for r in runs if "-A1" in r.name)

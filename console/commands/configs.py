@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from link.configs import load_configurations
-from link.runnable import runnable_reason
+from link.runnable import default_mode, runnable_reason
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -27,7 +27,11 @@ def main(args: argparse.Namespace) -> int:
                 cfg.location,
                 cfg.delay,
                 cfg.environment,
-                "yes" if reason is None else reason,
+                reason
+                if reason is not None
+                else "yes (real time only)"
+                if default_mode(cfg) == "realtime"
+                else "yes",
             )
         )
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
