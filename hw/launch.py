@@ -251,10 +251,9 @@ class BenchSession:
         self.drivetrain = drivetrain
         self.bench = bench
         """The embedded software bench this session started (its pids), or None."""
-        self.embedded = bench is not None or (
-            drivetrain.spec.interface == "remote"
-            and drivetrain.spec.channel.startswith(f"ws://{LOOPBACK}:")
-        )
+        # Started here, not "on a loopback server": a site may run its own software bench on
+        # 127.0.0.1 and point the node at it; that one is not ours to stop.
+        self.embedded = bench is not None
 
     @classmethod
     def open(

@@ -175,3 +175,42 @@ def test_embedded_bench_dies_with_its_owner() -> None:
     while time.monotonic() < deadline and any(_alive(p) for p in pids):
         time.sleep(0.05)
     assert [p for p in pids if _alive(p)] == []
+
+
+def test_b3_with_the_bench_at_the_remote_site(tmp_path: Path, ramp: Path) -> None:
+    """Site B runs `xilbench node II --can-interface ... --can-channel ...` next to its bench
+    (here: the software bench on a python-can-remote server); site A runs `xilbench run B3`."""
+    from hw.launch import embedded_bench, free_port
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    site_log = tmp_path / "site-b.blf"
+    with embedded_bench() as bench:
+        node = subprocess.Popen(
+            [sys.executable, "-m", "console.commands.node", "II", "--listen", ep,
+             "--can-interface", "remote", "--can-channel", bench.server_url,
+             "--can-log", str(site_log), "--wait", "60"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        try:
+            proc = xilbench(
+                "run", "B3", "--cycle", ramp, "--duration", "2", "--option", f"endpoint={ep}",
+                "--runs-dir", tmp_path / "runs", "--quiet",
+            )  # fmt: skip
+            assert node.wait(15) == 0  # the remote node ran its run and left
+        finally:
+            if node.poll() is None:
+                node.kill()
+                node.wait(10)
+        run = run_folder(proc)
+        meta = json.loads((run / "run.json").read_text())
+        assert meta["status"] == "complete" and meta["link"]["model"] == "real network"
+        assert meta["bench"]["embedded"] is False
+        assert meta["bench"]["bus"]["channel"] == bench.server_url
+        sites = {s["module"]: s for s in meta["sites"]}
+        assert sites["II"]["site"] == "remote"
+        signals = pd.read_parquet(run / "signals.parquet")
+        assert len(signals) == 201 and set(BENCH_COLUMNS) <= set(signals.columns)
+        # The CAN log is written at the bench's site, not into the controller's run folder.
+        assert site_log.stat().st_size > 0 and not (run / "can.blf").exists()
+        # The node did not start this bench, so it left it running (at zero torque).
+        assert _alive(bench.emulator_pid) and _alive(bench.server_pid)
