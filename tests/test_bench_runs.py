@@ -214,3 +214,41 @@ def test_b3_with_the_bench_at_the_remote_site(tmp_path: Path, ramp: Path) -> Non
         assert site_log.stat().st_size > 0 and not (run / "can.blf").exists()
         # The node did not start this bench, so it left it running (at zero torque).
         assert _alive(bench.emulator_pid) and _alive(bench.server_pid)
+
+
+def test_losing_module_i_stops_the_bench(tmp_path: Path, ramp: Path) -> None:
+    """kill -9 of node I (the link to the other site is gone): node II puts the bench to zero
+    torque and stops it; the run is aborted in plain words with the data and bench health."""
+    import threading
+
+    from link.run import RunRequest, execute_run
+    from sim.errors import RunAbortedError
+    from tests.linkhelp import Recorder
+
+    rec = Recorder()
+    req = RunRequest(
+        config="B1", cycle=str(ramp), duration_s=15, mode="realtime", runs_dir=tmp_path
+    )
+    box: dict[str, BaseException] = {}
+
+    def run() -> None:
+        try:
+            execute_run(req, rec)
+        except BaseException as err:  # handed to the test thread
+            box["err"] = err
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    assert rec.samples.wait(60), rec.events  # 1 s of real-time data has been merged
+    os.kill(rec.pid("I"), signal.SIGKILL)
+    thread.join(60)
+    err = box.get("err")
+    assert isinstance(err, RunAbortedError) and err.run_dir is not None
+    meta = json.loads((Path(str(err.run_dir)) / "run.json").read_text())
+    assert meta["status"] == "aborted" and "lost node I" in meta["reason"]
+    assert any(level == "error" and "lost node I" in text for level, text in rec.events)
+    bench = meta["bench"]
+    assert bench["safe_stops"].get("close") == 1 and bench["faults_seen"] == []
+    time.sleep(0.2)
+    assert [p for p in bench["embedded_pids"].values() if _alive(int(p))] == []
+    assert not _alive(next(int(s["pid"]) for s in meta["sites"] if s["module"] == "II"))
