@@ -1,0 +1,121 @@
+"""B1 in real time: Module II on the embedded software bench, against the same loop on the model.
+
+Runs ``B1`` (two nodes, no delay, the MiniHiL bench over python-can-remote with the emulator in
+its own process) and, as the baseline in the same run, ``N0``: the same two nodes with the
+in-wheel motor model. Prints each node's loop health from ``health.parquet`` (late exchanges =
+started > 1 ms after due, p99 / worst lateness, overruns), the roundtrip, and the bench's
+health from ``run.json`` (frame rates vs nominal, period p99, missed / rejected frames,
+late command cycles). Ratios are B1 vs N0.
+
+    uv run python benchmarks/bench_b1_realtime.py [--seconds 60] [--cycle wltc-class1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+from analysis.runstore import StoredRun, load_run
+from link.run import RunRequest, execute_run
+
+N0 = """
+[N0]
+location = "same"
+delay = "0"
+environment = "two nodes, no delay, model drivetrain"
+coupling = "network"
+link = "none"
+drivetrain = "model"
+criterion = "A1"
+"""
+
+
+def run(config: str, seconds: float, cycle: str, tmp: Path) -> StoredRun:
+    cfg = tmp / "configs.toml"
+    cfg.write_text(N0)
+    req = RunRequest(
+        config=config,
+        cycle=cycle,
+        duration_s=seconds,
+        mode="realtime",
+        runs_dir=tmp / "runs",
+        config_file=cfg,
+    )
+    return load_run(execute_run(req))
+
+
+def loop_figures(r: StoredRun) -> dict[str, dict[str, float]]:
+    out = {}
+    for node, h in r.health.groupby("node"):
+        lat = h["lateness_s"]
+        out[str(node)] = {
+            "late_pct": 100.0 * float(h["late"].mean()),
+            "p99_ms": 1e3 * float(lat.quantile(0.99)),
+            "max_ms": 1e3 * float(lat.max()),
+            "overruns": float(h["overrun"].sum()),
+            "compute_p99_ms": 1e3 * float(h["compute_s"].quantile(0.99)),
+        }
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--cycle", default="wltc-class1")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        # Tables load lazily: everything is read before the folder goes.
+        report(
+            run("N0", args.seconds, args.cycle, Path(tmp)),
+            run("B1", args.seconds, args.cycle, Path(tmp)),
+            args,
+        )
+
+
+def report(base: StoredRun, b1: StoredRun, args: argparse.Namespace) -> None:
+    figs = {"N0": loop_figures(base), "B1": loop_figures(b1)}
+    print(f"real time, {args.seconds:g} s of {args.cycle}, {b1.meta['samples']} exchanges")
+    for name, r in (("N0", base), ("B1", b1)):
+        rtt = r.link["rtt_s"].dropna()
+        print(
+            f"{name}: status {r.meta['status']}, roundtrip p50 {1e3 * rtt.median():.2f} ms "
+            f"p99 {1e3 * rtt.quantile(0.99):.2f} ms"
+        )
+        for node, f in figs[name].items():
+            print(
+                f"  node {node}: late {f['late_pct']:.2f} %  lateness p99 {f['p99_ms']:.3f} ms "
+                f"max {f['max_ms']:.2f} ms  overruns {f['overruns']:.0f}  "
+                f"compute p99 {f['compute_p99_ms']:.3f} ms"
+            )
+    for node in ("I", "II"):
+        a, b = figs["N0"][node], figs["B1"][node]
+        ratio = b["p99_ms"] / a["p99_ms"] if a["p99_ms"] > 0 else float("nan")
+        print(f"  node {node} lateness p99 B1/N0: {ratio:.2f}x")
+    bench = b1.meta["bench"]
+    cmd = bench["command"]
+    print(
+        f"bench command: {cmd['rate_hz']:.2f}/{cmd['nominal_hz']:.0f} Hz, period p50 "
+        f"{1e3 * cmd['period_p50_s']:.2f} ms p99 {1e3 * cmd['period_p99_s']:.2f} ms, "
+        f"late cycles {cmd['late_cycles']}, limited {cmd['limited']}"
+    )
+    for name, s in bench["status"].items():
+        print(
+            f"bench {name}: {s['rate_hz']:.2f}/{s['nominal_hz']:.0f} Hz, period p99 "
+            f"{1e3 * (s['period_p99_s'] or 0):.2f} ms, missed {s['missed']}"
+        )
+    print(
+        f"bench: missed {bench['missed_frames']}, rejected {bench['rejected_frames']}, "
+        f"error frames {bench['error_frames']}, faults {bench['faults_seen'] or 'none'}, "
+        f"safe stops {bench['safe_stops']}"
+    )
+    s = b1.signals
+    print(
+        f"B1 vehicle: max {s['vehicle_speed_mps'].max():.2f} m/s, shaft max "
+        f"{s['bench_shaft_speed_rpm'].max():.0f} rpm, WLTP "
+        f"{b1.meta.get('wltp', {}).get('violations', '?')} violations"
+    )
+
+
+if __name__ == "__main__":
+    main()
