@@ -233,5 +233,6 @@ def test_xilbench_run_rejects_an_unknown_option() -> None:
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [
         "xilbench: error: unknown option 'bogus'; known: endpoint, remote, tls_root_ca, "
-        "tls_cert, tls_key, appear_timeout_s, peer_timeout_s, model, router"
+        "tls_cert, tls_key, appear_timeout_s, peer_timeout_s, model, router, can_interface, "
+        "can_channel, can_bitrate"
     ]
