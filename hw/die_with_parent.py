@@ -5,7 +5,7 @@ that process is killed (``kill -9``) its clean-up never runs; with this prelude 
 sends SIGTERM to the child the moment its parent dies (Linux ``PR_SET_PDEATHSIG``, kept across
 ``exec``), so no server or emulator is left behind. Done in the child rather than in a
 ``preexec_fn``, which is unsafe in a parent with threads (Zenoh's, the bench client's).
-Elsewhere than Linux it only execs.
+Elsewhere than Linux it only execs. The child ignores SIGINT (see ``main``).
 """
 
 from __future__ import annotations
@@ -19,6 +19,10 @@ PR_SET_PDEATHSIG = 1
 
 def main(argv: list[str]) -> None:
     parent = int(argv[0])
+    # A Ctrl-C at the terminal goes to the whole process group; the bench is its owner's to
+    # stop (zero torque first, then SIGTERM), not the keyboard's. Ignored stays ignored
+    # across exec, and Python does not install its handler over an ignored SIGINT.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         import ctypes
 

@@ -127,7 +127,10 @@ def run_from_args(args: argparse.Namespace) -> int:
     def _stop(_signum: int, _frame: object) -> None:
         stop.set()
 
-    signal.signal(signal.SIGINT, _stop)
+    # Started by a node behind hw.die_with_parent, SIGINT is ignored on purpose (a Ctrl-C
+    # at the terminal is for the node, which stops the bench itself): keep it ignored.
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
 
     def _ready() -> None:

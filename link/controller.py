@@ -221,6 +221,9 @@ class Controller:
                     and who in ("I", "II")
                     and who not in self.done
                     and self.abort_reason is None
+                    # After a STOP a node leaves right after its DONE, and the token's drop
+                    # may overtake the DONE: that is the stop, not a loss.
+                    and not self.stop_event.is_set()
                 ):
                     self.abort_reason = f"lost node {who} (it stopped answering)"
                     self._lost_first = who
@@ -249,6 +252,10 @@ class Controller:
             stdout=log,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
+            # Out of the terminal's process group: a Ctrl-C is the controller's to turn into
+            # an orderly stop (STOP, data kept; the bench to zero torque by its node), not a
+            # KeyboardInterrupt in every node. A controller that dies is seen by its lease.
+            start_new_session=True,
         )
         log.close()
         self.procs[role.name] = proc

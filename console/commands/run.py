@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 from sim.errors import ConfigError, RunAbortedError
 
 if TYPE_CHECKING:  # the run's own modules load in main(): `xilbench --help` stays fast
-    from link.run import SampleBatch
+    from link.run import SampleBatch, StopRequest
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -89,7 +92,7 @@ def _options(pairs: list[str]) -> dict[str, str]:
 
 def main(args: argparse.Namespace) -> int:
     from console.recording import RerunRecorder
-    from link.run import FanOut, RunRequest, execute_run
+    from link.run import FanOut, RunRequest, StopRequest, execute_run
 
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(f"--duration must be positive, got {args.duration:g}")
@@ -120,11 +123,42 @@ def main(args: argparse.Namespace) -> int:
     )
     progress = ProgressBar(enabled=sys.stderr.isatty() and not args.quiet)
     observer = FanOut(RerunRecorder(viewer_url=viewer, extra_rrd=args.rrd), progress)
+    stop = StopRequest()
+    restore = _stop_on_ctrl_c(stop)
     try:
-        path = execute_run(request, observer)
+        path = execute_run(request, observer, stop)
     except RunAbortedError as err:
         if err.run_dir is not None:
             print(err.run_dir)
         raise
+    finally:
+        restore()
     print(path)
     return 0
+
+
+def _stop_on_ctrl_c(stop: StopRequest) -> Callable[[], None]:
+    """First Ctrl-C: an orderly stop (the run is kept as aborted; a bench goes to zero torque);
+    a second one (a second later) interrupts at once. Returns what puts the old handler back."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    old = signal.getsignal(signal.SIGINT)
+
+    first: list[float] = []
+
+    def on_sigint(signum: int, frame: object) -> None:
+        # `uv run` passes the terminal's SIGINT on to its child, which then gets it twice
+        # within milliseconds: a second Ctrl-C counts from a second after the first.
+        if first and time.monotonic() - first[0] > 1.0:
+            raise KeyboardInterrupt
+        if first:
+            return
+        first.append(time.monotonic())
+        print("\nxilbench: stopping the run (Ctrl-C again to interrupt)", file=sys.stderr)
+        stop.request("interrupted by Ctrl-C")
+
+    def restore() -> None:
+        signal.signal(signal.SIGINT, old)
+
+    signal.signal(signal.SIGINT, on_sigint)
+    return restore
