@@ -252,3 +252,37 @@ def test_losing_module_i_stops_the_bench(tmp_path: Path, ramp: Path) -> None:
     time.sleep(0.2)
     assert [p for p in bench["embedded_pids"].values() if _alive(int(p))] == []
     assert not _alive(next(int(s["pid"]) for s in meta["sites"] if s["module"] == "II"))
+
+
+def test_ctrl_c_stops_the_b1_run_in_order(tmp_path: Path, ramp: Path) -> None:
+    """SIGINT to `xilbench run` (a Ctrl-C): the nodes stop, the bench goes to zero torque and
+    is stopped, the run is kept as aborted with the reason; exit non-zero."""
+    runs = tmp_path / "runs"
+    cmd = [sys.executable, "-m", "console.cli", "run", "B1", "--cycle", str(ramp)]
+    cmd += ["--duration", "15", "--runs-dir", str(runs), "--quiet"]
+    # Its own session, as at a terminal: the test's process group is not the one interrupted.
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            logs = list(runs.glob(".*.partial/node-II.log")) if runs.exists() else []
+            if logs and "started (realtime)" in logs[0].read_text():
+                break
+            time.sleep(0.1)
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode != 0 and "Traceback" not in err
+    run = run_folder(subprocess.CompletedProcess(cmd, proc.returncode, out, err))
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["status"] == "aborted" and meta["reason"] == "interrupted by Ctrl-C"
+    assert meta["bench"]["safe_stops"].get("close") == 1
+    assert 50 < meta["samples"] < 1501
+    time.sleep(0.2)
+    assert [pid for pid in _all_pids(meta) if _alive(pid)] == []
