@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 from sim.errors import ConfigError, RunAbortedError
 
 if TYPE_CHECKING:  # the run's own modules load in main(): `xilbench --help` stays fast
-    from link.run import SampleBatch
+    from link.run import SampleBatch, StopRequest
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -19,7 +22,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("config", help="configuration name, e.g. A1 (see 'xilbench configs')")
     p.add_argument("--cycle", default="wltc-class3b", help="cycle name or a time_s,speed_kmh CSV")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the whole cycle)")
-    p.add_argument("--mode", choices=("accelerated", "realtime"), default="accelerated")
+    p.add_argument(
+        "--mode",
+        choices=("accelerated", "realtime"),
+        help="default: accelerated; real time for configurations with the MiniHiL bench (B1-B3)",
+    )
     p.add_argument("--preset", default="default", help="preset name (default, paper) or a TOML")
     p.add_argument("--runs-dir", type=Path, default=Path("runs"))
     p.add_argument("--seed", type=int, default=0)
@@ -35,6 +42,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="configuration option, e.g. endpoint=tls/siteb:7447 (a remote node), "
         "tls_root_ca=ca.pem, remote=II, appear_timeout_s=120",
     )
+    from console.commands.node import add_can_options
+
+    add_can_options(p, "the MiniHiL bench of B1-B3 (maps to --option can_interface=... etc.)")
     p.set_defaults(func=main)
 
 
@@ -82,31 +92,73 @@ def _options(pairs: list[str]) -> dict[str, str]:
 
 def main(args: argparse.Namespace) -> int:
     from console.recording import RerunRecorder
-    from link.run import FanOut, RunRequest, execute_run
+    from link.run import FanOut, RunRequest, StopRequest, execute_run
 
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(f"--duration must be positive, got {args.duration:g}")
     viewer = None if args.viewer in ("", "none") else args.viewer
+    options = _options(args.option)
+    for key in ("can_interface", "can_channel", "can_bitrate"):
+        value = getattr(args, key)
+        if value is not None:
+            options[key] = str(value)
+    mode = args.mode
+    if mode is None:
+        from link.configs import get_configuration
+        from link.runnable import default_mode
+
+        mode = default_mode(get_configuration(args.config, args.configs_file))
     request = RunRequest(
         config=args.config,
         cycle=args.cycle,
         duration_s=args.duration,
-        mode=args.mode,
+        mode=mode,
         preset=args.preset,
         runs_dir=args.runs_dir,
         seed=args.seed,
         rrd=args.rrd,
         viewer=viewer,
         config_file=args.configs_file,
-        options=_options(args.option),
+        options=options,
     )
     progress = ProgressBar(enabled=sys.stderr.isatty() and not args.quiet)
     observer = FanOut(RerunRecorder(viewer_url=viewer, extra_rrd=args.rrd), progress)
+    stop = StopRequest()
+    restore = _stop_on_ctrl_c(stop)
     try:
-        path = execute_run(request, observer)
+        path = execute_run(request, observer, stop)
     except RunAbortedError as err:
         if err.run_dir is not None:
             print(err.run_dir)
         raise
+    finally:
+        restore()
     print(path)
     return 0
+
+
+def _stop_on_ctrl_c(stop: StopRequest) -> Callable[[], None]:
+    """First Ctrl-C: an orderly stop (the run is kept as aborted; a bench goes to zero torque);
+    a second one (a second later) interrupts at once. Returns what puts the old handler back."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    old = signal.getsignal(signal.SIGINT)
+
+    first: list[float] = []
+
+    def on_sigint(signum: int, frame: object) -> None:
+        # `uv run` passes the terminal's SIGINT on to its child, which then gets it twice
+        # within milliseconds: a second Ctrl-C counts from a second after the first.
+        if first and time.monotonic() - first[0] > 1.0:
+            raise KeyboardInterrupt
+        if first:
+            return
+        first.append(time.monotonic())
+        print("\nxilbench: stopping the run (Ctrl-C again to interrupt)", file=sys.stderr)
+        stop.request("interrupted by Ctrl-C")
+
+    def restore() -> None:
+        signal.signal(signal.SIGINT, old)
+
+    signal.signal(signal.SIGINT, on_sigint)
+    return restore
