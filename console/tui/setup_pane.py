@@ -14,7 +14,7 @@ from link.configs import TestConfiguration
 
 if TYPE_CHECKING:
     from link.run import Mode, RunRequest
-from link.runnable import runnable_reason
+from link.runnable import default_mode, runnable_reason
 from sim.errors import ConfigError
 
 CYCLES = ("wltc-class3b", "wltc-class3a", "wltc-class2", "wltc-class1")
@@ -72,7 +72,7 @@ class SetupPane(Vertical):
                     placeholder="tcp/host:7447 (two-site configs)", id="endpoint", compact=True
                 )
                 yield Label("CAN interface")
-                yield Input(placeholder="virtual (bench configs)", id="can", compact=True)
+                yield Input(placeholder="software bench | socketcan:can0", id="can", compact=True)
                 yield Label("Rerun viewer")
                 yield Input(
                     placeholder="none | serve | rerun+http://…/proxy", id="viewer", compact=True
@@ -82,13 +82,12 @@ class SetupPane(Vertical):
         table: DataTable[str] = self.query_one("#configs", DataTable)
         table.add_columns("Config", "Location", "Roundtrip delay", "Operating environment", "Here")
         for cfg in self.configs.values():
-            reason = runnable_reason(cfg)
             table.add_row(
                 cfg.name,
                 cfg.location,
                 cfg.delay,
                 cfg.environment,
-                "yes" if reason is None else "not yet",
+                _here(cfg),
                 key=cfg.name,
             )
         self._show(self.selected)
@@ -115,7 +114,9 @@ class SetupPane(Vertical):
             details.update("no configuration")
             return
         reason = runnable_reason(cfg)
-        runs = "[b green]yes[/]" if reason is None else f"[b yellow]{reason}[/]"
+        runs = f"[b green]{_here(cfg)}[/]" if reason is None else f"[b yellow]{reason}[/]"
+        if default_mode(cfg) == "realtime":  # a bench cannot be accelerated
+            self.query_one("#mode", Select).value = "realtime"
         details.update(
             f"[b]{cfg.name}[/]  {cfg.environment}\n"
             f"location     {cfg.location}\n"
@@ -154,10 +155,16 @@ class SetupPane(Vertical):
         options = {}
         endpoint = self.query_one("#endpoint", Input)
         if not endpoint.disabled and endpoint.value.strip():
-            options["remote_endpoint"] = endpoint.value.strip()
+            options["endpoint"] = endpoint.value.strip()
         can = self.query_one("#can", Input)
         if not can.disabled and can.value.strip():
-            options["can_interface"] = can.value.strip()
+            # INTERFACE:CHANNEL, e.g. socketcan:can0 or pcan:PCAN_USBBUS1
+            interface, _, channel = can.value.strip().partition(":")
+            if not channel:
+                raise ConfigError(
+                    f"run options: CAN interface {can.value.strip()!r}: give INTERFACE:CHANNEL"
+                )
+            options["can_interface"], options["can_channel"] = interface, channel
         viewer = self.query_one("#viewer", Input).value.strip()
         mode = self.query_one("#mode", Select).value
         return RunRequest(
@@ -171,3 +178,10 @@ class SetupPane(Vertical):
             viewer=None if viewer in ("", "none") else viewer,
             options=options,
         )
+
+
+def _here(cfg: TestConfiguration) -> str:
+    """The Table's "Here" cell: can this build run it, and how."""
+    if runnable_reason(cfg) is not None:
+        return "not yet"
+    return "real time" if default_mode(cfg) == "realtime" else "yes"

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from textual.widgets import DataTable, Input, TabbedContent
+from textual.widgets import DataTable, Input, Select, TabbedContent
 
 from console.baselines import load_baselines
 from console.tui.app import XilbenchApp
@@ -33,15 +33,16 @@ async def test_table8_details_and_not_yet_configs(tmp_path: Path) -> None:
             "Config", "Location", "Roundtrip delay", "Operating environment", "Here",
         ]  # fmt: skip
         assert "runs here    yes" in text(app, "#config-details")
-        await pilot.press(*["down"] * 4)  # B1
+        await pilot.press(*["down"] * 4)  # B1: the bench only runs in real time
         details = text(app, "#config-details")
-        reason = runnable_reason(app.configs["B1"])
-        assert details.startswith("B1") and f"runs here    {reason or 'yes'}" in details
-        if reason is not None:  # until the bench is in the build
-            await pilot.press("s")
-            await pilot.pause()
-            assert notes(app) == [f"B1 cannot run in this build: {reason}"]
-            assert app.model.state == "idle"
+        assert runnable_reason(app.configs["B1"]) is None
+        assert details.startswith("B1") and "runs here    real time" in details
+        assert app.query_one("#mode", Select).value == "realtime"
+        app.query_one("#can", Input).value = "socketcan"  # no channel
+        await pilot.press("s")
+        await pilot.pause()
+        assert notes(app) == ["run options: CAN interface 'socketcan': give INTERFACE:CHANNEL"]
+        assert app.model.state == "idle"
         await pilot.press(*["down"] * 2)  # B3: remote site and bench
         assert not app.query_one("#endpoint", Input).disabled
         assert not app.query_one("#can", Input).disabled
