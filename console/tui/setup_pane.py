@@ -114,7 +114,12 @@ class SetupPane(Vertical):
             details.update("no configuration")
             return
         reason = runnable_reason(cfg)
-        runs = f"[b green]{_here(cfg)}[/]" if reason is None else f"[b yellow]{reason}[/]"
+        if reason is not None:
+            runs = f"[b yellow]{reason}[/]"
+        elif default_mode(cfg) == "realtime":
+            runs = "[b green]yes, in real time only[/] (a bench cannot be accelerated)"
+        else:
+            runs = "[b green]yes[/]"
         if default_mode(cfg) == "realtime":  # a bench cannot be accelerated
             self.query_one("#mode", Select).value = "realtime"
         details.update(
@@ -184,4 +189,4 @@ def _here(cfg: TestConfiguration) -> str:
     """The Table's "Here" cell: can this build run it, and how."""
     if runnable_reason(cfg) is not None:
         return "not yet"
-    return "real time" if default_mode(cfg) == "realtime" else "yes"
+    return "RT only" if default_mode(cfg) == "realtime" else "yes"  # fits the column at 100x30
