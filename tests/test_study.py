@@ -136,7 +136,7 @@ def test_study_end_to_end_on_real_short_runs(
     skipped = {s["config"]: s["reason"] for s in data["skipped"]}
     # A study runs accelerated; the bench runs in real time only: skipped, saying so.
     assert "real time only" in skipped["B1"] and "real time only" in skipped["B2"]
-    assert "- B1: configuration B1 has the MiniHiL bench" in md
+    assert "- B1: the MiniHiL bench runs in real time only" in md
     runs = sorted((out / "runs").iterdir())
     assert len([r for r in runs if "-A1x-" in r.name]) == 2
     assert all((r / "recording.rrd").exists() for r in runs if "-A1" in r.name)
