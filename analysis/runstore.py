@@ -16,11 +16,12 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from sim.errors import RunStoreError
+
+if TYPE_CHECKING:  # pandas loads when a table is read: listing runs stays quick
+    import pandas as pd
 
 RUN_JSON = "run.json"
 SIGNALS = "signals.parquet"
@@ -133,6 +134,8 @@ class StoredRun:
             if not path.exists():
                 raise RunStoreError(f"run {self.run_id}: {TABLES[name]} is missing")
             try:
+                import pandas as pd
+
                 self._tables[name] = pd.read_parquet(path)
             except Exception as err:  # pyarrow raises several unrelated types
                 raise RunStoreError(f"run {self.run_id}: {TABLES[name]} is corrupt: {err}") from err
