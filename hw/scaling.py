@@ -52,10 +52,8 @@ class VehicleMotorRating:
         """From a ``sim.presets`` preset (its ``motor`` and ``vehicle`` sections)."""
         try:
             motor, vehicle = preset.motor, preset.vehicle
-            # sim.params.MotorParams calls it n_motors.
-            count = motor.n_motors if hasattr(motor, "n_motors") else motor.count
             return cls(
-                count=int(count),
+                count=int(motor.n_motors),
                 rated_power_w=float(motor.rated_power_w),
                 peak_power_w=float(motor.peak_power_w),
                 peak_torque_nm=float(motor.peak_torque_nm),
