@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from analysis.runstore import StoredRun
+from store import StoredRun
 
 
 @dataclass(frozen=True)

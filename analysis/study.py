@@ -10,10 +10,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from analysis.roundtrip import RoundtripRow, roundtrip_row
-from analysis.runstore import StoredRun
 from analysis.tolerances import Tolerances
 from analysis.transparency import ComparisonReport, Level, compare_runs
 from sim.errors import XilbenchError
+from store import StoredRun
 
 
 @dataclass(frozen=True)

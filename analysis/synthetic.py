@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis.runstore import RunWriter
+from store import RunWriter
 
 DT = 0.01
 

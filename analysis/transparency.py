@@ -22,7 +22,6 @@ import pyarrow.parquet as pq
 from analysis.effect import BoxSummary, box_summary
 from analysis.posthoc import PairwiseRow, pairwise_comparisons
 from analysis.roundtrip import RoundtripRow, roundtrip_row
-from analysis.runstore import SIGNALS, StoredRun, load_run
 from analysis.stats import (
     AnovaResult,
     KruskalResult,
@@ -43,6 +42,7 @@ from analysis.timeseries import (
 )
 from analysis.tolerances import Tolerances, load_tolerances
 from sim.errors import AnalysisError, RunStoreError
+from store import SIGNALS, StoredRun, load_run
 
 DEFAULT_SIGNALS = ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torque_nm")
 Level = Literal["high", "middle", "low"]

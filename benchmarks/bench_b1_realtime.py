@@ -16,8 +16,8 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from analysis.runstore import StoredRun, load_run
 from link.run import RunRequest, execute_run
+from store import StoredRun, load_run
 
 N0 = """
 [N0]

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from analysis.runstore import load_run
 from analysis.synthetic import write_synthetic_run
 from analysis.transparency import DEFAULT_SIGNALS, compare_runs
+from store import load_run
 
 N = 180_001
 CONFIGS = [(f"A{i + 1}", 0.1 * i, 0.3 * i) for i in range(7)]  # (name, delay s, noise)

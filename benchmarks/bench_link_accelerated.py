@@ -14,8 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from analysis.runstore import load_run
 from link.run import RunRequest, execute_run
+from store import load_run
 
 NO_DELAY = """
 [N0]

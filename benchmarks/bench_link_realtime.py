@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.runstore import load_run
 from link.run import RunRequest, execute_run
+from store import load_run
 
 
 def bare_pacing(seconds: float) -> np.ndarray:

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.runstore import load_run
 from link.run import RunRequest, execute_run
 from link.session import SessionOptions, local_endpoint, open_session
+from store import load_run
 
 PONG = """
 import sys, time, zenoh

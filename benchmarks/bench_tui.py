@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.runstore import load_run
 from console.recording import RerunRecorder
 from console.tui.app import XilbenchApp
 from console.viewer import ViewerServer
 from link.run import RunObserver, RunRequest, SampleBatch, execute_run
+from store import load_run
 
 
 def headless(duration: float, runs: Path) -> float:

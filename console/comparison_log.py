@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
-from analysis.runstore import RECORDING
 from console.recording import APP_ID, TIMELINE
 from console.viewer import rerun_binary
 from sim.errors import RunStoreError
+from store import RECORDING
 
 
 def _write_comparison(path: Path, run_id: str, end_s: float, report: Any) -> None:

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis.runstore import StoredRun, load_run
 from sim.errors import AnalysisError
+from store import StoredRun, load_run
 
 BOX_SIGNALS = ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torque_nm")
 """The four signals the paper analyses (Figures 14–17)."""

@@ -21,10 +21,10 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from analysis.runstore import RECORDING, StoredRun
 from console.viewer import check_viewer_url
 from link.run import RunRequest, SampleBatch
 from sim.errors import RunStoreError
+from store import RECORDING, StoredRun
 
 TIMELINE = "sim_time"
 APP_ID = "xilbench"

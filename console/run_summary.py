@@ -6,8 +6,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from analysis.runstore import StoredRun, iter_runs
 from console.baselines import load_baselines
+from store import StoredRun, iter_runs
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from analysis.runstore import RunWriter
 from link.configs import TestConfiguration
 from link.controller import Controller, NodePlacement
 from link.delay import parse_link_spec
@@ -40,6 +39,7 @@ from link.setup import EXCHANGE_NS, RunSetup
 from link.summary import health_summary, link_table
 from link.wire import Role
 from sim.errors import ConfigError, LinkError, RunAbortedError
+from store import RunWriter
 
 if TYPE_CHECKING:
     from link.run import RunObserver, RunRequest

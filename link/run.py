@@ -21,7 +21,6 @@ from typing import Literal, Protocol
 import numpy as np
 import pandas as pd
 
-from analysis.runstore import RunWriter, new_run_id
 from link.configs import get_configuration
 from link.direct import SIGNALS, run_direct
 from link.record import base_meta, link_summary, now_iso, trace_check
@@ -31,6 +30,7 @@ from sim.errors import ConfigError, RunAbortedError
 from sim.modules import EXCHANGE_DT
 from sim.presets import load_preset
 from sim.wltp import LiveTraceCheck
+from store import RunWriter, new_run_id
 
 Mode = Literal["accelerated", "realtime"]
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.runstore import load_run
 from link.run import RunRequest, execute_run
+from store import load_run
 
 pytestmark = pytest.mark.slow
 

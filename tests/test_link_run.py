@@ -17,10 +17,10 @@ import pandas as pd
 import pytest
 import zenoh
 
-from analysis.runstore import load_run
 from link.run import RunRequest, execute_run
 from link.session import SessionOptions, free_port, open_session
 from sim.errors import LinkError, RunAbortedError
+from store import load_run
 from tests.linkhelp import Recorder, configs_file
 
 pytestmark = pytest.mark.slow

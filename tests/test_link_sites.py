@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from analysis.runstore import load_run
 from link.run import RunRequest, execute_run
 from link.session import free_port
 from sim.errors import LinkError
+from store import load_run
 from tests.linkhelp import configs_file
 
 pytestmark = pytest.mark.slow

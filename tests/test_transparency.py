@@ -13,11 +13,11 @@ import pytest
 from scipy import stats
 
 from analysis.report import render
-from analysis.runstore import load_run
 from analysis.synthetic import synthetic_signals, write_synthetic_run
 from analysis.tolerances import load_tolerances
 from analysis.transparency import ComparisonReport, compare_runs
 from sim.errors import AnalysisError, ConfigError, RunStoreError
+from store import load_run
 
 N = 3001  # 30 s at 100 Hz
 SPEED = "vehicle_speed_mps"

@@ -77,7 +77,7 @@ def main(args: argparse.Namespace) -> int:
         log_comparison(report)
     text = render(report, args.format)
     if args.output is not None:
-        from analysis.files import write_text_atomic
+        from store.files import write_text_atomic
 
         write_text_atomic(args.output, text)
         print(args.output)

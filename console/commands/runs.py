@@ -6,9 +6,9 @@ import argparse
 import json
 from pathlib import Path
 
-from analysis.runstore import TABLES, load_run
 from console.baselines import load_baselines
 from console.run_summary import list_runs, summarize
+from store import TABLES, load_run
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -54,7 +54,7 @@ def _list(runs_dir: Path) -> int:
 
 
 def _show(run: object, runs_dir: Path) -> int:
-    from analysis.runstore import StoredRun
+    from store import StoredRun
 
     assert isinstance(run, StoredRun)
     s = summarize(run, load_baselines(runs_dir))

@@ -63,12 +63,12 @@ class _Progress:
 
 
 def main(args: argparse.Namespace) -> int:
-    from analysis.runstore import StoredRun, load_run
     from analysis.study import Skipped, build_study
     from analysis.tolerances import load_tolerances, parse_override
     from link.configs import load_configurations
     from link.run import FanOut, RunObserver, RunRequest, execute_run
     from link.runnable import default_mode, runnable_reason
+    from store import StoredRun, load_run
 
     if args.repeat < 1:
         raise ConfigError(f"--repeat must be at least 1, got {args.repeat}")
@@ -155,11 +155,11 @@ def main(args: argparse.Namespace) -> int:
 
 def write_study(study: object, out: Path) -> Path:
     """Write ``out/report/`` whole: staged in a hidden folder, then renamed."""
-    from analysis.files import publish_dir, write_text_atomic
     from analysis.study import StudyReport
     from analysis.study_report import render_study_csv, render_study_json, render_study_markdown
     from analysis.transparency import unit_of
     from console.boxplots import draw_boxplots
+    from store.files import publish_dir, write_text_atomic
 
     assert isinstance(study, StudyReport)
     staging = out / ".report.partial"

@@ -223,7 +223,7 @@ class XilbenchApp(App[None]):
             self.post_message(RunFinished("failed", text, error=text))
             return
         try:
-            from analysis.runstore import load_run
+            from store import load_run
 
             meta = load_run(path).meta
             status, reason = str(meta.get("status", "?")), meta.get("reason")
@@ -365,8 +365,8 @@ class XilbenchApp(App[None]):
     @work(thread=True, exit_on_error=False, group="export")
     def _export(self, run_id: str, path: Path) -> None:
         try:
-            from analysis.runstore import load_run
             from console.recording import export_run
+            from store import load_run
 
             export_run(load_run(run_id, self.runs_dir), path)
         except XilbenchError as err:

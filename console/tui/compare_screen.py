@@ -16,9 +16,9 @@ from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, Static
 from textual_plotext import PlotextPlot
 
-from analysis.files import write_text_atomic
 from console.comparison_view import AnalysisUnavailableError, ComparisonView, compare
 from sim.errors import XilbenchError
+from store.files import write_text_atomic
 
 UNITS = {
     "vehicle_speed_mps": ("Speed", 3.6, "km/h"),

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis.runstore import RunWriter
+from store import RunWriter
 
 
 def write_run(

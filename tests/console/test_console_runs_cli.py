@@ -67,8 +67,8 @@ def test_export_rebuilds_recording_from_tables(
 
 
 def test_export_without_signals_fails_cleanly(tmp_path: Path) -> None:
-    from analysis.runstore import RunWriter, load_run
     from console.recording import export_run
+    from store import RunWriter, load_run
 
     w = RunWriter(tmp_path, "r1")
     w.write_meta({"run_id": "r1", "status": "aborted"})

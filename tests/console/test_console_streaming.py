@@ -17,9 +17,9 @@ import pytest
 from console_helpers import blueprint_time_ranges, listening_addresses, read_text_log
 from textual.widgets import Input, RichLog
 
-from analysis.runstore import RECORDING, iter_runs
 from console.tui.app import XilbenchApp
 from console.viewer import ViewerServer, free_port, rerun_binary
+from store import RECORDING, iter_runs
 
 SIZE = (100, 30)
 

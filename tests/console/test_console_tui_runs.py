@@ -9,12 +9,12 @@ import numpy as np
 from console_helpers import paced_run, read_scalars, read_text_log
 from textual.widgets import Input
 
-from analysis.runstore import RECORDING, iter_runs
 from console.baselines import load_baselines
 from console.tui.app import XilbenchApp
 from console.tui.compare_screen import CompareScreen
 from console.tui.dialogs import ConfirmScreen
 from console.viewer import free_port
+from store import RECORDING, iter_runs
 
 SIZE = (100, 30)
 

@@ -1,0 +1,28 @@
+"""The run store: owns the run folder — its layout, writer, reader, run.json schema, atomic files.
+
+``link`` (the producer) and ``analysis`` / ``console`` (the consumers) meet here and never import
+each other for a run's files. ``store`` imports only ``sim.errors`` (and pandas when a table is
+read or written).
+"""
+
+from store.layout import HEALTH, LINK, RECORDING, RUN_JSON, SIGNALS, TABLES
+from store.reader import StoredRun, iter_runs, load_run
+from store.schema import CycleInfo, LinkSummary, RunMeta
+from store.writer import RunWriter, new_run_id
+
+__all__ = [
+    "HEALTH",
+    "LINK",
+    "RECORDING",
+    "RUN_JSON",
+    "SIGNALS",
+    "TABLES",
+    "CycleInfo",
+    "LinkSummary",
+    "RunMeta",
+    "RunWriter",
+    "StoredRun",
+    "iter_runs",
+    "load_run",
+    "new_run_id",
+]

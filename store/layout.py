@@ -1,0 +1,15 @@
+"""File names inside a run folder ``<runs_dir>/<run_id>/`` (the run-folder contract)."""
+
+RUN_JSON = "run.json"
+SIGNALS = "signals.parquet"
+LINK = "link.parquet"
+HEALTH = "health.parquet"
+RECORDING = "recording.rrd"
+CAN_LOG = "can.blf"
+TABLES = {"signals": SIGNALS, "link": LINK, "health": HEALTH}
+"""Table name -> file; the names ``RunWriter.write_table`` and ``StoredRun.table`` take."""
+
+
+def partial_name(run_id: str) -> str:
+    """The hidden folder a run is written into until it is committed."""
+    return f".{run_id}.partial"

@@ -1,0 +1,134 @@
+"""Reading committed run folders: by path, run id or unique id prefix; tables on first use."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator, Sequence
+from functools import cached_property
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from sim.errors import RunStoreError
+from store.layout import RUN_JSON, TABLES
+from store.schema import RunMeta
+
+if TYPE_CHECKING:  # pandas loads when a table is read: listing runs stays quick
+    import pandas as pd
+
+
+class StoredRun:
+    """A committed run folder. ``meta`` is run.json as stored; ``info`` its typed view."""
+
+    def __init__(self, path: Path, meta: dict[str, Any]) -> None:
+        self.path = Path(path)
+        self.meta = meta
+        self._tables: dict[str, pd.DataFrame] = {}
+
+    def __repr__(self) -> str:
+        return f"StoredRun({str(self.path)!r})"
+
+    @cached_property
+    def info(self) -> RunMeta:
+        return RunMeta.from_json(self.meta, f"run {self.path.name}: {RUN_JSON}")
+
+    @property
+    def run_id(self) -> str:
+        return str(self.meta.get("run_id", self.path.name))
+
+    @property
+    def config(self) -> str:
+        cfg = self.meta.get("config")
+        return str(cfg.get("name", "?")) if isinstance(cfg, dict) else "?"
+
+    @property
+    def status(self) -> str:
+        return str(self.meta.get("status", "?"))
+
+    def has(self, name: str) -> bool:
+        return (self.path / TABLES[name]).exists()
+
+    def table(self, name: str, columns: Sequence[str] | None = None) -> pd.DataFrame:
+        """A table, whole (kept for the next caller) or only ``columns`` (read from the file
+        unless the whole table is already in memory)."""
+        if name in self._tables:
+            frame = self._tables[name]
+            if columns is None:
+                return frame
+            missing = [c for c in columns if c not in frame.columns]
+            if missing:
+                raise RunStoreError(f"run {self.run_id}: {TABLES[name]} has no {missing[0]!r}")
+            return frame[list(columns)]
+        path = self.path / TABLES[name]
+        if not path.exists():
+            raise RunStoreError(f"run {self.run_id}: {TABLES[name]} is missing")
+        try:
+            import pandas as pd
+
+            frame = pd.read_parquet(path, columns=list(columns) if columns is not None else None)
+        except Exception as err:  # pyarrow raises several unrelated types
+            raise RunStoreError(f"run {self.run_id}: {TABLES[name]} is corrupt: {err}") from err
+        if columns is None:
+            self._tables[name] = frame
+        return frame
+
+    def table_columns(self, name: str) -> list[str]:
+        """Column names of a table, from the file's schema (no data read)."""
+        if name in self._tables:
+            return list(self._tables[name].columns)
+        path = self.path / TABLES[name]
+        try:
+            import pyarrow.parquet as pq
+
+            return list(pq.read_schema(path).names)
+        except FileNotFoundError as err:
+            raise RunStoreError(f"run {self.run_id}: {TABLES[name]} is missing") from err
+        except Exception as err:
+            raise RunStoreError(f"run {self.run_id}: {TABLES[name]} is corrupt: {err}") from err
+
+    @property
+    def signals(self) -> pd.DataFrame:
+        return self.table("signals")
+
+    @property
+    def link(self) -> pd.DataFrame:
+        return self.table("link")
+
+    @property
+    def health(self) -> pd.DataFrame:
+        return self.table("health")
+
+
+def load_run(ref: str | Path, runs_dir: Path | None = None) -> StoredRun:
+    """Open a run by folder path or by run id (or unique id prefix) inside ``runs_dir``."""
+    path = Path(ref)
+    if not path.is_dir() and runs_dir is not None:
+        candidates = [p for p in Path(runs_dir).glob(f"{ref}*") if p.is_dir()]
+        if len(candidates) > 1:
+            raise RunStoreError(f"run id {ref!r} is ambiguous in {runs_dir}")
+        if candidates:
+            path = candidates[0]
+    if not path.is_dir():
+        raise RunStoreError(f"run {ref}: no such run folder")
+    meta_path = path / RUN_JSON
+    try:
+        meta = json.loads(meta_path.read_text())
+    except FileNotFoundError as err:
+        raise RunStoreError(f"run {ref}: {RUN_JSON} is missing") from err
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise RunStoreError(f"run {ref}: {RUN_JSON} is corrupt: {err}") from err
+    if not isinstance(meta, dict):
+        raise RunStoreError(f"run {ref}: {RUN_JSON} is not an object")
+    return StoredRun(path=path, meta=meta)
+
+
+def iter_runs(runs_dir: Path) -> Iterator[StoredRun]:
+    """Committed runs in ``runs_dir``, oldest first; unreadable folders are skipped."""
+    runs_dir = Path(runs_dir)
+    if not runs_dir.is_dir():
+        return
+    for path in sorted(runs_dir.iterdir()):
+        if path.is_dir() and not path.name.startswith(".") and (path / RUN_JSON).exists():
+            try:
+                yield load_run(path)
+            except RunStoreError:
+                continue

@@ -1,0 +1,152 @@
+"""run.json as typed data: what every run folder says about itself.
+
+``RunMeta.to_json`` is what the writer stores; ``RunMeta.from_json`` is how every reader sees a
+stored file, checked once here so that analysis and console never parse raw dictionaries. Keys
+this schema does not know (added by a newer writer, or by an observer) are kept in ``extra``
+and written back unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+from sim.errors import RunStoreError
+
+Json = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class CycleInfo:
+    name: str
+    source: str = "?"
+    duration_s: float = math.nan
+    distance_m: float = math.nan
+    speed_sum_kmh: float = math.nan
+    checksum: str | None = None
+    """sha256 of the cycle's samples (``sim.cycles.DriveCycle.checksum``); None in older runs."""
+
+
+@dataclass(frozen=True)
+class LinkSummary:
+    """Table 9's columns over the packets that came back, plus loss, lateness, bad messages."""
+
+    packets: int = 0
+    received: int = 0
+    lost: int = 0
+    late: int = 0
+    min_s: float | None = None
+    max_s: float | None = None
+    mean_s: float | None = None
+    std_s: float | None = None
+    p50_s: float | None = None
+    p99_s: float | None = None
+    model: str | None = None
+    """The emulated link spec, or ``real network``; None for a direct run."""
+    bad_messages: int = 0
+
+
+def _typed(cls: type, obj: object, where: str) -> Any:
+    if not isinstance(obj, dict):
+        raise RunStoreError(f"{where} must be an object")
+    known = {f.name for f in fields(cls)}
+    try:
+        return cls(**{k: v for k, v in obj.items() if k in known})
+    except TypeError as err:
+        raise RunStoreError(f"{where}: {err}") from err
+
+
+@dataclass
+class RunMeta:
+    """The content of run.json. The first block is known before the first sample."""
+
+    run_id: str
+    config: Json
+    """The configuration's definition (``TestConfiguration.as_dict``)."""
+    cycle: CycleInfo
+    preset: Json
+    """The preset's name, source and every value (``Preset.as_dict``)."""
+    mode: str
+    seed: int
+    duration_s: float
+    started_at: str
+    software: Json = field(default_factory=dict)
+    status: str = "running"
+    """``running`` (only while a run is written), ``complete`` or ``aborted``."""
+    reason: str | None = None
+    plan: Json | None = None
+    """The resolved run plan (``link.plan.RunPlan``) every node ran."""
+    ended_at: str | None = None
+    samples: int | None = None
+    simulated_s: float | None = None
+    wall_time_s: float | None = None
+    realtime_factor: float | None = None
+    wltp: Json | None = None
+    link: LinkSummary | None = None
+    health: Json | None = None
+    energy: Json | None = None
+    sites: list[Json] = field(default_factory=list)
+    bench: Json | None = None
+    extra: Json = field(default_factory=dict)
+
+    # ------------------------------------------------------------ what readers ask
+
+    @property
+    def config_name(self) -> str:
+        return str(self.config.get("name", "?"))
+
+    @property
+    def criterion(self) -> str:
+        return str(self.config.get("criterion") or "?")
+
+    @property
+    def preset_name(self) -> str:
+        return str(self.preset.get("name", "?"))
+
+    @property
+    def overruns(self) -> int | None:
+        """Real-time loop overruns over all nodes, or None if the run has no loop health."""
+        per_node = [v.get("overruns") for v in (self.health or {}).values() if isinstance(v, dict)]
+        counts = [v for v in per_node if isinstance(v, int)]
+        return sum(counts) if counts else None
+
+    # ------------------------------------------------------------ JSON
+
+    def to_json(self) -> Json:
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "extra"}
+        out["cycle"] = asdict(self.cycle)
+        out["link"] = asdict(self.link) if self.link is not None else None
+        if self.link is not None and self.link.model is None:
+            out["link"].pop("model")
+        return {**out, **self.extra}
+
+    @classmethod
+    def from_json(cls, obj: object, where: str = "run.json") -> RunMeta:
+        if not isinstance(obj, dict):
+            raise RunStoreError(f"{where} is not an object")
+        known = {f.name for f in fields(cls)} - {"extra"}
+        required = ("run_id", "config", "cycle", "preset", "mode")
+        missing = [k for k in required if k not in obj]
+        if missing:
+            raise RunStoreError(f"{where}: missing key {missing[0]!r}")
+        values = {k: v for k, v in obj.items() if k in known}
+        for key in ("config", "preset"):
+            if not isinstance(values[key], dict):
+                raise RunStoreError(f"{where}: {key!r} must be an object")
+        cycle = values["cycle"]
+        values["cycle"] = (
+            CycleInfo(name=cycle) if isinstance(cycle, str) else _typed(CycleInfo, cycle, where)
+        )
+        if values.get("link") is not None:
+            values["link"] = _typed(LinkSummary, values["link"], f"{where}: 'link'")
+        values.setdefault("seed", 0)
+        values.setdefault("duration_s", math.nan)
+        values.setdefault("started_at", "?")
+        try:
+            meta = cls(**values, extra={k: v for k, v in obj.items() if k not in known})
+        except TypeError as err:
+            raise RunStoreError(f"{where}: {err}") from err
+        if not isinstance(meta.run_id, str) or not isinstance(meta.status, str):
+            raise RunStoreError(f"{where}: run_id and status must be strings")
+        return meta
