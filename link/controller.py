@@ -1,8 +1,8 @@
 """The run controller of a networked configuration (A2–A4, B1–B3).
 
-It starts the local node processes (``python -m console.commands.node ...``: the
-``xilbench node`` command a remote site runs by hand, without importing the rest of the
-console), waits for the nodes to appear (liveliness), sends each the run setup (HELLO,
+It starts the local node processes (``python -m link.node ...``, the options of
+``link.node_args``: what a remote site runs by hand as ``xilbench node``), waits for the nodes
+to appear (liveliness), sends each the run plan (HELLO,
 repeated until READY), gives a common start time (START), follows the run (liveliness and
 ABORT for faults; TABLE batches under ``xil/<run_id>/data/**`` for the data) and stops the
 nodes (STOP). It returns the collected tables; ``link.netrun`` writes them into the run folder.
@@ -25,33 +25,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 import zenoh
 
 from link import keys
 from link import wire as w
-from link.session import SessionOptions, TlsOptions, local_endpoint, open_session
-from link.setup import RunSetup
+from link.collector import Collector, SignalsCallback, health_frame, merge_signals
+from link.observer import Level
+from link.options import NodePlacement
+from link.plan import RunPlan
+from link.session import SessionOptions, local_endpoint, open_session
 from sim.errors import LinkError
 
-SignalsCallback = Callable[[np.ndarray, dict[str, np.ndarray]], None]
-EventCallback = Callable[[str, str], None]
+EventCallback = Callable[[Level, str], None]
 LOCAL_START_S = 30.0
-
-
-@dataclass(frozen=True)
-class NodePlacement:
-    """Where the two nodes run: both local, or one at ``remote_endpoint``."""
-
-    remote_role: w.Role | None = None
-    remote_endpoint: str | None = None
-    router: str | None = None
-    """A Zenoh router's endpoint: then every session (controller, local nodes) is a client of
-    it and all traffic goes through it (sites that cannot reach each other directly)."""
-    tls: TlsOptions | None = None
-    appear_timeout_s: float = 20.0
-    """How long to wait for a node to show up (local ones start in about a second)."""
 
 
 @dataclass
@@ -67,74 +54,12 @@ class ControllerResult:
     wall_s: float = 0.0
 
 
-class _Collector:
-    """TABLE batches by (table, role), and the live merge of both nodes' signal rows."""
-
-    def __init__(self, on_signals: SignalsCallback | None) -> None:
-        self.batches: dict[tuple[w.Table, w.Role], list[w.TableBatch]] = {}
-        self.rows: dict[tuple[w.Table, w.Role], int] = {}
-        self.on_signals = on_signals
-        self._pending: dict[w.Role, list[w.TableBatch]] = {w.Role.I: [], w.Role.II: []}
-        self._emitted = 0
-
-    def add(self, batch: w.TableBatch) -> None:
-        key = (batch.table, batch.role)
-        self.batches.setdefault(key, []).append(batch)
-        n = len(next(iter(batch.columns.values())))
-        self.rows[key] = self.rows.get(key, 0) + n
-        if batch.table == w.Table.SIGNALS and self.on_signals is not None:
-            self._pending[batch.role].append(batch)
-            self._emit()
-
-    def _emit(self) -> None:
-        # Both nodes' rows of the same exchanges, in order (batches arrive in order per node).
-        avail = min(self.rows.get((w.Table.SIGNALS, r), 0) for r in (w.Role.I, w.Role.II))
-        if avail <= self._emitted or self.on_signals is None:
-            return
-        merged: dict[str, np.ndarray] = {}
-        time_s = None
-        for role in (w.Role.I, w.Role.II):
-            cols = _concat(self._pending[role])
-            start = self._pending[role][0].first_step if self._pending[role] else 0
-            lo, hi = self._emitted - start, avail - start
-            for name, col in cols.items():
-                if name == "time_s":
-                    time_s = col[lo:hi]
-                else:
-                    merged[name] = col[lo:hi]
-            rest = {n: c[hi:] for n, c in cols.items()}
-            self._pending[role] = (
-                [w.TableBatch(w.Table.SIGNALS, role, avail, rest)]
-                if len(next(iter(rest.values())))
-                else []
-            )
-        self._emitted = avail
-        if time_s is not None:
-            self.on_signals(time_s, merged)
-
-    def frame(self, table: w.Table, role: w.Role) -> pd.DataFrame:
-        batches = self.batches.get((table, role), [])
-        if not batches:
-            return pd.DataFrame()
-        df = pd.DataFrame(_concat(batches))
-        if table != w.Table.LINK:
-            df = df.drop_duplicates(subset=df.columns[0:1]).reset_index(drop=True)
-        return df
-
-
-def _concat(batches: list[w.TableBatch]) -> dict[str, np.ndarray]:
-    if not batches:
-        return {}
-    names = list(batches[0].columns)
-    return {n: np.concatenate([b.columns[n] for b in batches]) for n in names}
-
-
 class Controller:
     """One networked run from the controlling site's side."""
 
     def __init__(
         self,
-        setup: RunSetup,
+        plan: RunPlan,
         placement: NodePlacement,
         log_dir: Path,
         *,
@@ -143,13 +68,13 @@ class Controller:
         on_event: EventCallback | None = None,
         python: str = sys.executable,
     ) -> None:
-        self.setup = setup
+        self.plan = plan
         self.placement = placement
         self.log_dir = Path(log_dir)
         self.stop_event = stop or threading.Event()
         self.on_event = on_event or (lambda level, text: None)
         self.python = python
-        self.collector = _Collector(on_signals)
+        self.collector = Collector(on_signals)
         self.cond = threading.Condition()
         self.present: set[str] = set()
         self.ready: dict[str, dict[str, Any]] = {}
@@ -166,7 +91,7 @@ class Controller:
 
     def _decode(self, sample: zenoh.Sample) -> w.Message | None:
         try:
-            return w.decode(sample.payload.to_bytes(), self.setup.run_id)
+            return w.decode(sample.payload.to_bytes(), self.plan.run_id)
         except w.DecodeError:
             with self.cond:
                 self.bad_messages += 1
@@ -232,7 +157,7 @@ class Controller:
     # ------------------------------------------------------------ processes
 
     def _node_command(self, role: w.Role, listen: str | None, connect: list[str]) -> list[str]:
-        cmd = [self.python, "-m", "console.commands.node", role.name]
+        cmd = [self.python, "-m", "link.node", role.name]
         if listen is None:
             cmd += ["--mode", "client"]
         else:
@@ -275,7 +200,7 @@ class Controller:
 
     def _ctl(self, session: zenoh.Session, kind: w.Kind, body: Any = "") -> None:
         self.seq += 1
-        rid = self.setup.run_id
+        rid = self.plan.run_id
         now = time.time_ns()
         if kind == w.Kind.START:
             data = w.encode_start(rid, self.seq, now, int(body))
@@ -303,7 +228,7 @@ class Controller:
         return True
 
     def run(self) -> ControllerResult:
-        rid = self.setup.run_id
+        rid = self.plan.run_id
         pl = self.placement
         if pl.router:
             e0 = pl.router
@@ -333,7 +258,7 @@ class Controller:
                 self._ctl(session, w.Kind.START, time.time_ns() + self._start_margin_ns())
                 with self.cond:
                     self.running = True
-                self.on_event("info", f"run {rid} started ({self.setup.mode})")
+                self.on_event("info", f"run {rid} started ({self.plan.mode})")
                 self._follow(session)
             finally:
                 if self.abort_reason is not None:
@@ -356,11 +281,11 @@ class Controller:
             session.close()
         with self.cond:
             col = self.collector
-            signals = _merge_signals(
+            signals = merge_signals(
                 col.frame(w.Table.SIGNALS, w.Role.I), col.frame(w.Table.SIGNALS, w.Role.II)
             )
             link = col.frame(w.Table.LINK, w.Role.I)
-            health = _health(col)
+            health = health_frame(col)
             nodes = {r: {**self.ready.get(r, {}), **self.done.get(r, {})} for r in ("I", "II")}
             bad = self.bad_messages
         return ControllerResult(
@@ -368,7 +293,7 @@ class Controller:
         )
 
     def _start_margin_ns(self) -> int:
-        return 500_000_000 if self.setup.mode == "realtime" else 0
+        return 500_000_000 if self.plan.mode == "realtime" else 0
 
     def _start_nodes(self, e0: str) -> None:
         pl = self.placement
@@ -409,9 +334,7 @@ class Controller:
 
     def _handshake(self, session: zenoh.Session) -> None:
         hello = {
-            r: w.encode_json(
-                w.Kind.HELLO, self.setup.run_id, 0, time.time_ns(), self.setup.to_json()
-            )
+            r: w.encode_json(w.Kind.HELLO, self.plan.run_id, 0, time.time_ns(), self.plan.to_json())
             for r in ("I", "II")
         }
         deadline = time.monotonic() + self.placement.appear_timeout_s + 60.0
@@ -467,37 +390,3 @@ class Controller:
                 proc.kill()
                 proc.wait(timeout=5.0)
                 self.on_event("warning", f"node {name} did not exit; killed")
-
-
-def _merge_signals(one: pd.DataFrame, two: pd.DataFrame) -> pd.DataFrame:
-    if one.empty or two.empty:
-        return one if two.empty else two
-    dup = [c for c in two.columns if c in one.columns and c != "time_s"]
-    two = two.drop(columns=dup)
-    return one.merge(two, on="time_s", how="outer").sort_values("time_s").reset_index(drop=True)
-
-
-def _health(col: _Collector) -> pd.DataFrame:
-    frames = []
-    for role in (w.Role.I, w.Role.II):
-        df = col.frame(w.Table.HEALTH, role)
-        if not df.empty:
-            df.insert(0, "node", role.name)
-            frames.append(df)
-    if not frames:
-        return pd.DataFrame(
-            {
-                "node": pd.Series(dtype=str),
-                "step": pd.Series(dtype=np.int64),
-                "lateness_s": pd.Series(dtype=float),
-                "period_s": pd.Series(dtype=float),
-                "compute_s": pd.Series(dtype=float),
-                "late": pd.Series(dtype=bool),
-                "overrun": pd.Series(dtype=bool),
-            }
-        )
-    out = pd.concat(frames, ignore_index=True)
-    out["step"] = out["step"].astype(np.int64)
-    out["late"] = out["late"].astype(bool)
-    out["overrun"] = out["overrun"].astype(bool)
-    return out

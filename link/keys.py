@@ -1,7 +1,7 @@
 """The Zenoh key space of xilbench (one place, so nodes, controller and tests agree).
 
 ``xil/alive/node/<role>``       liveliness: a node is up and waiting for a run
-``xil/ctl/hello/<role>``        controller → waiting node: HELLO with the run setup
+``xil/ctl/hello/<role>``        controller → waiting node: HELLO with the run plan
 ``xil/<run>/alive/<who>``       liveliness during a run (``I``, ``II``, ``ctl``)
 ``xil/<run>/ctl/<who>``         READY / DONE / ABORT from a node; START / STOP / ABORT from ``ctl``
 ``xil/<run>/c/demand``          I → II coupling records

@@ -14,10 +14,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from link.configs import TestConfiguration
+from link.plan import ResolvedRun
 from sim.cycles import DriveCycle
-from sim.params import Preset
+from sim.units import KMH_PER_MPS
 from sim.wltp import TraceCheck, check_trace
+from store import CycleInfo, LinkSummary, RunMeta
 
 _VERSIONED = (
     "xilbench",
@@ -48,7 +49,7 @@ def now_iso() -> str:
     return datetime.now(UTC).isoformat(timespec="milliseconds")
 
 
-def link_summary(link: pd.DataFrame) -> dict[str, Any]:
+def link_summary(link: pd.DataFrame, **more: Any) -> LinkSummary:
     """Table 9's columns over the packets that came back, plus loss and lateness."""
     rtt = link["rtt_s"].to_numpy(dtype=float)
     lost = link["lost"].to_numpy(dtype=bool) if "lost" in link else np.zeros(len(rtt), bool)
@@ -68,54 +69,46 @@ def link_summary(link: pd.DataFrame) -> dict[str, Any]:
         if len(ok)
         else dict.fromkeys(("min_s", "max_s", "mean_s", "std_s", "p50_s", "p99_s"))
     )
-    return {
-        "packets": len(rtt),
-        "received": len(ok),
-        "lost": int(lost.sum()),
-        "late": int(late.sum()),
+    return LinkSummary(
+        packets=len(rtt),
+        received=len(ok),
+        lost=int(lost.sum()),
+        late=int(late.sum()),
         **stats,
-    }
+        **more,
+    )
 
 
 def trace_check(signals: pd.DataFrame) -> TraceCheck:
     return check_trace(
         signals["time_s"].to_numpy(),
-        signals["vehicle_speed_mps"].to_numpy() * 3.6,
-        signals["vehicle_speed_ref_mps"].to_numpy() * 3.6,
+        signals["vehicle_speed_mps"].to_numpy() * KMH_PER_MPS,
+        signals["vehicle_speed_ref_mps"].to_numpy() * KMH_PER_MPS,
     )
 
 
-def cycle_info(cycle: DriveCycle) -> dict[str, Any]:
-    return {
-        "name": cycle.name,
-        "source": cycle.source,
-        "duration_s": cycle.duration_s,
-        "distance_m": cycle.distance_m(),
-        "speed_sum_kmh": round(float(cycle.speed_kmh.sum()), 3),
-    }
+def cycle_info(cycle: DriveCycle) -> CycleInfo:
+    return CycleInfo(
+        name=cycle.name,
+        source=cycle.source,
+        duration_s=cycle.duration_s,
+        distance_m=cycle.distance_m(),
+        speed_sum_kmh=round(float(cycle.speed_kmh.sum()), 3),
+        checksum=cycle.checksum(),
+    )
 
 
-def base_meta(
-    run_id: str,
-    cfg: TestConfiguration,
-    cycle: DriveCycle,
-    preset: Preset,
-    *,
-    mode: str,
-    seed: int,
-    duration_s: float,
-) -> dict[str, Any]:
+def base_meta(resolved: ResolvedRun) -> RunMeta:
     """The part of run.json known before the first sample."""
-    return {
-        "run_id": run_id,
-        "status": "running",
-        "reason": None,
-        "config": cfg.as_dict(),
-        "cycle": cycle_info(cycle),
-        "preset": preset.as_dict(),
-        "mode": mode,
-        "seed": seed,
-        "duration_s": duration_s,
-        "started_at": now_iso(),
-        "software": software_versions(),
-    }
+    plan = resolved.plan
+    return RunMeta(
+        run_id=plan.run_id,
+        config=resolved.config.as_dict(),
+        cycle=cycle_info(plan.cycle),
+        preset={**plan.preset.as_dict(), "checksum": plan.preset.checksum()},
+        mode=plan.mode,
+        seed=plan.seed,
+        duration_s=plan.duration_s,
+        started_at=now_iso(),
+        software=software_versions(),
+    )

@@ -3,7 +3,10 @@ link alone). Module I is a P controller on a speed ramp; Module II a point mass.
 
 from __future__ import annotations
 
-DT = 0.01
+from typing import Any
+
+from sim.coupling import TorqueDemand, VehicleFeedback
+from sim.units import EXCHANGE_DT as DT
 
 
 class ToyI:
@@ -13,11 +16,11 @@ class ToyI:
         self.k = 0
         self.row: dict[str, float] = {}
 
-    def initial_output(self) -> tuple[float, float] | None:
+    def initial_output(self) -> VehicleFeedback | None:
         return None
 
-    def step(self, incoming: tuple[float, float]) -> tuple[float, float]:
-        speed, power = incoming
+    def step(self, incoming: VehicleFeedback) -> TorqueDemand:
+        speed, power = incoming.vehicle_speed_mps, incoming.motor_power_w
         t = self.k * DT
         ref = min(t, 10.0)
         torque = 800.0 * (ref - speed)
@@ -27,10 +30,16 @@ class ToyI:
             "toy_torque_demand_nm": torque,
             "toy_power_seen_w": power,
         }
-        return torque, 0.0
+        return TorqueDemand(wheel_torque_nm=torque, brake_force_n=0.0)
 
     def signals(self) -> dict[str, float]:
         return self.row
+
+    def health(self) -> dict[str, Any] | None:
+        return None
+
+    def close(self) -> None:
+        pass
 
 
 class ToyII:
@@ -40,11 +49,11 @@ class ToyII:
         self.v = 0.0
         self.row: dict[str, float] = {}
 
-    def initial_output(self) -> tuple[float, float] | None:
-        return (0.0, 0.0)
+    def initial_output(self) -> VehicleFeedback | None:
+        return VehicleFeedback(vehicle_speed_mps=0.0, motor_power_w=0.0)
 
-    def step(self, incoming: tuple[float, float]) -> tuple[float, float]:
-        torque, _brake = incoming
+    def step(self, incoming: TorqueDemand) -> VehicleFeedback:
+        torque = incoming.wheel_torque_nm
         for _ in range(10):  # 1 ms model steps
             self.v = max(0.0, self.v + 0.001 * (torque / 0.3 - 20.0 * self.v) / 1000.0)
         power = torque * self.v / 0.3
@@ -53,7 +62,13 @@ class ToyII:
             "motor_torque_nm": torque / 4.0,
             "motor_power_w": power,
         }
-        return self.v, power
+        return VehicleFeedback(vehicle_speed_mps=self.v, motor_power_w=power)
 
     def signals(self) -> dict[str, float]:
         return self.row
+
+    def health(self) -> dict[str, Any] | None:
+        return None
+
+    def close(self) -> None:
+        pass

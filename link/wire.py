@@ -64,7 +64,7 @@ class Kind(IntEnum):
     ECHO = 3
     """Echo of coupling records (seq + original send time) for the per-packet roundtrip."""
     HELLO = 10
-    """Controller → node: the run's setup (JSON object)."""
+    """Controller → node: the run plan (``link.plan.RunPlan``, JSON object)."""
     READY = 11
     """Node → controller: built its module, sees its peer, ready to start (JSON info)."""
     START = 12

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 from dataclasses import dataclass
 from importlib import resources
@@ -11,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from sim.errors import ConfigError
+from sim.units import KMH_PER_MPS
 
 SHIPPED = {
     "wltc-class1": "wltc_class1.csv",
@@ -37,7 +39,14 @@ class DriveCycle:
 
     @property
     def speed_kmh(self) -> np.ndarray:
-        return self.speed_mps * 3.6
+        return self.speed_mps * KMH_PER_MPS
+
+    def checksum(self) -> str:
+        """sha256 of the samples (float64, little-endian): equal traces, equal checksums."""
+        h = hashlib.sha256()
+        for arr in (self.time_s, self.speed_mps):
+            h.update(np.ascontiguousarray(arr, dtype="<f8").tobytes())
+        return h.hexdigest()
 
     def distance_m(self) -> float:
         """Distance of the trace (trapezoids; the data README's sum of speeds for 1 s steps)."""
@@ -78,11 +87,37 @@ def _parse_csv(source: str, text: str) -> tuple[np.ndarray, np.ndarray]:
             raise ConfigError(f"{source}: line {lineno}: time {t} is not after {times[-1]}")
         times.append(t)
         speeds.append(v)
+    _check_trace(source, times)
+    return np.asarray(times), np.asarray(speeds) / KMH_PER_MPS
+
+
+def _check_trace(source: str, times: list[float]) -> None:
     if len(times) < 2:
         raise ConfigError(f"{source}: a cycle needs at least two points")
     if times[0] != 0.0:
         raise ConfigError(f"{source}: the cycle must start at time_s = 0, got {times[0]}")
-    return np.asarray(times), np.asarray(speeds) / 3.6
+
+
+def cycle_from_samples(
+    name: str, source: str, time_s: list[float], speed_mps: list[float]
+) -> DriveCycle:
+    """A cycle from samples sent by another site (a run plan), checked like a CSV file."""
+    where = f"cycle {name}"
+    try:
+        t = np.asarray(time_s, dtype=np.float64)
+        v = np.asarray(speed_mps, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"{where}: samples must be numbers") from err
+    if t.ndim != 1 or t.shape != v.shape:
+        raise ConfigError(f"{where}: time_s and speed_mps must be lists of equal length")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
+        raise ConfigError(f"{where}: a value is not finite")
+    if np.any(v < 0):
+        raise ConfigError(f"{where}: negative speed")
+    if np.any(np.diff(t) <= 0):
+        raise ConfigError(f"{where}: time_s must increase strictly")
+    _check_trace(where, t.tolist())
+    return DriveCycle(name=name, source=source, time_s=t, speed_mps=v)
 
 
 def load_cycle(ref: str = "wltc-class3b") -> DriveCycle:

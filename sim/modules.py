@@ -25,12 +25,7 @@ from sim.coupling import (
 )
 from sim.cycles import DriveCycle
 from sim.params import Preset, pack, unpack
-
-MODEL_DT = 0.001
-"""Model step [s] (fixed-step ode3, as in the paper)."""
-EXCHANGE_DT = 0.01
-"""Coupling exchange period [s] (100 Hz: 180,001 packets for an 1800 s cycle)."""
-STEPS_PER_EXCHANGE = 10
+from sim.units import EXCHANGE_DT, MODEL_DT, RPM_PER_RADPS, STEPS_PER_EXCHANGE
 
 
 @njit(cache=True)
@@ -65,7 +60,7 @@ class ModelDrivetrain:
         return DrivetrainState(
             wheel_torque_nm=torque * p.n_motors * self.gear_ratio,
             electrical_power_w=p.n_motors * power,
-            motor_speed_rpm=omega * motor.RPM_PER_RADPS,
+            motor_speed_rpm=omega * RPM_PER_RADPS,
         )
 
     def close(self) -> None:

@@ -8,14 +8,11 @@ alike, so regeneration returns less than the mechanical power.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
 from sim.params import MotorParams
-
-RPM_PER_RADPS = 60.0 / (2.0 * math.pi)
+from sim.units import RPM_PER_RADPS
 
 
 @njit(cache=True)

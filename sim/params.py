@@ -7,6 +7,8 @@ bundles them; ``sim.presets`` loads one from TOML and validates every key.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -168,6 +170,13 @@ class Preset:
     battery: BatteryParams
     driver: DriverParams
     ems: EmsParams
+
+    def checksum(self) -> str:
+        """sha256 of the name and every value (not the file it came from, which differs
+        between sites): two sites with equal checksums run the same parameters."""
+        values = {k: v for k, v in self.as_dict().items() if k not in ("source", "notes")}
+        text = json.dumps(values, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready values (for run.json)."""

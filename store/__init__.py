@@ -5,12 +5,13 @@ each other for a run's files. ``store`` imports only ``sim.errors`` (and pandas 
 read or written).
 """
 
-from store.layout import HEALTH, LINK, RECORDING, RUN_JSON, SIGNALS, TABLES
+from store.layout import CAN_LOG, HEALTH, LINK, RECORDING, RUN_JSON, SIGNALS, TABLES
 from store.reader import StoredRun, iter_runs, load_run
 from store.schema import CycleInfo, LinkSummary, RunMeta
 from store.writer import RunWriter, new_run_id
 
 __all__ = [
+    "CAN_LOG",
     "HEALTH",
     "LINK",
     "RECORDING",

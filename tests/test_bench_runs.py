@@ -186,7 +186,7 @@ def test_b3_with_the_bench_at_the_remote_site(tmp_path: Path, ramp: Path) -> Non
     site_log = tmp_path / "site-b.blf"
     with embedded_bench() as bench:
         node = subprocess.Popen(
-            [sys.executable, "-m", "console.commands.node", "II", "--listen", ep,
+            [sys.executable, "-m", "link.node", "II", "--listen", ep,
              "--can-interface", "remote", "--can-channel", bench.server_url,
              "--can-log", str(site_log), "--wait", "60"],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,

@@ -91,7 +91,7 @@ def test_bad_specs(spec: str) -> None:
 
 
 def test_correlated_profile_keeps_the_distribution_and_reorders_less(tmp_path: Path) -> None:
-    from link.node import newest_usable, usable_from
+    from link.schedule import newest_usable, usable_from
 
     good = (Path(__file__).parents[1] / "link/profiles/internet-cn-de.toml").read_text()
     path = tmp_path / "slow.toml"

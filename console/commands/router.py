@@ -7,7 +7,7 @@ import argparse
 import signal
 import threading
 
-from console.commands.node import add_session_options, session_options
+from link.node_args import add_session_options, session_options
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -33,12 +33,3 @@ def main(args: argparse.Namespace) -> int:
     finally:
         session.close()
     return 0
-
-
-if __name__ == "__main__":
-    import sys
-
-    from console.commands.node import run_alone
-
-    sys.modules["console.commands.router"] = sys.modules["__main__"]
-    run_alone("router", main)

@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="configuration option, e.g. endpoint=tls/siteb:7447 (a remote node), "
         "tls_root_ca=ca.pem, remote=II, appear_timeout_s=120",
     )
-    from console.commands.node import add_can_options
+    from link.node_args import add_can_options
 
     add_can_options(p, "the MiniHiL bench of B1-B3 (maps to --option can_interface=... etc.)")
     p.set_defaults(func=main)
@@ -98,10 +98,6 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError(f"--duration must be positive, got {args.duration:g}")
     viewer = None if args.viewer in ("", "none") else args.viewer
     options = _options(args.option)
-    for key in ("can_interface", "can_channel", "can_bitrate"):
-        value = getattr(args, key)
-        if value is not None:
-            options[key] = str(value)
     mode = args.mode
     if mode is None:
         from link.configs import get_configuration
@@ -120,6 +116,9 @@ def main(args: argparse.Namespace) -> int:
         viewer=viewer,
         config_file=args.configs_file,
         options=options,
+        can_interface=args.can_interface,
+        can_channel=args.can_channel,
+        can_bitrate=args.can_bitrate,
     )
     progress = ProgressBar(enabled=sys.stderr.isatty() and not args.quiet)
     observer = FanOut(RerunRecorder(viewer_url=viewer, extra_rrd=args.rrd), progress)

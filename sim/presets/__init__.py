@@ -7,6 +7,7 @@ shipped preset and list only what it changes.
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 import typing
 from importlib import resources
@@ -154,12 +155,28 @@ def _check_ranges(source: str, p: Preset) -> None:
 def load_preset(ref: str = "default") -> Preset:
     """Load a shipped preset by name, or a TOML file by path."""
     source, raw = _resolve(ref)
+    return _build(source, raw, Path(ref).stem)
+
+
+def preset_from_values(values: dict[str, Any], where: str = "run plan: preset") -> Preset:
+    """A preset from ``Preset.as_dict`` values (sent by another site), checked like a file."""
+    if not isinstance(values, dict):
+        raise ConfigError(f"{where} must be an object")
+    unknown = sorted(set(values) - {"name", "source", "notes", *SECTIONS})
+    if unknown:
+        raise ConfigError(f"{where}: unknown key {unknown[0]!r}")
+    raw = {k: v for k, v in values.items() if k != "source"}
+    preset = _build(where, raw, "preset")
+    return dataclasses.replace(preset, source=str(values.get("source", where)))
+
+
+def _build(source: str, raw: dict[str, Any], default_name: str) -> Preset:
     for key in ("name", "notes"):
         if not isinstance(raw.get(key, ""), str):
             raise ConfigError(f"{source}: {key} must be a string")
     sections = {name: _section(source, name, raw.get(name), cls) for name, cls in SECTIONS.items()}
     preset = Preset(
-        name=str(raw.get("name", Path(ref).stem)),
+        name=str(raw.get("name", default_name)),
         source=source,
         notes=str(raw.get("notes", "")),
         **sections,

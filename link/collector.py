@@ -1,0 +1,112 @@
+"""The controller's collection of what the nodes publish: TABLE batches into the run's tables.
+
+Batches arrive per node and table in order; the collector keeps them, merges both nodes'
+signal rows of the same exchanges for the live view, and rebuilds the tables at the end.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pandas as pd
+
+from link import wire as w
+
+SignalsCallback = Callable[[np.ndarray, dict[str, np.ndarray]], None]
+
+
+class Collector:
+    """TABLE batches by (table, role), and the live merge of both nodes' signal rows."""
+
+    def __init__(self, on_signals: SignalsCallback | None) -> None:
+        self.batches: dict[tuple[w.Table, w.Role], list[w.TableBatch]] = {}
+        self.rows: dict[tuple[w.Table, w.Role], int] = {}
+        self.on_signals = on_signals
+        self._pending: dict[w.Role, list[w.TableBatch]] = {w.Role.I: [], w.Role.II: []}
+        self._emitted = 0
+
+    def add(self, batch: w.TableBatch) -> None:
+        key = (batch.table, batch.role)
+        self.batches.setdefault(key, []).append(batch)
+        n = len(next(iter(batch.columns.values())))
+        self.rows[key] = self.rows.get(key, 0) + n
+        if batch.table == w.Table.SIGNALS and self.on_signals is not None:
+            self._pending[batch.role].append(batch)
+            self._emit()
+
+    def _emit(self) -> None:
+        # Both nodes' rows of the same exchanges, in order (batches arrive in order per node).
+        avail = min(self.rows.get((w.Table.SIGNALS, r), 0) for r in (w.Role.I, w.Role.II))
+        if avail <= self._emitted or self.on_signals is None:
+            return
+        merged: dict[str, np.ndarray] = {}
+        time_s = None
+        for role in (w.Role.I, w.Role.II):
+            cols = _concat(self._pending[role])
+            start = self._pending[role][0].first_step if self._pending[role] else 0
+            lo, hi = self._emitted - start, avail - start
+            for name, col in cols.items():
+                if name == "time_s":
+                    time_s = col[lo:hi]
+                else:
+                    merged[name] = col[lo:hi]
+            rest = {n: c[hi:] for n, c in cols.items()}
+            self._pending[role] = (
+                [w.TableBatch(w.Table.SIGNALS, role, avail, rest)]
+                if len(next(iter(rest.values())))
+                else []
+            )
+        self._emitted = avail
+        if time_s is not None:
+            self.on_signals(time_s, merged)
+
+    def frame(self, table: w.Table, role: w.Role) -> pd.DataFrame:
+        batches = self.batches.get((table, role), [])
+        if not batches:
+            return pd.DataFrame()
+        df = pd.DataFrame(_concat(batches))
+        if table != w.Table.LINK:
+            df = df.drop_duplicates(subset=df.columns[0:1]).reset_index(drop=True)
+        return df
+
+
+def _concat(batches: list[w.TableBatch]) -> dict[str, np.ndarray]:
+    if not batches:
+        return {}
+    names = list(batches[0].columns)
+    return {n: np.concatenate([b.columns[n] for b in batches]) for n in names}
+
+
+def merge_signals(one: pd.DataFrame, two: pd.DataFrame) -> pd.DataFrame:
+    if one.empty or two.empty:
+        return one if two.empty else two
+    dup = [c for c in two.columns if c in one.columns and c != "time_s"]
+    two = two.drop(columns=dup)
+    return one.merge(two, on="time_s", how="outer").sort_values("time_s").reset_index(drop=True)
+
+
+def health_frame(col: Collector) -> pd.DataFrame:
+    frames = []
+    for role in (w.Role.I, w.Role.II):
+        df = col.frame(w.Table.HEALTH, role)
+        if not df.empty:
+            df.insert(0, "node", role.name)
+            frames.append(df)
+    if not frames:
+        return pd.DataFrame(
+            {
+                "node": pd.Series(dtype=str),
+                "step": pd.Series(dtype=np.int64),
+                "lateness_s": pd.Series(dtype=float),
+                "period_s": pd.Series(dtype=float),
+                "compute_s": pd.Series(dtype=float),
+                "late": pd.Series(dtype=bool),
+                "overrun": pd.Series(dtype=bool),
+            }
+        )
+    out = pd.concat(frames, ignore_index=True)
+    out["step"] = out["step"].astype(np.int64)
+    out["late"] = out["late"].astype(bool)
+    out["overrun"] = out["overrun"].astype(bool)
+    return out

@@ -1,0 +1,70 @@
+"""Configuration A1 as a run: both modules in this process (``link.direct``), live batches,
+the live WLTP trace check, and the zero-delay link table (every exchange a packet, RTT 0)."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+import numpy as np
+import pandas as pd
+
+from link.direct import SIGNALS, run_direct
+from link.finish import RunOutcome
+from link.observer import BATCH_SAMPLES, RunObserver, SampleBatch
+from link.plan import RunPlan
+from sim.units import EXCHANGE_DT, KMH_PER_MPS
+from sim.wltp import LiveTraceCheck
+
+
+def run_direct_plan(plan: RunPlan, observer: RunObserver, stop: threading.Event) -> RunOutcome:
+    times = np.arange(plan.n_exchanges) * EXCHANGE_DT
+    live_check = LiveTraceCheck(times, plan.cycle.speed_at(times) * KMH_PER_MPS)
+    speed_col = SIGNALS.index("vehicle_speed_mps")
+
+    def on_batch(start: int, end: int, data: np.ndarray) -> bool:
+        rows = data[start:end]
+        for t, off in live_check.update(start, rows[:, speed_col] * KMH_PER_MPS):
+            observer.on_event(
+                "warning", f"WLTP trace left the ±2 km/h band at {t:.2f} s ({off:+.1f} km/h)"
+            )
+        observer.on_samples(
+            SampleBatch(
+                time_s=rows[:, 0].copy(),
+                columns={name: rows[:, i].copy() for i, name in enumerate(SIGNALS) if i},
+            )
+        )
+        return not stop.is_set()
+
+    wall0 = time.monotonic()
+    data, m1, m2, fault = run_direct(
+        plan.preset, plan.cycle, plan.duration_s, batch=BATCH_SAMPLES, on_batch=on_batch
+    )
+    wall = time.monotonic() - wall0
+    signals = pd.DataFrame(data, columns=list(SIGNALS))
+    t = signals["time_s"].to_numpy()
+    link = pd.DataFrame(
+        {
+            "seq": np.arange(len(signals), dtype=np.int64),
+            "sent_s": t,
+            "received_s": t,
+            "rtt_s": np.zeros(len(signals)),
+            "lost": np.zeros(len(signals), dtype=bool),
+            "late": np.zeros(len(signals), dtype=bool),
+        }
+    )
+    complete = len(signals) == plan.n_exchanges
+    stop_reason = getattr(stop, "reason", "stopped by operator")
+    return RunOutcome(
+        status="complete" if complete else "aborted",
+        reason=None if complete else (fault or stop_reason),
+        signals=signals,
+        link=link,
+        wall_s=wall,
+        meta={"energy": {**m1.energy(), **m2.energy()}},
+    )
+
+
+def direct_sites() -> list[dict[str, object]]:
+    return [{"module": "I+II", "site": "local", "process": os.getpid()}]

@@ -1,0 +1,86 @@
+"""``finish_run``: the end of every run, direct or networked — tables, run.json, commit.
+
+An aborted run is committed like a complete one, with status ``aborted``, its reason and all
+data up to the fault; then ``RunAbortedError`` carries the folder's path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from link.observer import RunObserver
+from link.record import link_summary, now_iso, trace_check
+from link.summary import health_summary
+from sim.errors import RunAbortedError
+from store import RunMeta, RunWriter
+
+
+@dataclass
+class RunOutcome:
+    """What a run produced, before it is written."""
+
+    status: str
+    """``complete`` or ``aborted``."""
+    reason: str | None
+    signals: pd.DataFrame
+    link: pd.DataFrame
+    wall_s: float
+    health: pd.DataFrame | None = None
+    """Loop timing per node and exchange (networked runs), or None."""
+    link_model: str | None = None
+    """The emulated link spec or ``real network`` (networked runs)."""
+    bad_messages: int = 0
+    meta: dict[str, Any] = field(default_factory=dict)
+    """Further run.json fields of this kind of run (energy, sites, bench)."""
+
+
+def finish_run(
+    writer: RunWriter, meta: RunMeta, outcome: RunOutcome, observer: RunObserver
+) -> Path:
+    """Write the tables and run.json, tell the observer, commit; raise if it was aborted."""
+    signals = outcome.signals
+    writer.write_table("signals", signals)
+    writer.write_table("link", outcome.link)
+    if outcome.health is not None:
+        writer.write_table("health", outcome.health)
+    simulated = float(signals["time_s"].iloc[-1]) if len(signals) else 0.0
+    summary = link_summary(outcome.link)
+    if outcome.link_model is not None:
+        summary = replace(summary, model=outcome.link_model, bad_messages=outcome.bad_messages)
+    meta.status, meta.reason = outcome.status, outcome.reason
+    meta.ended_at = now_iso()
+    meta.samples = len(signals)
+    meta.simulated_s = simulated
+    meta.wall_time_s = outcome.wall_s
+    meta.realtime_factor = simulated / outcome.wall_s if outcome.wall_s > 0 else None
+    meta.link = summary
+    if outcome.health is not None:
+        meta.health = health_summary(outcome.health)
+    for key, value in outcome.meta.items():
+        setattr(meta, key, value)
+    if len(signals) and {"vehicle_speed_ref_mps", "vehicle_speed_mps"} <= set(signals):
+        check = trace_check(signals.dropna(subset=["vehicle_speed_ref_mps", "vehicle_speed_mps"]))
+        meta.wltp = check.as_dict()
+        if check.violations:
+            observer.on_event(
+                "warning",
+                f"WLTP trace: {len(check.violations)} violations, {check.violation_time_s:.1f} s "
+                f"outside the band, RMSSE {check.rmsse_kmh:.2f} km/h",
+            )
+    complete = outcome.status == "complete"
+    observer.on_event(
+        "info" if complete else "error",
+        f"run {outcome.status}" + (f": {outcome.reason}" if outcome.reason else ""),
+    )
+    observer.on_finish(outcome.status, outcome.reason)
+    writer.write_meta(meta)
+    path = writer.commit()
+    if not complete:
+        raise RunAbortedError(
+            f"run {meta.run_id} aborted: {outcome.reason}; data kept in {path}", path
+        )
+    return path

@@ -1,0 +1,208 @@
+"""What a node receives from its peer: coupling records (both nodes) and echoes (Module I).
+
+Every record is checked (sequence in range, not seen before) and counted; the emulated link
+drops the packets its draw marks lost. Then the two time modes differ in when a record counts
+as arrived:
+
+* ``AcceleratedInbox`` — virtual time: a record is stored at once; the loop's ``Schedule``
+  says at which exchange it is usable. Module II echoes each demand with its virtual arrival
+  time (sent + drawn delay).
+* ``RealtimeInbox`` — wall time: a record is held in the ``HoldQueue`` for its drawn delay and
+  then delivered; the newest by sequence wins. Module II echoes it at delivery.
+
+Module I measures each demand's roundtrip from its echo (``EchoLog``), the paper's Table 9.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+
+import numpy as np
+
+from link import wire as w
+from link.delay import LinkDraw
+from link.holdqueue import HoldQueue
+from link.runstate import RunState
+from link.schedule import Schedule
+from link.steppers import INITIAL_INCOMING, Coupling, from_values
+from link.tables import TablePublisher
+
+
+class Inbox:
+    """Coupling records from the peer; ``accept`` runs in Zenoh's thread with ``cond`` held."""
+
+    def __init__(self, state: RunState, draw: LinkDraw, n_exchanges: int, emulate: bool) -> None:
+        self.state = state
+        self.role = state.role
+        if self.role == w.Role.I:  # feedback records 0 .. n (record 0: Module II at t = 0)
+            self.delay_ns, self.lost = draw.backward_ns, draw.lost_backward
+            n_in = n_exchanges + 1
+        else:
+            self.delay_ns, self.lost = draw.forward_ns, draw.lost_forward
+            n_in = n_exchanges
+        self.emulate = emulate
+        self.got = np.zeros(n_in, dtype=bool)
+        self.pending_echoes: list[w.EchoRecord] = []
+        """Module II: echoes to publish (outside the lock)."""
+
+    def accept(self, records: list[w.CouplingRecord], now_ns: int) -> None:
+        counters = self.state.counters
+        for r in records:
+            s = r.seq
+            if not 0 <= s < len(self.got):
+                counters.bad_messages += 1
+                continue
+            if self.got[s]:
+                counters.duplicates += 1
+                continue
+            self.got[s] = True
+            counters.received += 1
+            if self.emulate and self.lost[s]:
+                counters.lost_emulated += 1
+                continue
+            self._arrived(r, now_ns)
+
+    def take_echoes(self) -> list[w.EchoRecord]:
+        echoes, self.pending_echoes = self.pending_echoes, []
+        return echoes
+
+    def _arrived(self, r: w.CouplingRecord, now_ns: int) -> None:
+        raise NotImplementedError
+
+    def in_flight(self) -> bool:
+        """Records still held back (only a real-time inbox holds any)."""
+        return False
+
+
+class AcceleratedInbox(Inbox):
+    def __init__(self, state: RunState, draw: LinkDraw, n_exchanges: int, emulate: bool) -> None:
+        super().__init__(state, draw, n_exchanges, emulate)
+        self.a = np.zeros(len(self.got))
+        self.b = np.zeros(len(self.got))
+        self.schedule = Schedule.build(
+            self.delay_ns[: len(self.got)], self.lost[: len(self.got)], n_exchanges
+        )
+
+    def _arrived(self, r: w.CouplingRecord, now_ns: int) -> None:
+        self.a[r.seq], self.b[r.seq] = r.a, r.b
+        if self.role == w.Role.II:
+            flags = w.FLAG_LATE if self.schedule.superseded[r.seq] else 0
+            arrival = r.sent_ns + int(self.delay_ns[r.seq])
+            self.pending_echoes.append(w.EchoRecord(r.seq, r.sent_ns, arrival, flags))
+
+    def value(self, s: int) -> Coupling:
+        """Record ``s`` as the receiver's coupling signal (−1: the peer's initial state)."""
+        if s < 0:
+            return INITIAL_INCOMING[self.role]
+        return from_values(self.role, float(self.a[s]), float(self.b[s]))
+
+
+class RealtimeInbox(Inbox):
+    def __init__(
+        self,
+        state: RunState,
+        draw: LinkDraw,
+        n_exchanges: int,
+        emulate: bool,
+        queue: HoldQueue,
+        clock: Callable[[], int],
+    ) -> None:
+        super().__init__(state, draw, n_exchanges, emulate)
+        self.queue = queue
+        self.clock = clock
+        self.latest = -1
+        self.latest_value: Coupling = INITIAL_INCOMING[self.role]
+        """The newest delivered record's signal: what the loop uses at its next tick."""
+
+    def _arrived(self, r: w.CouplingRecord, now_ns: int) -> None:
+        d = int(self.delay_ns[r.seq]) if self.emulate else 0
+        if d <= 0:  # no emulated delay: deliver (and echo) from this thread
+            self._deliver(r)
+        else:
+            self.queue.schedule(now_ns + d, functools.partial(self._deliver, r))
+
+    def _deliver(self, r: w.CouplingRecord) -> None:
+        """Record ``r`` is due; newest by sequence wins (called with ``cond`` held)."""
+        flags = 0
+        if r.seq > self.latest:
+            self.latest = r.seq
+            self.latest_value = from_values(self.role, r.a, r.b)
+        else:
+            self.state.counters.late += 1
+            flags = w.FLAG_LATE
+        if self.role == w.Role.II:
+            self.pending_echoes.append(w.EchoRecord(r.seq, r.sent_ns, self.clock(), flags))
+
+    def in_flight(self) -> bool:
+        return len(self.queue) > 0
+
+
+class EchoLog:
+    """Module I: the echo of each demand, as a link row (seq, sent, received, roundtrip, late).
+
+    Accelerated: the echo arrives at its virtual send time + the drawn backward delay. Real
+    time: it is held for the drawn delay (``queue``) and arrives when delivered.
+    """
+
+    def __init__(
+        self,
+        state: RunState,
+        draw: LinkDraw,
+        n_exchanges: int,
+        emulate: bool,
+        tables: TablePublisher,
+        *,
+        queue: HoldQueue | None,
+        clock: Callable[[], int],
+    ) -> None:
+        self.state = state
+        self.draw = draw
+        self.n = n_exchanges
+        self.emulate = emulate
+        self.tables = tables
+        self.queue = queue
+        self.clock = clock
+        self.base_ns = 0
+        """Subtracted from the times in the link table (real time: the run's start)."""
+
+    def accept(self, echoes: list[w.EchoRecord], now_ns: int) -> None:
+        """Called in Zenoh's thread with ``cond`` held."""
+        for e in echoes:
+            s = e.seq
+            if not 0 <= s < self.n:
+                self.state.counters.bad_messages += 1
+                continue
+            if self.emulate and self.draw.lost_backward[s]:
+                continue
+            d = int(self.draw.backward_ns[s]) if self.emulate else 0
+            if self.queue is None:
+                self._arrived(e, e.echo_sent_ns + d)
+            elif d <= 0:
+                self._arrived(e, now_ns)
+            else:
+                self.queue.schedule(now_ns + d, functools.partial(self._arrived_now, e))
+
+    def expected(self) -> int:
+        """Echoes that will come back: every demand but those the emulated link drops."""
+        if not self.emulate:
+            return self.n
+        lost = self.draw.lost_forward[: self.n] | self.draw.lost_backward[: self.n]
+        return self.n - int(lost.sum())
+
+    def _arrived_now(self, e: w.EchoRecord) -> None:
+        self._arrived(e, self.clock())
+
+    def _arrived(self, e: w.EchoRecord, arrival_ns: int) -> None:
+        self.state.counters.echoes += 1
+        base = self.base_ns
+        self.tables.add_link_row(
+            e.seq,
+            {
+                "seq": float(e.seq),
+                "sent_s": (e.orig_sent_ns - base) / 1e9,
+                "received_s": (arrival_ns - base) / 1e9,
+                "rtt_s": (arrival_ns - e.orig_sent_ns) / 1e9,
+                "late": float(bool(e.flags & w.FLAG_LATE)),
+            },
+        )

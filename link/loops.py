@@ -1,0 +1,158 @@
+"""The two exchange loops of a node: accelerated (virtual time) and real time (wall clock).
+
+Both step the module once per exchange, send its coupling signal, and record a signals row
+with ``time_s = k · 10 ms`` (as the direct run). They return the number of exchanges done; a
+STOP ends them early, an abort raises ``RunAbortedError``.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from link import wire as w
+from link.steppers import to_values
+from sim.units import EXCHANGE_DT, EXCHANGE_NS
+
+if TYPE_CHECKING:
+    from link.inbox import AcceleratedInbox, RealtimeInbox
+    from link.noderun import NodeRun
+
+FLUSH_RECORDS = 256
+"""Accelerated: outgoing records are sent when the node must wait, or every this many."""
+LATE_NS = 1_000_000
+"""A real-time exchange that starts more than one model step (1 ms) after its due time is late."""
+
+
+def record(run: NodeRun, k: int) -> None:
+    row = {"time_s": k * EXCHANGE_DT, **run.stepper.signals()}  # as the direct run: k * 0.01
+    run.tables.signals.add(k, row)
+    run.tables.publish(run.tables.signals)
+
+
+def run_accelerated(run: NodeRun, inbox: AcceleratedInbox) -> int:
+    """Virtual time: at exchange k use the record the schedule names, waiting until it is here.
+
+    That is conservative synchronization: a node never uses a sample before it would have
+    arrived and never misses one that would have; the result depends only on the seed. The
+    lookahead the delay allows is used by batching outgoing records.
+    """
+    state, plan, stepper = run.state, run.plan, run.stepper
+    outbox: list[w.CouplingRecord] = []
+    first = stepper.initial_output()
+    if first is not None:  # Module II's feedback at t = 0 is record 0
+        outbox.append(w.CouplingRecord(0, 0, 0, *to_values(first)))
+    out_shift = 1 if run.role == w.Role.II else 0
+    needed = inbox.schedule.needed
+    got = inbox.got
+    clock = run.clock
+    progress_timeout_ns = int(plan.peer_timeout_s * 1e9)
+    with state.cond:
+        state.last_rx_ns = clock()  # the silence clock starts with the run, not the setup
+    for k in range(plan.n_exchanges):
+        s = int(needed[k])
+        if s >= 0 and not got[s]:
+            run.send_records(outbox)
+            outbox = []
+            run.tables.publish_link()
+            t_wait = clock()
+            with state.cond:
+                while not got[s] and not state.ended():
+                    state.cond.wait(0.2)
+                    if clock() - state.last_rx_ns > progress_timeout_ns:
+                        state.abort_reason = (
+                            f"no data from node {state.peer.name} for {plan.peer_timeout_s:g} s"
+                        )
+            state.counters.wait_s += (clock() - t_wait) / 1e9
+        state.check_abort()
+        if state.stop_requested:
+            return k
+        a, b = to_values(stepper.step(inbox.value(s)))
+        seq = k + out_shift
+        outbox.append(w.CouplingRecord(seq, seq, seq * EXCHANGE_NS, a, b))
+        if len(outbox) >= FLUSH_RECORDS:
+            run.send_records(outbox)
+            outbox = []
+        record(run, k)
+    run.send_records(outbox)
+    return plan.n_exchanges
+
+
+def run_realtime(run: NodeRun, inbox: RealtimeInbox) -> int:
+    """Wall-clock pacing from the injected clock; every exchange's timing is a health row."""
+    state, plan, stepper = run.state, run.plan, run.stepper
+    clock = run.clock
+    assert state.start_wall_ns is not None
+    start_mono = clock() + (state.start_wall_ns - run.wall())
+    if run.echo_log is not None:
+        run.echo_log.base_ns = start_mono
+    # Module II ticks half an exchange after Module I: demand k (sent at I's tick k) is
+    # there for II's exchange k, and II's answer is there for I's tick k+1 — the same
+    # order as the direct coupling and the zero-delay accelerated loop — and the two
+    # nodes never compute at the same instant (no contention with the echo on the link).
+    phase = EXCHANGE_NS // 2 if run.role == w.Role.II else 0
+    first = stepper.initial_output()
+    prev = None
+    # A dead or hung peer is seen through its lease (1 s); this catches a live peer whose
+    # loop is stuck, with margin for a loaded machine.
+    silence_ns = int(max(2.0, plan.peer_timeout_s / 5) * 1e9)
+    wait = start_mono - clock()
+    if wait > 0:
+        run.sleep(wait / 1e9)
+    with state.cond:
+        state.last_rx_ns = clock()
+    if first is not None:
+        run.send_now(0, [w.CouplingRecord(0, 0, clock(), *to_values(first))])
+    out_shift = 1 if run.role == w.Role.II else 0
+    # The bookkeeping of exchange k (health row, signals row, publishing) runs at the start
+    # of tick k+1, before the module moves on: right after a put the node sleeps, so the
+    # echo of that packet finds the interpreter free and its roundtrip is not inflated.
+    pending: tuple[int, int, int, int, int | None] | None = None
+    try:
+        for k in range(plan.n_exchanges):
+            target = start_mono + phase + k * EXCHANGE_NS
+            now = clock()
+            if target > now:
+                run.sleep((target - now) / 1e9)
+                now = clock()
+            if pending is not None:
+                _book(run, *pending)
+                pending = None
+            with state.cond:
+                if state.abort_reason is None and now - state.last_rx_ns > silence_ns:
+                    state.abort_reason = (
+                        f"no data from node {state.peer.name} for {silence_ns / 1e9:g} s"
+                    )
+                state.check_abort()
+                if state.stop_requested:
+                    return k
+                incoming = inbox.latest_value
+            a, b = to_values(stepper.step(incoming))
+            sent = clock()
+            run.send_now(k, [w.CouplingRecord(k + out_shift, k, sent, a, b)])
+            pending = (k, target, now, clock(), prev)
+            prev = now
+    finally:
+        if pending is not None:
+            _book(run, *pending)
+    return plan.n_exchanges
+
+
+def _book(run: NodeRun, k: int, target: int, now: int, done: int, prev: int | None) -> None:
+    """Real time: record exchange k (its module state is still that of exchange k)."""
+    lateness = now - target
+    run.tables.health.add(
+        k,
+        {
+            "step": float(k),
+            "lateness_s": lateness / 1e9,
+            "period_s": (now - prev) / 1e9 if prev is not None else np.nan,
+            "compute_s": (done - now) / 1e9,
+            "late": float(lateness > LATE_NS),
+            "overrun": float(done - target > EXCHANGE_NS),
+        },
+    )
+    run.tables.publish(run.tables.health)
+    record(run, k)
+    run.tables.publish_link()

@@ -1,0 +1,133 @@
+"""The command-line options of a node (``python -m link.node``, ``xilbench node``) and of a
+router (``xilbench router``): the Zenoh session, the bench's CAN adapter, and how long to wait.
+
+This is the node's whole command-line contract: the controller starts local nodes with
+exactly these options, and a remote site types them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from sim.errors import ConfigError, XilbenchError
+
+if TYPE_CHECKING:
+    from link.session import SessionMode, SessionOptions
+
+
+def add_session_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint to listen on, e.g. tcp/127.0.0.1:7447 or tls/host:7448",
+    )
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint to connect to (a peer node, a controller or a router)",
+    )
+    p.add_argument(
+        "--mode",
+        choices=("peer", "client"),
+        default="peer",
+        help="Zenoh session mode (client: everything through a router)",
+    )
+    p.add_argument("--tls-root-ca", type=Path, help="CA certificate (PEM) to trust")
+    p.add_argument("--tls-cert", type=Path, help="this side's certificate (PEM), to listen")
+    p.add_argument("--tls-key", type=Path, help="this side's private key (PEM)")
+    p.add_argument("--tls-mutual", action="store_true", help="mutual TLS (client certificates)")
+    p.add_argument(
+        "--lease-ms",
+        type=int,
+        default=1000,
+        help="Zenoh lease [ms]: a silent peer is lost after this (default 1000)",
+    )
+
+
+def session_options(args: argparse.Namespace, mode: SessionMode | None = None) -> SessionOptions:
+    from link.session import SessionOptions, TlsOptions, check_endpoint
+
+    tls = None
+    if args.tls_root_ca or args.tls_cert or args.tls_key:
+        tls = TlsOptions(
+            root_ca=args.tls_root_ca,
+            certificate=args.tls_cert,
+            private_key=args.tls_key,
+            mutual=args.tls_mutual,
+        )
+    chosen: SessionMode = "client" if args.mode == "client" else "peer"
+    return SessionOptions(
+        mode=mode or chosen,
+        listen=tuple(check_endpoint(e) for e in args.listen),
+        connect=tuple(check_endpoint(e) for e in args.connect),
+        lease_ms=args.lease_ms,
+        tls=tls,
+    )
+
+
+def add_can_options(p: argparse.ArgumentParser, what: str) -> None:
+    """``--can-interface/--can-channel/--can-bitrate``: where the bench is (none: embedded)."""
+    g = p.add_argument_group(
+        "bench", f"{what}; without these the embedded software bench is started"
+    )
+    g.add_argument("--can-interface", help="python-can interface, e.g. socketcan, pcan, remote")
+    g.add_argument("--can-channel", help="CAN channel, e.g. can0, PCAN_USBBUS1, ws://host:port/")
+    g.add_argument("--can-bitrate", type=int, help="CAN bitrate [bit/s] (default 500000)")
+
+
+def add_node_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("role", choices=("I", "II"), help="which module this node runs")
+    add_session_options(p)
+    p.add_argument(
+        "--wait",
+        type=float,
+        default=600.0,
+        metavar="S",
+        help="give up if no run controller comes within S seconds (default 600)",
+    )
+    p.add_argument("--runs", type=int, default=1, help="runs to serve before exiting")
+    add_can_options(p, "Module II's MiniHiL bench at this site (B1-B3)")
+    p.add_argument("--can-log", type=Path, help="write the bench's CAN traffic here (.blf/.asc)")
+
+
+def run_node(args: argparse.Namespace) -> int:
+    """Serve ``args.runs`` runs; 0 if all completed, 3 if one was aborted."""
+    from link.node import Node
+    from link.wire import Role
+
+    if not args.listen and not args.connect:
+        raise ConfigError("node: give --listen and/or --connect endpoints")
+    bench = None
+    if args.can_interface or args.can_channel or args.can_bitrate or args.can_log:
+        from hw.bus import spec_from_options
+        from link.bench import BenchOptions
+
+        if args.role != "II":
+            raise ConfigError("node I: the --can-* options belong to node II (the bench)")
+        bus = spec_from_options(
+            args.can_interface, args.can_channel, args.can_bitrate, where="xilbench node II"
+        )
+        bench = BenchOptions(bus, args.can_log)
+    node = Node(Role[args.role], session_options(args), bench=bench)
+    return node.serve(hello_timeout_s=args.wait, runs=args.runs)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m link.node ...``: errors are one line and exit status 2."""
+    parser = argparse.ArgumentParser(prog="python -m link.node")
+    add_node_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        sys.exit(run_node(args))
+    except XilbenchError as err:
+        print(f"xilbench: error: {err}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        sys.exit(130)

@@ -1,0 +1,300 @@
+"""One run inside a node: wiring, handshake, the loop, and the end (DONE or ABORT).
+
+The order: build the module (after a throwaway warm-up step that loads the compiled kernels),
+declare the run's publishers, subscribers and liveliness token, wait for the peer's token, say
+READY, wait for START (a common start time), run the exchanges, wait for packets in flight,
+flush the tables, say DONE and stay until the controller's STOP. On an abort the bench goes to
+zero torque first, then the node publishes what it has and says ABORT.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import zenoh
+
+from link import keys
+from link import wire as w
+from link.delay import NoDelay, parse_link_spec
+from link.holdqueue import HoldQueue
+from link.inbox import AcceleratedInbox, EchoLog, Inbox, RealtimeInbox
+from link.loops import run_accelerated, run_realtime
+from link.plan import RunPlan
+from link.runstate import RunState
+from link.steppers import INITIAL_INCOMING, Stepper, build_stepper
+from link.tables import TablePublisher
+from sim.errors import LinkError, RunAbortedError
+
+if TYPE_CHECKING:
+    from link.bench import BenchOptions
+
+GRACE_NS = 2_000_000_000
+"""After the last exchange: how long to wait for packets in flight beyond the largest delay."""
+
+
+class NodeRun:
+    """The state of one run inside a node (threads: the loop, Zenoh callbacks, hold queue)."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        role: w.Role,
+        plan: RunPlan,
+        *,
+        clock: Callable[[], int],
+        wall: Callable[[], int],
+        sleep: Callable[[float], None],
+        log: Callable[[str], None],
+        bench: BenchOptions | None = None,
+    ) -> None:
+        self.session = session
+        self.role = role
+        self.plan = plan
+        self.clock, self.wall, self.sleep, self.log = clock, wall, sleep, log
+        self.bench = bench
+        self.state = RunState(plan.run_id, role, clock)
+        self._seqs = itertools.count(1)
+        self.tables = TablePublisher(
+            session, plan.run_id, role, plan.rows_per_batch, clock=clock, next_seq=self.next_seq
+        )
+        model = parse_link_spec(plan.link) if plan.emulate else NoDelay()
+        self.draw = model.draw(plan.n_exchanges + 1, plan.seed)
+        self.queue: HoldQueue | None = None
+        self.inbox: Inbox
+        if plan.mode == "accelerated":
+            self.inbox = AcceleratedInbox(self.state, self.draw, plan.n_exchanges, plan.emulate)
+        else:
+            self.queue = HoldQueue(self.state.cond, clock, self._publish_pending_echoes)
+            self.inbox = RealtimeInbox(
+                self.state, self.draw, plan.n_exchanges, plan.emulate, self.queue, clock
+            )
+        self.echo_log = (
+            EchoLog(
+                self.state,
+                self.draw,
+                plan.n_exchanges,
+                plan.emulate,
+                self.tables,
+                queue=self.queue,
+                clock=clock,
+            )
+            if role == w.Role.I
+            else None
+        )
+        self.stepper: Stepper
+        self.bench_health: dict[str, Any] | None = None
+
+    def next_seq(self) -> int:
+        return next(self._seqs)  # called from several threads; next() on a count is atomic
+
+    # ------------------------------------------------------------ Zenoh callbacks
+
+    def _on_coupling(self, sample: zenoh.Sample) -> None:
+        msg = self.state.decode(sample)
+        if msg is None:
+            return
+        expected = w.Kind.FEEDBACK if self.role == w.Role.I else w.Kind.DEMAND
+        if msg.header.kind != expected:
+            self.state.count_bad()
+            return
+        now = self.clock()
+        with self.state.cond:
+            self.state.last_rx_ns = now
+            self.inbox.accept(msg.body, now)
+            echoes = self.inbox.take_echoes()
+            self.state.cond.notify_all()
+        if echoes:
+            self._publish_echo(echoes)
+
+    def _on_echo(self, sample: zenoh.Sample) -> None:
+        msg = self.state.decode(sample)
+        if msg is None:
+            return
+        if msg.header.kind != w.Kind.ECHO or self.echo_log is None:
+            self.state.count_bad()
+            return
+        now = self.clock()
+        with self.state.cond:
+            self.state.last_rx_ns = now
+            self.echo_log.accept(msg.body, now)
+            self.state.cond.notify_all()
+
+    def _publish_pending_echoes(self) -> None:
+        with self.state.cond:
+            echoes = self.inbox.take_echoes()
+        if echoes:
+            self._publish_echo(echoes)
+
+    def _publish_echo(self, echoes: list[w.EchoRecord]) -> None:
+        self.pub_echo.put(w.encode_echo(self.plan.run_id, self.next_seq(), 0, self.clock(), echoes))
+
+    # ------------------------------------------------------------ outgoing
+
+    def send_records(self, records: list[w.CouplingRecord]) -> None:
+        """Accelerated: a batch of records, in messages of at most ``MAX_RECORDS``."""
+        if not records:
+            return
+        step = records[-1].step
+        for i in range(0, len(records), w.MAX_RECORDS):
+            self.send_now(step, records[i : i + w.MAX_RECORDS])
+
+    def send_now(self, step: int, records: list[w.CouplingRecord]) -> None:
+        kind = w.Kind.DEMAND if self.role == w.Role.I else w.Kind.FEEDBACK
+        self.pub_out.put(
+            w.encode_coupling(kind, self.plan.run_id, self.next_seq(), step, self.clock(), records)
+        )
+
+    def _ctl(self, kind: w.Kind, body: Any) -> None:
+        rid = self.plan.run_id
+        now = self.wall()
+        if kind in (w.Kind.READY, w.Kind.DONE):
+            data = w.encode_json(kind, rid, self.next_seq(), now, body)
+        else:
+            data = w.encode_text(kind, rid, self.next_seq(), 0, now, str(body))
+        self.session.put(
+            keys.run_ctl(rid, self.role.name),
+            data,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
+
+    # ------------------------------------------------------------ main
+
+    def execute(self) -> dict[str, Any]:
+        """Run the plan to its end; raises ``RunAbortedError`` after publishing what it has."""
+        plan, s, rid, state = self.plan, self.session, self.plan.run_id, self.state
+        self.log(f"run {rid}: building the module ({plan.model})")
+        # One throwaway step on a second instance loads the compiled kernels (about 1.5 s)
+        # before READY, so the run's first exchange does not stall the peer.
+        build_stepper(self.role, plan, warmup=True).step(INITIAL_INCOMING[self.role])
+        self.stepper = build_stepper(self.role, plan, bench=self.bench, log=self.log)
+        self.log("module built")
+        out_key, in_key = (
+            ("demand", "feedback") if self.role == w.Role.I else ("feedback", "demand")
+        )
+
+        # BLOCK, not DROP: the accelerated loop is deterministic only if nothing is dropped.
+        # Default priority, no express: REAL_TIME + express was no faster here (bench_link_rtt).
+        def publisher(key: str) -> zenoh.Publisher:
+            return s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+
+        self.pub_out = publisher(keys.coupling(rid, out_key))
+        self.pub_echo = publisher(keys.coupling(rid, "echo"))
+        subs = [
+            s.declare_subscriber(keys.coupling(rid, in_key), self._on_coupling),
+            s.declare_subscriber(keys.run_ctl(rid, "ctl"), state.on_ctl),
+            s.declare_subscriber(keys.run_ctl(rid, state.peer.name), state.on_ctl),
+            s.liveliness().declare_subscriber(
+                keys.run_alive(rid, "*"), state.on_alive, history=True
+            ),
+        ]
+        if self.role == w.Role.I:
+            subs.append(s.declare_subscriber(keys.coupling(rid, "echo"), self._on_echo))
+        token = s.liveliness().declare_token(keys.run_alive(rid, self.role.name))
+        try:
+            self._handshake()
+            if self.queue is not None:
+                self.queue.start()
+            t0 = time.perf_counter()
+            self.log(f"started ({plan.mode})")
+            if isinstance(self.inbox, AcceleratedInbox):
+                steps = run_accelerated(self, self.inbox)
+            else:
+                assert isinstance(self.inbox, RealtimeInbox)
+                steps = run_realtime(self, self.inbox)
+            # The bench goes to zero torque the moment the loop ends (end of run or stop).
+            self._close_stepper()
+            self._finish()
+            summary = {
+                "role": self.role.name,
+                "steps": steps,
+                "wall_s": time.perf_counter() - t0,
+                "rows": self.tables.published(),
+                **state.counters.as_dict(),
+            }
+            if self.bench_health is not None:
+                summary["bench"] = self.bench_health
+            self._ctl(w.Kind.DONE, summary)
+            self.log(f"done: {steps} exchanges in {summary['wall_s']:.2f} s")
+            # Stay until the controller has everything (its STOP) or is gone.
+            with state.cond:
+                state.cond.wait_for(state.ended, 30.0)
+            return summary
+        except RunAbortedError as err:
+            self._close_stepper()  # zero torque first, then tell
+            self.tables.flush()
+            self._ctl(w.Kind.ABORT, str(err))
+            if self.bench_health is not None:
+                # After the ABORT (whose reason the controller keeps): the bench's health.
+                self._ctl(
+                    w.Kind.DONE,
+                    {"role": self.role.name, "aborted": True, "bench": self.bench_health},
+                )
+            raise
+        finally:
+            self._close_stepper()
+            if self.queue is not None:
+                self.queue.stop()
+            token.undeclare()
+            for sub in subs:
+                sub.undeclare()
+            self.pub_out.undeclare()
+            self.pub_echo.undeclare()
+
+    def _handshake(self) -> None:
+        """Peer's token seen → READY → START (or an abort); raises on a timeout."""
+        state, rid, timeout = self.state, self.plan.run_id, self.plan.peer_timeout_s
+        with state.cond:
+            if not state.cond.wait_for(
+                lambda: state.peer_seen or state.abort_reason is not None, timeout
+            ):
+                raise LinkError(f"node {state.peer.name} of run {rid} never appeared")
+        self._ctl(w.Kind.READY, {"role": self.role.name, "pid": os.getpid()})
+        self.log("ready")
+        with state.cond:
+            if not state.cond.wait_for(
+                lambda: state.start_wall_ns is not None or state.abort_reason is not None,
+                timeout,
+            ):
+                raise LinkError(f"no START for run {rid} within {timeout:g} s")
+        state.check_abort()
+
+    def _close_stepper(self) -> None:
+        """Close a stepper that holds hardware (the bench); keep its final health."""
+        stepper = getattr(self, "stepper", None)
+        if stepper is None or self.bench_health is not None:
+            return
+        health = stepper.health()
+        if health is None:  # a model: nothing to make safe
+            stepper.close()
+            return
+        try:
+            stepper.close()
+        finally:
+            self.bench_health = stepper.health() or {}
+        self.log("bench closed: zero torque, disconnected")
+
+    def _finish(self) -> None:
+        """After the last exchange: wait for the packets still in flight, publish the rest."""
+        emulate = self.plan.emulate
+        inbox_max = int(self.inbox.delay_ns.max(initial=0)) if emulate else 0
+        if self.role == w.Role.I and emulate:
+            inbox_max += int(self.draw.forward_ns.max(initial=0))
+        deadline = self.clock() + inbox_max + GRACE_NS
+        state = self.state
+        with state.cond:
+            while self.clock() < deadline and state.abort_reason is None:
+                if self._in_flight_done():
+                    break
+                state.cond.wait(0.05)
+        self.tables.flush()
+
+    def _in_flight_done(self) -> bool:
+        if self.inbox.in_flight():
+            return False
+        if self.echo_log is None:  # Module II: every demand is here
+            return bool(self.inbox.got.all())
+        return self.state.counters.echoes >= self.echo_log.expected()

@@ -1,0 +1,237 @@
+"""One run contract: a ``RunRequest`` resolved once into a ``RunPlan`` that every part runs.
+
+The plan holds the run's facts as values, not names: the number of exchanges (the one integer
+the duration becomes), the preset's values and the cycle's samples with their checksums, the
+typed CAN bus. The controller sends the plan to each node in HELLO; a node — on this machine or
+at another site — rebuilds the preset and the cycle from the values sent, checks both
+checksums and refuses the run with one line if they differ. So a remote site never resolves
+"default" to other values than the controlling site.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING, Any, Literal
+
+from link.configs import TestConfiguration, get_configuration
+from link.request import Mode, RunRequest
+from link.runnable import mode_error, runnable_reason
+from sim.cycles import DriveCycle, cycle_from_samples, load_cycle
+from sim.errors import ConfigError
+from sim.params import Preset
+from sim.presets import load_preset, preset_from_values
+from sim.units import EXCHANGE_DT, n_exchanges
+
+if TYPE_CHECKING:
+    from hw.bus import BusSpec
+
+Model = Literal["fcev", "toy"]
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """What a node runs, exactly (sent as JSON in HELLO)."""
+
+    run_id: str
+    mode: Mode
+    n_exchanges: int
+    """Exchanges to run (k = 0 .. n−1); the run's simulated end is (n−1)·10 ms."""
+    preset: Preset
+    cycle: DriveCycle
+    link: str = "none"
+    """Link model spec (``link.delay.parse_link_spec``)."""
+    emulate: bool = True
+    """Apply ``link`` between the nodes (False with a real remote node: the network is the link)."""
+    seed: int = 0
+    model: Model = "fcev"
+    """``fcev``: the paper's Module I / II (``sim.modules``); ``toy``: ``link.toy``."""
+    batch_rows: int = 0
+    """Rows per published TABLE batch (0: 500 accelerated, 10 real time)."""
+    peer_timeout_s: float = 10.0
+    """Give up when the peer shows no sign of life for this long (its lease is 1 s)."""
+    drivetrain: Literal["model", "bench"] = "model"
+    """Module II's drivetrain: the in-wheel motor model or the MiniHiL bench (B1–B3)."""
+    can: BusSpec | None = None
+    """The bench's CAN bus; None: the embedded software bench. A node started with its own
+    ``--can-*`` options uses those instead."""
+    can_log: str | None = None
+    """Where a local Module II node writes the bench's CAN traffic (``can.blf`` in the run
+    folder); None for a remote node, whose file system the controller does not know."""
+
+    @property
+    def duration_s(self) -> float:
+        return (self.n_exchanges - 1) * EXCHANGE_DT
+
+    @property
+    def rows_per_batch(self) -> int:
+        if self.batch_rows > 0:
+            return self.batch_rows
+        return 500 if self.mode == "accelerated" else 10
+
+    # ------------------------------------------------------------ the wire form
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["preset"] = self.preset.as_dict()
+        out["preset_checksum"] = self.preset.checksum()
+        out["cycle"] = {
+            "name": self.cycle.name,
+            "source": self.cycle.source,
+            "time_s": self.cycle.time_s.tolist(),
+            "speed_mps": self.cycle.speed_mps.tolist(),
+        }
+        out["cycle_checksum"] = self.cycle.checksum()
+        out["can"] = self.can.as_dict() if self.can is not None else None
+        return out
+
+    @classmethod
+    def from_json(cls, obj: object) -> RunPlan:
+        """The plan a HELLO carries, checked key by key; checksum mismatches are refused."""
+        if not isinstance(obj, dict):
+            raise ConfigError("run plan: not an object")
+        known = {f.name for f in fields(cls)} | {"preset_checksum", "cycle_checksum"}
+        unknown = sorted(set(obj) - known)
+        if unknown:
+            raise ConfigError(f"run plan: unknown key {unknown[0]!r}")
+        missing = sorted({"run_id", "mode", "n_exchanges", "preset", "cycle"} - set(obj))
+        if missing:
+            raise ConfigError(f"run plan: missing key {missing[0]!r}")
+        values = dict(obj)
+        preset = preset_from_values(values.pop("preset"), "run plan: preset")
+        sent = values.pop("preset_checksum", None)
+        _same_checksum("preset", preset.name, sent, preset.checksum())
+        cyc = values.pop("cycle")
+        if not isinstance(cyc, dict):
+            raise ConfigError("run plan: cycle must be an object")
+        try:
+            cycle = cycle_from_samples(
+                str(cyc["name"]), str(cyc.get("source", "?")), cyc["time_s"], cyc["speed_mps"]
+            )
+        except KeyError as err:
+            raise ConfigError(f"run plan: cycle has no {err.args[0]!r}") from err
+        _same_checksum("cycle", cycle.name, values.pop("cycle_checksum", None), cycle.checksum())
+        can = values.pop("can", None)
+        bus = None
+        if can is not None:
+            from hw.bus import spec_from_options
+
+            if not isinstance(can, dict):
+                raise ConfigError("run plan: can must be an object")
+            bus = spec_from_options(
+                can.get("interface"), can.get("channel"), can.get("bitrate"), where="run plan"
+            )
+        try:
+            plan = cls(preset=preset, cycle=cycle, can=bus, **values)
+        except TypeError as err:
+            raise ConfigError(f"run plan: {err}") from err
+        plan.check()
+        return plan
+
+    def check(self) -> None:
+        """Values a plan from another site must have (a forged one may not)."""
+        checks = (
+            (isinstance(self.run_id, str) and 0 < len(self.run_id) <= 128, "run_id"),
+            (self.mode in ("accelerated", "realtime"), f"mode {self.mode!r}"),
+            (self.drivetrain in ("model", "bench"), f"drivetrain {self.drivetrain!r}"),
+            (self.model in ("fcev", "toy"), f"model {self.model!r}"),
+            (
+                isinstance(self.n_exchanges, int)
+                and not isinstance(self.n_exchanges, bool)
+                and self.n_exchanges >= 1,
+                "n_exchanges must be a positive integer",
+            ),
+            (isinstance(self.link, str), "link must be a string"),
+            (isinstance(self.seed, int) and not isinstance(self.seed, bool), "seed"),
+            (isinstance(self.emulate, bool), "emulate"),
+            (isinstance(self.batch_rows, int) and self.batch_rows >= 0, "batch_rows"),
+            (
+                isinstance(self.peer_timeout_s, int | float) and 0 < self.peer_timeout_s < 1e6,
+                "peer_timeout_s",
+            ),
+            (self.can_log is None or isinstance(self.can_log, str), "can_log"),
+        )
+        for ok, what in checks:
+            if not ok:
+                raise ConfigError(f"run plan: {what}")
+        if self.drivetrain == "bench" and self.mode != "realtime":
+            raise ConfigError("run plan: the bench runs in real time only")
+        if self.duration_s > self.cycle.duration_s + EXCHANGE_DT / 2:
+            raise ConfigError(
+                f"run plan: {self.n_exchanges} exchanges run past the end of cycle "
+                f"{self.cycle.name} ({self.cycle.duration_s:g} s)"
+            )
+
+
+def _same_checksum(what: str, name: str, sent: object, own: str) -> None:
+    if sent != own:
+        raise ConfigError(
+            f"run plan: {what} {name!r} checksum mismatch (sent {str(sent)[:12]}, "
+            f"got {own[:12]}): the sites do not run the same {what}"
+        )
+
+
+@dataclass(frozen=True)
+class ResolvedRun:
+    """A request checked and resolved: the configuration and the plan the parts run."""
+
+    request: RunRequest
+    config: TestConfiguration
+    plan: RunPlan
+
+
+def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedRun:
+    """Check ``request`` and resolve names into values, once. Raises ``ConfigError``.
+
+    ``make_run_id(config_name)`` names the run (``store.new_run_id``)."""
+    cfg = get_configuration(request.config, request.config_file)
+    reason = runnable_reason(cfg)
+    if reason is not None:
+        raise ConfigError(f"configuration {cfg.name} cannot run in this build: {reason}")
+    reason = mode_error(cfg, request.mode)
+    if reason is not None:
+        raise ConfigError(reason)
+    if request.mode != "accelerated" and cfg.coupling == "direct":
+        raise ConfigError(f"configuration {cfg.name}: mode {request.mode!r} needs the link nodes")
+    preset = load_preset(request.preset)
+    cycle = load_cycle(request.cycle)
+    duration = cycle.duration_s if request.duration_s is None else request.duration_s
+    if not 0 < duration <= cycle.duration_s:
+        raise ConfigError(
+            f"--duration must be in (0, {cycle.duration_s:g}] s for cycle {cycle.name}, "
+            f"got {duration:g}"
+        )
+    model: Model = "fcev"
+    bus = None
+    peer_timeout = 10.0
+    if cfg.coupling == "network":
+        from link.delay import parse_link_spec
+        from link.options import bench_bus, check_known, seconds_option
+
+        check_known(request.options)
+        model_opt = request.options.get("model", "fcev")
+        if model_opt not in ("fcev", "toy"):
+            raise ConfigError(f"option model={model_opt!r}: expected fcev or toy")
+        model = "toy" if model_opt == "toy" else "fcev"
+        bus = bench_bus(cfg, request)
+        parse_link_spec(cfg.link, where=f"configuration {cfg.name}: link")
+        peer_timeout = seconds_option(request.options, "peer_timeout_s", 10.0)
+    elif request.options:
+        raise ConfigError(
+            f"configuration {cfg.name} runs in one process: option "
+            f"{sorted(request.options)[0]!r} does not apply"
+        )
+    plan = RunPlan(
+        run_id=make_run_id(cfg.name),
+        mode=request.mode,
+        n_exchanges=n_exchanges(duration),
+        preset=preset,
+        cycle=cycle,
+        link=cfg.link,
+        seed=request.seed,
+        model=model,
+        peer_timeout_s=peer_timeout,
+        drivetrain=cfg.drivetrain,
+        can=bus,
+    )
+    return ResolvedRun(request=request, config=cfg, plan=plan)
