@@ -157,7 +157,8 @@ def _lag(value: float, target: float, alpha: float) -> float:
     return value + (target - value) * alpha
 
 
-def _clip(value: float, limit: float) -> float:
+def clip_symmetric(value: float, limit: float) -> float:
+    """``value`` limited to ``[-limit, limit]`` (a torque envelope is symmetric in sign)."""
     return min(max(value, -limit), limit)
 
 
@@ -196,12 +197,12 @@ def step(state: ShaftState, inputs: ShaftInputs, params: BenchParams, dt: float)
         kp = params.inertia_kgm2 * wc
         ki = kp * wc / 4.0
         error = inputs.drive_speed_rpm / RPM_PER_RADPS - omega
-        integral = _clip(integral + ki * error * dt, limit)
-        drive_ref = _clip(kp * error + integral, limit)
-        load_ref = _clip(inputs.load_torque_nm, limit)
+        integral = clip_symmetric(integral + ki * error * dt, limit)
+        drive_ref = clip_symmetric(kp * error + integral, limit)
+        load_ref = clip_symmetric(inputs.load_torque_nm, limit)
     else:
-        drive_ref = _clip(inputs.drive_torque_nm, limit)
-        load_ref = _clip(inputs.load_torque_nm, limit)
+        drive_ref = clip_symmetric(inputs.drive_torque_nm, limit)
+        load_ref = clip_symmetric(inputs.load_torque_nm, limit)
 
     alpha = 1.0 - math.exp(-dt / params.torque_time_constant_s)
     drive = _lag(state.drive_torque_nm, drive_ref, alpha)

@@ -5,18 +5,10 @@ bench's measurements back into vehicle quantities (``hw.scaling``):
 
 * drive motor, torque control: the scaled torque demand of one in-wheel motor, limited to the
   Table 7 envelope at the present shaft speed;
-* load motor, torque control: the scaled road load *as the shaft feels it*. The bench shaft has
-  its own small inertia, not the vehicle's, so the load motor must also take the part of the
-  drive torque that on the vehicle goes into accelerating the car; otherwise the shaft would
-  run away to over-speed in a second. The load setpoint is therefore
-  ``T_load = T_drive − J_bench·α_target − T_friction + K·(ω_bench − ω_target)`` with
-  ``ω_target`` the scaled wheel speed from the vehicle model and ``α_target`` its rate of
-  change: road load, brakes and vehicle inertia together, as seen through the vehicle's own
-  motion, and a speed-follow term (bandwidth ``speed_follow_hz``) that keeps the shaft at the
-  scaled wheel speed. In steady driving this is the scaled road load; the command's
-  ``road_load_nm``, scaled, is kept as ``bench_road_load_nm`` in ``latest_signals()`` to
-  compare with. (A literal ``T_load = scaled road load`` would leave the vehicle's inertia out
-  and over-speed the shaft within a second of any acceleration.)
+* load motor, torque control: the scaled road load as the shaft feels it, including the
+  part of the drive torque that on the vehicle accelerates the car (``hw.load_law`` says why
+  and how). The command's ``road_load_nm``, scaled, is kept as ``bench_road_load_nm`` in
+  ``latest_signals()`` to compare with.
 
 A background thread sends the command frame every cycle (10 ms, from the DBC) with the rolling
 counter and checksum, whatever the caller does. It sends zero torque with enable off when
@@ -39,8 +31,9 @@ from typing import Any
 
 import can
 
-from hw.bench_physics import DEFAULT_BENCH, RPM_PER_RADPS, BenchParams, torque_envelope_nm
+from hw.bench_physics import DEFAULT_BENCH, RPM_PER_RADPS, BenchParams
 from hw.bus import BusSpec, TrafficLog, open_bus
+from hw.load_law import target_acceleration_radps2, torque_setpoints
 from hw.protocol import (
     CMD,
     FAULT_SIGNALS,
@@ -324,28 +317,24 @@ class BenchDrivetrain:
         )
 
     def _setpoints_for(self, command: DrivetrainCommand, speed_radps: float) -> _Setpoint:
-        motor = self._bench.motor
-        limit = torque_envelope_nm(motor, speed_radps)
-        drive = self.scaling.bench_torque_nm(command.wheel_torque_nm)
         target = self.scaling.bench_speed_radps(command.wheel_speed_radps)
-        prev = self._prev_target_radps
-        dt = command.interval_s if command.interval_s > 0 else self.cycle_s
-        alpha = 0.0 if prev is None else (target - prev) / dt
+        interval = command.interval_s if command.interval_s > 0 else self.cycle_s
+        accel = target_acceleration_radps2(self._prev_target_radps, target, interval)
         self._prev_target_radps = target
         self._road_load_bench_nm = self.scaling.bench_torque_nm(command.road_load_nm)
-        p = self._bench
-        friction = (
-            math.copysign(p.coulomb_friction_nm, speed_radps) if speed_radps != 0.0 else 0.0
-        ) + p.viscous_friction_nms * speed_radps
-        gain = p.inertia_kgm2 * 2.0 * math.pi * self.config.speed_follow_hz
-        clipped_drive = min(max(drive, -limit), limit)
-        load = clipped_drive - p.inertia_kgm2 * alpha - friction + gain * (speed_radps - target)
-        clipped_load = min(max(load, -limit), limit)
-        if clipped_drive != drive or clipped_load != load:
+        setpoints = torque_setpoints(
+            self.scaling.bench_torque_nm(command.wheel_torque_nm),
+            speed_radps,
+            target,
+            accel,
+            self._bench,
+            self.config.speed_follow_hz,
+        )
+        if setpoints.limited:
             self._limited += 1
         return _Setpoint(
-            drive_torque_nm=clipped_drive,
-            load_torque_nm=clipped_load,
+            drive_torque_nm=setpoints.drive_torque_nm,
+            load_torque_nm=setpoints.load_torque_nm,
             enable=True,
             time_s=self._clock(),
         )
