@@ -86,6 +86,15 @@ def describe_faults(faults: Fault) -> str:
     return "; ".join(words) if words else "no fault"
 
 
+def reported_faults(elec: Decoded) -> Fault:
+    """The fault bits a decoded ``BENCH_STATUS_ELEC`` frame reports."""
+    bits = Fault.NONE
+    for bit, signal in FAULT_SIGNALS.items():
+        if elec.signals.get(signal):
+            bits |= bit
+    return bits
+
+
 def fault_names(faults: Fault) -> list[str]:
     """Names of the set bits, lower case (``["watchdog", "estop"]``), for ``run.json``."""
     return [str(bit.name).lower() for bit in FAULT_SIGNALS if faults & bit]
