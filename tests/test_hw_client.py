@@ -123,12 +123,12 @@ def test_health_percentiles_agree_with_numpy() -> None:
 
     import numpy as np
 
-    from hw.client import _percentiles
+    from hw.telemetry import percentiles
 
     values = array("d", np.random.default_rng(1).exponential(0.01, 999))
-    p50, p99 = _percentiles(values)
+    p50, p99 = percentiles(values)
     assert (p50, p99) == pytest.approx(tuple(np.percentile(np.asarray(values), [50, 99])))
-    assert _percentiles(array("d")) == (None, None)
+    assert percentiles(array("d")) == (None, None)
 
 
 def test_a_self_paced_loop_gets_the_newest_measurement_without_waiting(bench: Bench) -> None:
