@@ -124,10 +124,10 @@ class BenchEmulator:
             self._trip(bits, at_s)
 
     def _causes_gone(self) -> bool:
-        motor = self.params.motor
-        speed_ok = abs(self.shaft.speed_radps) * phys.RPM_PER_RADPS <= motor.max_speed_rpm
+        overspeed, _ = phys.over_limits(self.shaft, self.params)
+        # Temperature needs a margin, or a reset at the trip point would trip again at once.
         hottest = max(self.shaft.drive_winding_c, self.shaft.load_winding_c)
-        return speed_ok and hottest <= self.params.overtemp_c - OVERTEMP_HYSTERESIS_C
+        return not overspeed and hottest <= self.params.overtemp_c - OVERTEMP_HYSTERESIS_C
 
     # -- time ---------------------------------------------------------------------------
 
@@ -140,45 +140,45 @@ class BenchEmulator:
         out: list[can.Message] = []
         target = math.floor((now - self._start_s) / PHYSICS_DT_S + 1e-9)
         while self._step < target:
-            t = self.time_s
+            step_start_s = self.time_s
             if (
                 watchdog
                 and self.state is BenchState.RUNNING
                 and self._last_command_s is not None
-                and t - self._last_command_s > self.config.watchdog_s
+                and step_start_s - self._last_command_s > self.config.watchdog_s
             ):
-                self._trip(Fault.WATCHDOG, t)
+                self._trip(Fault.WATCHDOG, step_start_s)
             self.shaft = phys.step(self.shaft, self.inputs, self.params, PHYSICS_DT_S)
             self._step += 1
             self._check_physics_limits(self.time_s)
             out.extend(self._due_frames(self.time_s))
         return out
 
-    def _due_frames(self, t: float) -> list[can.Message]:
+    def _due_frames(self, now_s: float) -> list[can.Message]:
         out: list[can.Message] = []
         measurement: phys.Measurement | None = None
         for name in SEND_ORDER:
-            if t + 1e-9 < self._next_due[name]:
+            if now_s + 1e-9 < self._next_due[name]:
                 continue
             period = self._periods[name]
             # Keep the nominal grid; if we fell behind by more than a period, skip ahead.
             self._next_due[name] += period
-            if self._next_due[name] <= t:
-                self._next_due[name] = t + period
+            if self._next_due[name] <= now_s:
+                self._next_due[name] = now_s + period
             if measurement is None:
                 measurement = phys.measure(self.shaft, self.params, self._rng)
             out.append(self._status_frame(name, measurement))
         return out
 
-    def _status_frame(self, name: str, m: phys.Measurement) -> can.Message:
+    def _status_frame(self, name: str, measurement: phys.Measurement) -> can.Message:
         if name == STATUS_MECH:
             return self.encoder.encode(
                 STATUS_MECH,
                 {
                     "BenchState": int(self.state),
-                    "ShaftSpeed": m.shaft_speed_rpm,
-                    "DriveTorque": m.drive_torque_nm,
-                    "LoadTorque": m.load_torque_nm,
+                    "ShaftSpeed": measurement.shaft_speed_rpm,
+                    "DriveTorque": measurement.drive_torque_nm,
+                    "LoadTorque": measurement.load_torque_nm,
                 },
             )
         if name == STATUS_ELEC:
@@ -186,12 +186,17 @@ class BenchEmulator:
                 sig: int(bool(self.faults & bit)) for bit, sig in FAULT_SIGNALS.items()
             }
             signals.update(
-                PhaseCurrent=m.phase_current_a, DcPower=m.dc_power_w, DcVoltage=m.dc_voltage_v
+                PhaseCurrent=measurement.phase_current_a,
+                DcPower=measurement.dc_power_w,
+                DcVoltage=measurement.dc_voltage_v,
             )
             return self.encoder.encode(STATUS_ELEC, signals)
         return self.encoder.encode(
             STATUS_THERM,
-            {"DriveWindingTemp": m.drive_winding_c, "LoadWindingTemp": m.load_winding_c},
+            {
+                "DriveWindingTemp": measurement.drive_winding_c,
+                "LoadWindingTemp": measurement.load_winding_c,
+            },
         )
 
     # -- commands -----------------------------------------------------------------------
@@ -211,27 +216,27 @@ class BenchEmulator:
         self._apply(decoded.signals, now)
         return out
 
-    def _apply(self, s: dict[str, float], now: float) -> None:
-        enable = bool(s["CmdEnable"])
-        if s["CmdEStop"]:
+    def _apply(self, signals: dict[str, float], now: float) -> None:
+        enable = bool(signals["CmdEnable"])
+        if signals["CmdEStop"]:
             self._trip(Fault.ESTOP, now)
             return
         if self.state is BenchState.FAULT:
-            if s["CmdReset"] and not enable and self._causes_gone():
+            if signals["CmdReset"] and not enable and self._causes_gone():
                 self.faults = Fault.NONE
                 self.state = BenchState.STANDBY
             return
-        if not enable or s["CmdReset"]:
+        if not enable or signals["CmdReset"]:
             self.state = BenchState.STANDBY
             self.inputs = phys.ShaftInputs()
             return
         motor = self.params.motor
-        speed_mode = bool(s["CmdDriveMode"])
-        eps = 1e-6
+        speed_mode = bool(signals["CmdDriveMode"])
+        eps = 1e-6  # a setpoint exactly at the limit survives the 0.001 N·m fixed point
         if (
-            abs(s["CmdDriveTorque"]) > motor.max_torque_nm + eps
-            or abs(s["CmdLoadTorque"]) > motor.max_torque_nm + eps
-            or (speed_mode and abs(s["CmdDriveSpeed"]) > motor.max_speed_rpm + eps)
+            abs(signals["CmdDriveTorque"]) > motor.max_torque_nm + eps
+            or abs(signals["CmdLoadTorque"]) > motor.max_torque_nm + eps
+            or (speed_mode and abs(signals["CmdDriveSpeed"]) > motor.max_speed_rpm + eps)
         ):
             self._trip(Fault.SETPOINT_LIMIT, now)
             return
@@ -239,7 +244,7 @@ class BenchEmulator:
         self.inputs = phys.ShaftInputs(
             enabled=True,
             speed_mode=speed_mode,
-            drive_torque_nm=float(s["CmdDriveTorque"]),
-            drive_speed_rpm=float(s["CmdDriveSpeed"]),
-            load_torque_nm=float(s["CmdLoadTorque"]),
+            drive_torque_nm=float(signals["CmdDriveTorque"]),
+            drive_speed_rpm=float(signals["CmdDriveSpeed"]),
+            load_torque_nm=float(signals["CmdLoadTorque"]),
         )
