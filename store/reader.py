@@ -66,7 +66,9 @@ class StoredRun:
 
             frame = pd.read_parquet(path, columns=list(columns) if columns is not None else None)
         except Exception as err:  # pyarrow raises several unrelated types
-            raise RunStoreError(f"run {self.run_id}: {TABLES[name]} is corrupt: {err}") from err
+            raise RunStoreError(
+                f"run {self.run_id}: {TABLES[name]} is corrupt: {_first_line(err)}"
+            ) from err
         if columns is None:
             self._tables[name] = frame
         return frame
@@ -83,7 +85,9 @@ class StoredRun:
         except FileNotFoundError as err:
             raise RunStoreError(f"run {self.run_id}: {TABLES[name]} is missing") from err
         except Exception as err:
-            raise RunStoreError(f"run {self.run_id}: {TABLES[name]} is corrupt: {err}") from err
+            raise RunStoreError(
+                f"run {self.run_id}: {TABLES[name]} is corrupt: {_first_line(err)}"
+            ) from err
 
     @property
     def signals(self) -> pd.DataFrame:
@@ -96,6 +100,12 @@ class StoredRun:
     @property
     def health(self) -> pd.DataFrame:
         return self.table("health")
+
+
+def _first_line(err: Exception) -> str:
+    """Errors name the run in one line; pyarrow's messages can run over several."""
+    text = str(err)
+    return text.splitlines()[0] if text else type(err).__name__
 
 
 def load_run(ref: str | Path, runs_dir: Path | None = None) -> StoredRun:
