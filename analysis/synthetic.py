@@ -12,9 +12,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from store import RunWriter
+from store import CycleInfo, LinkSummary, RunMeta, RunWriter
 
 DT = 0.01
+SYNTHETIC_START = "2026-12-13T08:00:00+00:00"
 
 
 def synthetic_signals(
@@ -94,17 +95,20 @@ def write_synthetic_run(
             }
         ),
     )
-    meta: dict[str, Any] = {
-        "run_id": run_id,
-        "config": {"name": config, "criterion": criterion},
-        "cycle": {"name": cycle},
-        "status": status,
-        "duration_s": (k - 1) * DT,
-        # The link summary as link/record.py writes it (Table 9's numbers, loss, lateness).
-        "link": {"packets": k, "received": k - lost, "lost": lost, "late": 0},
-    }
-    if status != "complete":
-        meta["reason"] = "stopped by test"
+    # Written through the run.json schema, so a synthetic run reads like one link/ wrote.
+    meta = RunMeta(
+        run_id=run_id,
+        config={"name": config, "criterion": criterion},
+        cycle=CycleInfo(name=cycle),
+        preset={"name": "default"},
+        mode="accelerated",
+        seed=seed,
+        duration_s=(k - 1) * DT,
+        started_at=SYNTHETIC_START,
+        status=status,
+        reason=None if status == "complete" else "stopped by test",
+        link=LinkSummary(packets=k, received=k - lost, lost=lost, late=0),
+    ).to_json()
     meta |= meta_extra or {}
     w.write_meta(meta)
     return w.commit()
