@@ -1,7 +1,8 @@
-"""Rendering of a ``ComparisonReport``: terminal table, Markdown, JSON, CSV.
+"""Rendering of a comparison: terminal table, Markdown, JSON, CSV; and ``ComparisonReport``, the
+results with those renderings at hand (what ``compare_runs`` returns).
 
-Pure text; the numbers come from ``analysis.transparency``. Tables follow the paper's layout
-(Tables 10–21) so a reader can put them side by side.
+Pure text; the numbers come from ``analysis.transparency`` as an ``analysis.results`` value.
+Tables follow the paper's layout (Tables 10–21) so a reader can put them side by side.
 """
 
 from __future__ import annotations
@@ -10,57 +11,104 @@ import csv
 import io
 import json
 import math
-from collections.abc import Sequence
-from dataclasses import asdict, is_dataclass
-from typing import Any, Literal
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, is_dataclass
+from typing import TYPE_CHECKING, Any, Literal
 
-from analysis.transparency import ComparisonReport, SignalResult
+from analysis.results import ComparisonResult, SignalResult
+from analysis.rows import (
+    box_cells,
+    deviation_cells,
+    level_rows,
+    pairwise_cells,
+    repeat_sd_rows,
+    roundtrip_cells,
+)
+from analysis.text import fmt, fmt_p, grid, heading
+
+if TYPE_CHECKING:  # pandas loads only when a UI asks for the tables
+    import pandas as pd
 
 Format = Literal["table", "md", "json", "csv"]
 
 
-def fmt(v: float | None, digits: int = 3) -> str:
-    """Fixed decimals like SPSS; ``inf`` and missing values in words."""
-    if v is None:
-        return "n/a"
-    if math.isinf(v):
-        return "inf" if v > 0 else "-inf"
-    if math.isnan(v):
-        return "undefined"
-    text = f"{v:.{digits}f}"
-    return text[1:] if text.startswith("-") and not text.strip("-0.") else text  # no "-0.000"
+@dataclass(frozen=True)
+class ComparisonReport(ComparisonResult):
+    """A comparison's results, with their renderings at hand."""
+
+    def to_markdown(self) -> str:
+        return render(self, "md")
+
+    @property
+    def tables(self) -> dict[str, pd.DataFrame]:
+        """The main tables as DataFrames (for a UI): levels, per-signal pairs and errors."""
+        return result_frames(self)
 
 
-def fmt_p(p: float) -> str:
-    """p as SPSS prints it (0.000 when below 0.0005), with a scientific form for small ones."""
-    if p < 0.0005:
-        return f"0.000 ({p:.1e})" if p > 0 else "0.000"
-    return f"{p:.3f}"
+# Columns of the per-configuration DataFrame: metric of ``ConfigDeviation.values`` → title.
+_FRAME_COLUMNS = {
+    "rmse": "rmse ({unit})",
+    "nrmse": "nrmse",
+    "lag_s": "lag (s)",
+    "deviation_sd": "deviation sd ({unit})",
+    "p_autocorr": "p (autocorr.)",
+    "adj_sig": "Adj. Sig.",
+    "vd_a": "VD A",
+}
 
 
-def grid(headers: Sequence[str], rows: Sequence[Sequence[str]], *, markdown: bool) -> str:
-    """A text table: pipes for Markdown, aligned columns for a terminal."""
-    if markdown:
-        out = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
-        out.extend("| " + " | ".join(r) + " |" for r in rows)
-        return "\n".join(out)
-    widths = [
-        max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(headers)
-    ]
-    line = "  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True))
-    out = [line, "  ".join("-" * w for w in widths)]
-    for r in rows:
-        cells = [
-            c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths, strict=True))
-        ]
-        out.append("  ".join(cells))
-    return "\n".join(out)
+def result_frames(report: ComparisonResult) -> dict[str, pd.DataFrame]:
+    """Levels, then per signal the configurations against the baseline and the SPSS pairs."""
+    import pandas as pd
+
+    out = {"Transparency levels": pd.DataFrame(report.levels()).T.rename_axis("signal")}
+    for s, r in report.results.items():
+        rows = []
+        for d in r.deviations:
+            values = d.values()
+            metrics = {t.format(unit=r.unit): values[k] for k, t in _FRAME_COLUMNS.items()}
+            rows.append({"config": d.config, "level": d.level, **metrics})
+        out[f"{s}: against the baseline"] = pd.DataFrame(rows)
+        out[f"{s}: pairwise (SPSS)"] = pd.DataFrame(
+            [
+                {
+                    "Sample1-Sample2": f"{p.sample1}-{p.sample2}",
+                    "Test Statistic": p.test_statistic,
+                    "Std. Error": p.std_error,
+                    "Std. Test Statistic": p.std_test_statistic,
+                    "Sig.": p.sig,
+                    "Adj. Sig.": p.adj_sig,
+                }
+                for p in r.pairs
+            ]
+        )
+    return out
 
 
-def _heading(text: str, level: int, markdown: bool) -> str:
-    if markdown:
-        return "#" * level + " " + text
-    return text + "\n" + ("=" if level <= 2 else "-") * len(text)
+_TS_COLUMNS = (
+    "config",
+    "mean_diff",
+    "rmse",
+    "nrmse",
+    "lag_s",
+    "rmse_at_lag",
+    "within_band",
+    "n_eff",
+    "p_autocorr",
+    "ci",
+    "equivalent",
+    "level",
+)
+_BOX_COLUMNS = (
+    "label",
+    "median",
+    "q1",
+    "q3",
+    "whisker_low",
+    "whisker_high",
+    "outliers",
+    "extremes",
+)
 
 
 def signal_tables(r: SignalResult, *, markdown: bool, alpha: float) -> list[str]:
@@ -68,17 +116,9 @@ def signal_tables(r: SignalResult, *, markdown: bool, alpha: float) -> list[str]
     u = r.unit
     parts = []
     dev_headers = ["Test", *[d.config for d in r.deviations]]
-    n_tests = max((len(d.repeat_sd) for d in r.deviations), default=0)
-    dev_rows = []
-    for k in range(n_tests):
-        row = [f"Test {k + 1}"]
-        for d in r.deviations:
-            row.append(fmt(d.repeat_sd[k], 4) if k < len(d.repeat_sd) else "")
-        dev_rows.append(row)
-    dev_rows.append(["Average value", *[fmt(d.mean_repeat_sd, 4) for d in r.deviations]])
     parts.append(
         f"Deviation from the criterion {r.labels[0]} (SD of run − criterion, {u}):\n\n"
-        + grid(dev_headers, dev_rows, markdown=markdown)
+        + grid(dev_headers, repeat_sd_rows(r.deviations), markdown=markdown)
     )
     lv, an, kw = r.levene, r.anova, r.kruskal
     tests = [
@@ -107,18 +147,7 @@ def signal_tables(r: SignalResult, *, markdown: bool, alpha: float) -> list[str]
         + ":\n\n"
         + grid(["Test", "Statistic", "df1", "df2", "Sig.", "Note"], tests, markdown=markdown)
     )
-    pair_rows = [
-        [
-            f"{p.sample1}–{p.sample2}",
-            fmt(p.test_statistic),
-            fmt(p.std_error),
-            fmt(p.std_test_statistic),
-            fmt_p(p.sig),
-            fmt(p.adj_sig),
-            fmt(p.vd_a),
-        ]
-        for p in r.pairs
-    ]
+    pair_rows = [[f"{p.sample1}–{p.sample2}", *pairwise_cells(p)] for p in r.pairs]
     parts.append(
         "Pairwise comparisons (Test Statistic = mean rank 1 − mean rank 2):\n\n"
         + grid(
@@ -135,19 +164,7 @@ def signal_tables(r: SignalResult, *, markdown: bool, alpha: float) -> list[str]
             markdown=markdown,
         )
     )
-    box_rows = [
-        [
-            b.label,
-            fmt(b.median),
-            fmt(b.q1),
-            fmt(b.q3),
-            fmt(b.whisker_low),
-            fmt(b.whisker_high),
-            f"{b.n_outliers}",
-            f"{b.n_extremes}",
-        ]
-        for b in r.boxes
-    ]
+    box_rows = [[cells[k] for k in _BOX_COLUMNS] for cells in map(box_cells, r.boxes)]
     parts.append(
         f"Box plot ({u}; Tukey hinges, whiskers at 1.5 IQR):\n\n"
         + grid(
@@ -156,25 +173,7 @@ def signal_tables(r: SignalResult, *, markdown: bool, alpha: float) -> list[str]
             markdown=markdown,
         )
     )
-    ts_rows = []
-    for d in r.deviations:
-        e, m = d.errors, d.mean_test
-        ts_rows.append(
-            [
-                d.config,
-                fmt(e.mean_diff, 4),
-                fmt(e.rmse, 4),
-                fmt(e.nrmse, 4),
-                f"{d.lag.lag_s:g}",
-                fmt(d.lag.rmse_aligned, 4),
-                f"{100 * e.within_band:.1f} %",
-                f"{m.n_eff:.0f}",
-                fmt_p(m.pvalue),
-                f"[{fmt(m.ci_low, 4)}, {fmt(m.ci_high, 4)}]",
-                "yes" if d.equivalent else "no",
-                d.level.upper(),
-            ]
-        )
+    ts_rows = [[cells[k] for k in _TS_COLUMNS] for cells in map(deviation_cells, r.deviations)]
     floor = (
         f"noise floor (max RMSE of {r.noise_floor_runs} repeated {r.labels[0]} runs): "
         f"{fmt(r.noise_floor_rmse, 4)} {u}"
@@ -206,16 +205,27 @@ def signal_tables(r: SignalResult, *, markdown: bool, alpha: float) -> list[str]
     return parts
 
 
-def level_matrix(report: ComparisonReport, *, markdown: bool) -> str:
+def level_matrix(levels: Mapping[str, Mapping[str, str]], *, markdown: bool) -> str:
     """Figure 18: transparency level per signal (rows) and configuration (columns)."""
-    levels = report.levels()
-    configs = list(dict.fromkeys(c for s in levels.values() for c in s))
-    rows = [[s, *[levels[s].get(c, "").upper() for c in configs]] for s in levels]
+    configs, rows = level_rows(levels)
     return grid(["Signal", *configs], rows, markdown=markdown)
 
 
-def render_text(report: ComparisonReport, *, markdown: bool) -> str:
-    out = [_heading("Transparency comparison", 1 if markdown else 2, markdown)]
+_ROUNDTRIP_COLUMNS = (
+    "config",
+    "runs",
+    "packets",
+    "lost",
+    "late",
+    "min_s",
+    "max_s",
+    "mean_s",
+    "std_s",
+)
+
+
+def render_text(report: ComparisonResult, *, markdown: bool) -> str:
+    out = [heading("Transparency comparison", 1 if markdown else 2, markdown)]
     b = report.baseline
     out.append(
         f"Baseline: {b.run_id} ({b.config}); cycle {b.cycle}; {report.samples:,} samples per run "
@@ -233,37 +243,27 @@ def render_text(report: ComparisonReport, *, markdown: bool) -> str:
         )
     )
     if report.roundtrip:
-        out.append(_heading("Roundtrip delay (Table 9, s)", 2, markdown))
+        out.append(heading("Roundtrip delay (Table 9, s)", 2, markdown))
         out.append(
             grid(
                 ["Config", "Runs", "Packets", "Lost", "Late", "Min", "Max", "Average", "SD"],
                 [
-                    [
-                        r.config,
-                        str(r.runs),
-                        f"{r.packets:,}",
-                        str(r.lost),
-                        str(r.late),
-                        fmt(r.min_s, 4),
-                        fmt(r.max_s, 4),
-                        fmt(r.mean_s, 4),
-                        fmt(r.std_s, 4),
-                    ]
-                    for r in report.roundtrip
+                    [cells[k] for k in _ROUNDTRIP_COLUMNS]
+                    for cells in map(roundtrip_cells, report.roundtrip)
                 ],
                 markdown=markdown,
             )
         )
-    out.append(_heading("Method", 2, markdown))
+    out.append(heading("Method", 2, markdown))
     out.append(report.method)
-    out.append(_heading("Decision rule", 2, markdown))
+    out.append(heading("Decision rule", 2, markdown))
     out.append(report.decision_rule)
-    out.append(_heading("Transparency levels", 2, markdown))
-    out.append(level_matrix(report, markdown=markdown))
-    out.append(_heading("Weaknesses", 2, markdown))
+    out.append(heading("Transparency levels", 2, markdown))
+    out.append(level_matrix(report.levels(), markdown=markdown))
+    out.append(heading("Weaknesses", 2, markdown))
     out.append("\n".join(f"- {w}" for w in report.weaknesses) or "- none found")
     for s, r in report.results.items():
-        out.append(_heading(f"{s} ({r.unit})", 2, markdown))
+        out.append(heading(f"{s} ({r.unit})", 2, markdown))
         out.extend(signal_tables(r, markdown=markdown, alpha=report.alpha))
     return "\n\n".join(out) + "\n"
 
@@ -287,7 +287,7 @@ def to_jsonable(obj: Any) -> Any:
     return obj
 
 
-def render_json(report: ComparisonReport) -> str:
+def render_json(report: ComparisonResult) -> str:
     data = to_jsonable(report)
     data["levels"] = report.levels()
     data["summary"] = report.summary_text()
@@ -297,7 +297,7 @@ def render_json(report: ComparisonReport) -> str:
 CSV_HEADER = ("section", "signal", "unit", "subject", "metric", "value")
 
 
-def csv_rows(report: ComparisonReport) -> list[tuple[str, str, str, str, str, object]]:
+def csv_rows(report: ComparisonResult) -> list[tuple[str, str, str, str, str, object]]:
     """Long format: one number per row, so any tool can pivot it."""
     rows: list[tuple[str, str, str, str, str, object]] = []
     for s, r in report.results.items():
@@ -336,7 +336,7 @@ def csv_rows(report: ComparisonReport) -> list[tuple[str, str, str, str, str, ob
     return rows
 
 
-def render_csv(report: ComparisonReport) -> str:
+def render_csv(report: ComparisonResult) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CSV_HEADER)
@@ -345,7 +345,7 @@ def render_csv(report: ComparisonReport) -> str:
     return buf.getvalue()
 
 
-def render(report: ComparisonReport, fmt_name: Format = "table") -> str:
+def render(report: ComparisonResult, fmt_name: Format = "table") -> str:
     if fmt_name == "json":
         return render_json(report)
     if fmt_name == "csv":

@@ -9,9 +9,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from analysis.decision import Level
+from analysis.report import ComparisonReport
 from analysis.roundtrip import RoundtripRow, roundtrip_row
 from analysis.tolerances import Tolerances
-from analysis.transparency import ComparisonReport, Level, compare_runs
+from analysis.transparency import compare_runs
 from sim.errors import XilbenchError
 from store import StoredRun
 

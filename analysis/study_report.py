@@ -8,9 +8,11 @@ import io
 import json
 from collections.abc import Mapping
 
-from analysis.report import csv_rows, fmt, fmt_p, grid, to_jsonable
+from analysis.inputs import DEFAULT_SIGNALS, unit_of
+from analysis.report import csv_rows, to_jsonable
+from analysis.results import SignalResult
 from analysis.study import StudyReport
-from analysis.transparency import DEFAULT_SIGNALS, SignalResult, unit_of
+from analysis.text import fmt, fmt_p, grid
 
 # The paper's table numbers per signal.
 _TABLES = {

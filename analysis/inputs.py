@@ -1,0 +1,106 @@
+"""What a comparison reads from stored runs: the signals as checked arrays, and what a run's
+run.json (or, for runs without a summary there, its tables) says that weakens the comparison.
+
+Everything is read through ``store`` (``StoredRun.info``, ``StoredRun.table``): the run-folder
+format is the store's business, not the analysis's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from sim.errors import AnalysisError
+from store import SIGNALS, StoredRun
+
+DEFAULT_SIGNALS = ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torque_nm")
+"""The four signals the paper analyses (Tables 10–21)."""
+
+_UNITS = {"_mps": "m/s", "_w": "W", "_nm": "N·m", "_pct": "%", "_s": "s", "_a": "A", "_v": "V"}
+
+
+def unit_of(signal: str) -> str:
+    """The unit from the signal name's suffix (``fc_power_w`` → ``W``)."""
+    for suffix, unit in _UNITS.items():
+        if signal.endswith(suffix):
+            return unit
+    return ""
+
+
+def load_signals(
+    run: StoredRun, signals: Sequence[str]
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """``time_s`` and each signal as float arrays; a missing or non-finite signal names the run."""
+    wanted = ["time_s", *signals]
+    # Only the columns needed: a real run has two dozen.
+    present = set(run.table_columns("signals"))
+    frame = run.table("signals", columns=[c for c in wanted if c in present])
+    if "time_s" not in frame.columns:
+        raise AnalysisError(f"run {run.run_id}: {SIGNALS} has no time_s column")
+    missing = [s for s in signals if s not in frame.columns]
+    if missing:
+        raise AnalysisError(f"run {run.run_id} has no signal {missing[0]!r}")
+    arrays = {}
+    for s in signals:
+        values = frame[s].to_numpy(dtype=np.float64)
+        if not np.all(np.isfinite(values)):
+            raise AnalysisError(f"run {run.run_id}: signal {s!r} has NaN or infinite values")
+        arrays[s] = values
+    return frame["time_s"].to_numpy(dtype=np.float64), arrays
+
+
+def _column_sums(run: StoredRun, table: str, columns: Sequence[str]) -> dict[str, int]:
+    """Sums of those ``columns`` the table has (none if the run has no such table)."""
+    if not run.has(table):
+        return {}
+    present = [c for c in columns if c in run.table_columns(table)]
+    if not present:
+        return {}
+    frame = run.table(table, columns=present)
+    return {c: int(frame[c].sum()) for c in present}
+
+
+def run_weaknesses(run: StoredRun) -> list[str]:
+    """Aborted runs, lost or late packets, loop overruns: said per run."""
+    info = run.info
+    tag = f"run {run.run_id} ({run.config})"
+    out = []
+    if run.status != "complete":
+        out.append(f"{tag} is {run.status}: {info.reason or 'no reason recorded'}")
+    if info.link is not None:
+        lost: int | None = info.link.lost
+        late: int | None = info.link.late
+    else:  # a run without the link summary in run.json: count the flags per packet
+        flags = _column_sums(run, "link", ("lost", "late"))
+        lost, late = flags.get("lost"), flags.get("late")
+    if lost:
+        out.append(f"{tag}: {lost} packets lost")
+    if late:
+        out.append(f"{tag}: {late} packets late")
+    overruns = info.overruns
+    if overruns is None:  # no per-node summary: count the flags per loop step
+        counts = _column_sums(run, "health", ("overrun", "overruns"))
+        # Either column name counts; "overruns" is taken when a table has both.
+        overruns = counts.get("overruns", counts.get("overrun"))
+    if overruns:
+        out.append(f"{tag}: {overruns} loop overruns (real time not kept)")
+    return out
+
+
+def _setting(run: StoredRun, key: str) -> str:
+    return run.info.preset_name if key == "preset" else str(run.info.mode)
+
+
+def setting_differences(baseline: StoredRun, others: Sequence[StoredRun]) -> list[str]:
+    """Runs that differ from the baseline in preset or time mode: said, not refused."""
+    out = []
+    for key in ("preset", "mode"):
+        base = _setting(baseline, key)
+        for r in others:
+            value = _setting(r, key)
+            if value != base:
+                out.append(
+                    f"run {r.run_id} ({r.config}) has {key} {value!r}, the baseline {base!r}"
+                )
+    return out
