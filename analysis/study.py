@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 from analysis.decision import Level
 from analysis.report import ComparisonReport
+from analysis.results import SignalResult
 from analysis.roundtrip import RoundtripRow, roundtrip_row
 from analysis.tolerances import Tolerances
 from analysis.transparency import compare_runs
@@ -60,6 +61,22 @@ class StudyReport:
             for s, row in g.report.levels().items():
                 out.setdefault(s, {}).update(row)
         return out
+
+    def signals(self) -> list[str]:
+        """Signals compared in any group, in first-seen order."""
+        seen: dict[str, None] = {}
+        for g in self.groups:
+            if g.report is not None:
+                seen |= dict.fromkeys(g.report.signals)
+        return list(seen)
+
+    def signal_results(self, signal: str) -> list[tuple[str, SignalResult]]:
+        """(criterion, result) of every group that compared ``signal``, in group order."""
+        return [
+            (g.criterion, g.report.results[signal])
+            for g in self.groups
+            if g.report is not None and signal in g.report.results
+        ]
 
     def scalars(self) -> dict[str, float]:
         """Flat ``group/signal/config/metric`` → number (for a Rerun recording)."""

@@ -8,9 +8,15 @@ import io
 import json
 from collections.abc import Mapping
 
-from analysis.inputs import DEFAULT_SIGNALS, unit_of
-from analysis.report import csv_rows, to_jsonable
-from analysis.results import SignalResult
+from analysis.inputs import unit_of
+from analysis.report import csv_rows, level_matrix, to_jsonable
+from analysis.rows import (
+    box_cells,
+    deviation_cells,
+    pairwise_cells,
+    repeat_sd_rows,
+    roundtrip_cells,
+)
 from analysis.study import StudyReport
 from analysis.text import fmt, fmt_p, grid
 
@@ -31,20 +37,12 @@ def _title(signal: str) -> tuple[str, str, str, str, str]:
     return signal, "Table", "Table", "Table", "Figure"
 
 
-def _signals(study: StudyReport) -> list[str]:
-    seen: dict[str, None] = {}
-    for g in study.groups:
-        if g.report:
-            seen |= dict.fromkeys(g.report.signals)
-    return list(seen) or list(DEFAULT_SIGNALS)
-
-
-def _results(study: StudyReport, signal: str) -> list[tuple[str, SignalResult]]:
-    return [
-        (g.criterion, g.report.results[signal])
-        for g in study.groups
-        if g.report is not None and signal in g.report.results
-    ]
+# Columns of the shared rows (``analysis.rows``) that the study's tables show, in order.
+_ROUNDTRIP_COLUMNS = ("runs", "packets", "lost", "min_s", "max_s", "mean_s", "std_s", "note")
+_BOX_COLUMNS = "label n median q1 q3 whisker_low whisker_high outliers extremes".split()
+_BEYOND_COLUMNS = (
+    "rmse nrmse lag_s rmse_at_lag within_band n_eff p_autocorr vd_a level reason".split()
+)
 
 
 def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None = None) -> str:
@@ -72,18 +70,8 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
 
     out.append("## Table 9. Roundtrip delay parameters (s)")
     rt_rows = [
-        [
-            f"Configuration {r.config}",
-            str(r.runs),
-            f"{r.packets:,}",
-            str(r.lost),
-            fmt(r.min_s, 4),
-            fmt(r.max_s, 4),
-            fmt(r.mean_s, 4),
-            fmt(r.std_s, 4),
-            r.note,
-        ]
-        for r in study.roundtrip
+        [f"Configuration {c['config']}", *[c[k] for k in _ROUNDTRIP_COLUMNS]]
+        for c in map(roundtrip_cells, study.roundtrip)
     ]
     out.append(
         grid(
@@ -103,10 +91,10 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
         )
     )
 
-    signals = _signals(study)
+    signals = study.signals()
     for s in signals:
         name, t_dev, _, _, _ = _title(s)
-        res = _results(study, s)
+        res = study.signal_results(s)
         if not res:
             continue
         out.append(
@@ -119,20 +107,11 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
             for d in r.deviations:
                 headers.append(f"{d.config} (criterion {crit})")
                 cols.append(d)
-        n_tests = max((len(d.repeat_sd) for d in cols), default=0)
-        rows = [
-            [
-                f"Test {k + 1}",
-                *[fmt(d.repeat_sd[k], 4) if k < len(d.repeat_sd) else "" for d in cols],
-            ]
-            for k in range(n_tests)
-        ]
-        rows.append(["Average value", *[fmt(d.mean_repeat_sd, 4) for d in cols]])
-        out.append(grid(headers, rows, markdown=True))
+        out.append(grid(headers, repeat_sd_rows(cols), markdown=True))
 
     for s in signals:
         name, _, t_lev, _, _ = _title(s)
-        res = _results(study, s)
+        res = study.signal_results(s)
         if not res:
             continue
         out.append(f"## {t_lev}. Variance homogeneity test result of {name}")
@@ -183,20 +162,12 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
 
     for s in signals:
         name, _, _, t_pair, t_fig = _title(s)
-        res = _results(study, s)
+        res = study.signal_results(s)
         if not res:
             continue
         out.append(f"## {t_pair}. Comparison of two configurations: {name}")
         rows = [
-            [
-                f"Configuration {p.sample1}–{p.sample2}",
-                fmt(p.test_statistic),
-                fmt(p.std_error),
-                fmt(p.std_test_statistic),
-                fmt_p(p.sig),
-                fmt(p.adj_sig),
-                fmt(p.vd_a),
-            ]
+            [f"Configuration {p.sample1}–{p.sample2}", *pairwise_cells(p)]
             for _c, r in res
             for p in r.pairs
         ]
@@ -219,19 +190,7 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
         if s in images:
             out.append(f"![{t_fig}: {name}]({images[s]})")
         rows = [
-            [
-                b.label,
-                f"{b.n:,}",
-                fmt(b.median),
-                fmt(b.q1),
-                fmt(b.q3),
-                fmt(b.whisker_low),
-                fmt(b.whisker_high),
-                str(b.n_outliers),
-                str(b.n_extremes),
-            ]
-            for _c, r in res
-            for b in r.boxes
+            [cells[k] for k in _BOX_COLUMNS] for _c, r in res for cells in map(box_cells, r.boxes)
         ]
         out.append(
             grid(
@@ -253,41 +212,18 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
 
     out.append("## Figure 18. Summary of transparency types (high, middle, low)")
     levels = study.levels()
-    cfgs = list(dict.fromkeys(c for row in levels.values() for c in row))
     if levels:
-        out.append(
-            grid(
-                ["Signal", *cfgs],
-                [[s, *[levels[s].get(c, "").upper() for c in cfgs]] for s in levels],
-                markdown=True,
-            )
-        )
+        out.append(level_matrix(levels, markdown=True))
     else:
         out.append("No configuration could be compared with its criterion.")
 
     out.append("## Beyond the paper: time-aligned error and autocorrelation-aware significance")
     for s in signals:
-        res = _results(study, s)
+        res = study.signal_results(s)
         rows = []
         for crit, r in res:
-            for d in r.deviations:
-                e, m = d.errors, d.mean_test
-                rows.append(
-                    [
-                        d.config,
-                        crit,
-                        fmt(e.rmse, 4),
-                        fmt(e.nrmse, 4),
-                        f"{d.lag.lag_s:g}",
-                        fmt(d.lag.rmse_aligned, 4),
-                        f"{100 * e.within_band:.1f} %",
-                        f"{m.n_eff:.0f}",
-                        fmt_p(m.pvalue),
-                        fmt(d.vd_a),
-                        d.level.upper(),
-                        d.reason,
-                    ]
-                )
+            for c in map(deviation_cells, r.deviations):
+                rows.append([c["config"], crit, *[c[k] for k in _BEYOND_COLUMNS]])
             if r.noise_floor_rmse is not None:
                 rows.append(
                     [

@@ -87,9 +87,21 @@ def _short(signal: str) -> str:
     }.get(signal, signal)
 
 
+# The screen's columns of ``ConfigDeviation.values`` (the numbers every report table shares).
+# p(ac): the autocorrelation-aware test of the mean difference; VD A: Vargha–Delaney A.
+_DEVIATION_COLUMNS = {
+    "deviation_sd": "SD diff",
+    "rmse": "RMSE",
+    "nrmse": "NRMSE",
+    "lag_s": "lag s",
+    "p_autocorr": "p(ac)",
+    "vd_a": "VD A",
+    "adj_sig": "Adj.Sig",
+}
+
+
 def result_tables(report: Any) -> list[tuple[str, pd.DataFrame]]:
     """The report's results as tables the screen shows (the full text goes to the export)."""
-    # p(ac): the autocorrelation-aware test of the mean difference; VD A: Vargha–Delaney A.
     dev_rows, test_rows = [], []
     for sig, r in report.results.items():
         test_rows.append(
@@ -103,17 +115,15 @@ def result_tables(report: Any) -> list[tuple[str, pd.DataFrame]]:
             }
         )
         for d in r.deviations:
+            values = d.values()
             dev_rows.append(
                 {
                     "signal [unit]": f"{_short(sig)} [{r.unit}]",
                     "config": d.config,
-                    "SD diff": d.errors.sd_diff,
-                    "RMSE": d.errors.rmse,
-                    "NRMSE": "n/a" if d.errors.nrmse is None else d.errors.nrmse,
-                    "lag s": d.lag.lag_s,
-                    "p(ac)": d.mean_test.pvalue,
-                    "VD A": d.vd_a,
-                    "Adj.Sig": d.adj_sig,
+                    **{
+                        title: "n/a" if values[metric] is None else values[metric]
+                        for metric, title in _DEVIATION_COLUMNS.items()
+                    },
                     "equiv": "yes" if d.equivalent else "no",
                     "level": d.level.upper(),
                 }

@@ -155,9 +155,9 @@ def main(args: argparse.Namespace) -> int:
 
 def write_study(study: object, out: Path) -> Path:
     """Write ``out/report/`` whole: staged in a hidden folder, then renamed."""
+    from analysis.inputs import unit_of
     from analysis.study import StudyReport
     from analysis.study_report import render_study_csv, render_study_json, render_study_markdown
-    from analysis.transparency import unit_of
     from console.boxplots import draw_boxplots
     from store.files import publish_dir, write_text_atomic
 
@@ -167,13 +167,8 @@ def write_study(study: object, out: Path) -> Path:
     try:
         staging.mkdir(parents=True)
         images: dict[str, str] = {}
-        signals = dict.fromkeys(s for g in study.groups if g.report for s in g.report.signals)
-        for s in signals:
-            panels = [
-                (g.criterion, g.report.results[s].boxes)
-                for g in study.groups
-                if g.report is not None and s in g.report.results
-            ]
+        for s in study.signals():
+            panels = [(crit, r.boxes) for crit, r in study.signal_results(s)]
             name = f"boxplot_{s}.png"
             draw_boxplots(panels, s, unit_of(s), staging / name)
             images[s] = name
