@@ -287,11 +287,16 @@ def to_jsonable(obj: Any) -> Any:
     return obj
 
 
-def render_json(report: ComparisonResult) -> str:
-    data = to_jsonable(report)
-    data["levels"] = report.levels()
-    data["summary"] = report.summary_text()
+def json_document(result: Any, levels: Mapping[str, Mapping[str, str]], summary: str) -> str:
+    """A comparison or study as standard JSON, its level matrix and summary added on top."""
+    data = to_jsonable(result)
+    data["levels"] = levels
+    data["summary"] = summary
     return json.dumps(data, indent=2, ensure_ascii=False) + "\n"
+
+
+def render_json(report: ComparisonResult) -> str:
+    return json_document(report, report.levels(), report.summary_text())
 
 
 CSV_HEADER = ("section", "signal", "unit", "subject", "metric", "value")
@@ -336,12 +341,17 @@ def csv_rows(report: ComparisonResult) -> list[tuple[str, str, str, str, str, ob
     return rows
 
 
+def csv_cell(value: object) -> object:
+    """A CSV value; inf and NaN in the JSON's words."""
+    return to_jsonable(value) if isinstance(value, float) else value
+
+
 def render_csv(report: ComparisonResult) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CSV_HEADER)
     for row in csv_rows(report):
-        w.writerow([to_jsonable(c) if isinstance(c, float) else c for c in row])
+        w.writerow([csv_cell(c) for c in row])
     return buf.getvalue()
 
 

@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 from collections.abc import Mapping
 
 from analysis.inputs import unit_of
-from analysis.report import csv_rows, level_matrix, to_jsonable
+from analysis.report import csv_cell, csv_rows, json_document, level_matrix, to_jsonable
 from analysis.rows import (
     box_cells,
     deviation_cells,
@@ -45,9 +44,9 @@ _BEYOND_COLUMNS = (
 )
 
 
-def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None = None) -> str:
-    images = images or {}
-    out = ["# Transparency study (Niu et al. 2018, Section 4, reproduced)"]
+def _intro(study: StudyReport) -> list[str]:
+    """What was run, what was skipped, the method and the rule."""
+    out: list[str] = []
     dur = "whole cycle" if study.duration_s is None else f"{study.duration_s:g} s"
     out.append(
         f"Configurations {', '.join(study.configs)}; each run {study.repeat}× "
@@ -67,7 +66,12 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
     for g in study.groups:
         if g.report is None:
             out.append(f"*Group {g.criterion}: {g.note}*")
+    return out
 
+
+def _roundtrip(study: StudyReport) -> list[str]:
+    """Table 9."""
+    out: list[str] = []
     out.append("## Table 9. Roundtrip delay parameters (s)")
     rt_rows = [
         [f"Configuration {c['config']}", *[c[k] for k in _ROUNDTRIP_COLUMNS]]
@@ -90,7 +94,12 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
             markdown=True,
         )
     )
+    return out
 
+
+def _deviation_tables(study: StudyReport) -> list[str]:
+    """Tables 10–13: deviation SD per test and configuration."""
+    out: list[str] = []
     signals = study.signals()
     for s in signals:
         name, t_dev, _, _, _ = _title(s)
@@ -108,7 +117,13 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
                 headers.append(f"{d.config} (criterion {crit})")
                 cols.append(d)
         out.append(grid(headers, repeat_sd_rows(cols), markdown=True))
+    return out
 
+
+def _variance_tables(study: StudyReport) -> list[str]:
+    """Tables 14–17 with the ANOVA and Kruskal–Wallis over each group."""
+    out: list[str] = []
+    signals = study.signals()
     for s in signals:
         name, _, t_lev, _, _ = _title(s)
         res = study.signal_results(s)
@@ -159,7 +174,13 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
                 markdown=True,
             )
         )
+    return out
 
+
+def _pairwise_and_boxes(study: StudyReport, images: Mapping[str, str]) -> list[str]:
+    """Tables 18–21 and Figures 14–17 (the box plots' numbers)."""
+    out: list[str] = []
+    signals = study.signals()
     for s in signals:
         name, _, _, t_pair, t_fig = _title(s)
         res = study.signal_results(s)
@@ -209,14 +230,25 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
                 markdown=True,
             )
         )
+    return out
 
+
+def _figure18(study: StudyReport) -> list[str]:
+    """Figure 18: the level per signal and configuration."""
+    out: list[str] = []
     out.append("## Figure 18. Summary of transparency types (high, middle, low)")
     levels = study.levels()
     if levels:
         out.append(level_matrix(levels, markdown=True))
     else:
         out.append("No configuration could be compared with its criterion.")
+    return out
 
+
+def _beyond_the_paper(study: StudyReport) -> list[str]:
+    """Time-aligned errors and the autocorrelation-aware test per signal."""
+    out: list[str] = []
+    signals = study.signals()
     out.append("## Beyond the paper: time-aligned error and autocorrelation-aware significance")
     for s in signals:
         res = study.signal_results(s)
@@ -264,11 +296,31 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
                     markdown=True,
                 )
             )
+    return out
 
+
+def _weaknesses(study: StudyReport) -> list[str]:
+    """What weakens the comparisons, once each."""
+    out: list[str] = []
     weak = [w for g in study.groups if g.report for w in g.report.weaknesses]
     out.append(
         "## Weaknesses\n\n" + ("\n".join(f"- {w}" for w in dict.fromkeys(weak)) or "- none found")
     )
+    return out
+
+
+def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None = None) -> str:
+    """The paper's Tables 9–21 and Figure 18 in its order; ``images`` maps a signal to its box
+    plot picture."""
+    out = ["# Transparency study (Niu et al. 2018, Section 4, reproduced)"]
+    out += _intro(study)
+    out += _roundtrip(study)
+    out += _deviation_tables(study)
+    out += _variance_tables(study)
+    out += _pairwise_and_boxes(study, images or {})
+    out += _figure18(study)
+    out += _beyond_the_paper(study)
+    out += _weaknesses(study)
     return "\n\n".join(out) + "\n"
 
 
@@ -283,12 +335,9 @@ def render_study_csv(study: StudyReport) -> str:
         if g.report is None:
             continue
         for row in csv_rows(g.report):
-            w.writerow((g.criterion, *[to_jsonable(c) if isinstance(c, float) else c for c in row]))
+            w.writerow((g.criterion, *[csv_cell(c) for c in row]))
     return buf.getvalue()
 
 
 def render_study_json(study: StudyReport) -> str:
-    data = to_jsonable(study)
-    data["levels"] = study.levels()
-    data["summary"] = study.summary_text()
-    return json.dumps(data, indent=2, ensure_ascii=False) + "\n"
+    return json_document(study, study.levels(), study.summary_text())
