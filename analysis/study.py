@@ -1,7 +1,7 @@
 """The paper's whole study from stored runs: Table 9, one comparison per criterion group, Figure 18.
 
-Pure data, like ``analysis.transparency``: making the runs is the console's job
-(``xilbench study``), rendering is ``analysis.report``'s.
+Pure data, like ``analysis.results``: making the runs is the console's job (``xilbench study``),
+rendering is ``analysis.study_report``'s.
 """
 
 from __future__ import annotations
