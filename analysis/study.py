@@ -1,7 +1,7 @@
 """The paper's whole study from stored runs: Table 9, one comparison per criterion group, Figure 18.
 
-Pure data, like ``analysis.transparency``: making the runs is the console's job
-(``xilbench study``), rendering is ``analysis.report``'s.
+Pure data, like ``analysis.results``: making the runs is the console's job (``xilbench study``),
+rendering is ``analysis.study_report``'s.
 """
 
 from __future__ import annotations
@@ -9,9 +9,12 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from analysis.decision import Level
+from analysis.report import ComparisonReport
+from analysis.results import SignalResult
 from analysis.roundtrip import RoundtripRow, roundtrip_row
 from analysis.tolerances import Tolerances
-from analysis.transparency import ComparisonReport, Level, compare_runs
+from analysis.transparency import compare_runs
 from sim.errors import XilbenchError
 from store import StoredRun
 
@@ -58,6 +61,22 @@ class StudyReport:
             for s, row in g.report.levels().items():
                 out.setdefault(s, {}).update(row)
         return out
+
+    def signals(self) -> list[str]:
+        """Signals compared in any group, in first-seen order."""
+        seen: dict[str, None] = {}
+        for g in self.groups:
+            if g.report is not None:
+                seen |= dict.fromkeys(g.report.signals)
+        return list(seen)
+
+    def signal_results(self, signal: str) -> list[tuple[str, SignalResult]]:
+        """(criterion, result) of every group that compared ``signal``, in group order."""
+        return [
+            (g.criterion, g.report.results[signal])
+            for g in self.groups
+            if g.report is not None and signal in g.report.results
+        ]
 
     def scalars(self) -> dict[str, float]:
         """Flat ``group/signal/config/metric`` → number (for a Rerun recording)."""

@@ -5,12 +5,19 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 from collections.abc import Mapping
 
-from analysis.report import csv_rows, fmt, fmt_p, grid, to_jsonable
+from analysis.inputs import unit_of
+from analysis.report import csv_cell, csv_rows, json_document, level_matrix, to_jsonable
+from analysis.rows import (
+    box_cells,
+    deviation_cells,
+    pairwise_cells,
+    repeat_sd_rows,
+    roundtrip_cells,
+)
 from analysis.study import StudyReport
-from analysis.transparency import DEFAULT_SIGNALS, SignalResult, unit_of
+from analysis.text import fmt, fmt_p, grid
 
 # The paper's table numbers per signal.
 _TABLES = {
@@ -29,25 +36,17 @@ def _title(signal: str) -> tuple[str, str, str, str, str]:
     return signal, "Table", "Table", "Table", "Figure"
 
 
-def _signals(study: StudyReport) -> list[str]:
-    seen: dict[str, None] = {}
-    for g in study.groups:
-        if g.report:
-            seen |= dict.fromkeys(g.report.signals)
-    return list(seen) or list(DEFAULT_SIGNALS)
+# Columns of the shared rows (``analysis.rows``) that the study's tables show, in order.
+_ROUNDTRIP_COLUMNS = ("runs", "packets", "lost", "min_s", "max_s", "mean_s", "std_s", "note")
+_BOX_COLUMNS = "label n median q1 q3 whisker_low whisker_high outliers extremes".split()
+_BEYOND_COLUMNS = (
+    "rmse nrmse lag_s rmse_at_lag within_band n_eff p_autocorr vd_a level reason".split()
+)
 
 
-def _results(study: StudyReport, signal: str) -> list[tuple[str, SignalResult]]:
-    return [
-        (g.criterion, g.report.results[signal])
-        for g in study.groups
-        if g.report is not None and signal in g.report.results
-    ]
-
-
-def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None = None) -> str:
-    images = images or {}
-    out = ["# Transparency study (Niu et al. 2018, Section 4, reproduced)"]
+def _intro(study: StudyReport) -> list[str]:
+    """What was run, what was skipped, the method and the rule."""
+    out: list[str] = []
     dur = "whole cycle" if study.duration_s is None else f"{study.duration_s:g} s"
     out.append(
         f"Configurations {', '.join(study.configs)}; each run {study.repeat}× "
@@ -67,21 +66,16 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
     for g in study.groups:
         if g.report is None:
             out.append(f"*Group {g.criterion}: {g.note}*")
+    return out
 
+
+def _roundtrip(study: StudyReport) -> list[str]:
+    """Table 9."""
+    out: list[str] = []
     out.append("## Table 9. Roundtrip delay parameters (s)")
     rt_rows = [
-        [
-            f"Configuration {r.config}",
-            str(r.runs),
-            f"{r.packets:,}",
-            str(r.lost),
-            fmt(r.min_s, 4),
-            fmt(r.max_s, 4),
-            fmt(r.mean_s, 4),
-            fmt(r.std_s, 4),
-            r.note,
-        ]
-        for r in study.roundtrip
+        [f"Configuration {c['config']}", *[c[k] for k in _ROUNDTRIP_COLUMNS]]
+        for c in map(roundtrip_cells, study.roundtrip)
     ]
     out.append(
         grid(
@@ -100,11 +94,16 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
             markdown=True,
         )
     )
+    return out
 
-    signals = _signals(study)
+
+def _deviation_tables(study: StudyReport) -> list[str]:
+    """Tables 10–13: deviation SD per test and configuration."""
+    out: list[str] = []
+    signals = study.signals()
     for s in signals:
         name, t_dev, _, _, _ = _title(s)
-        res = _results(study, s)
+        res = study.signal_results(s)
         if not res:
             continue
         out.append(
@@ -117,20 +116,17 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
             for d in r.deviations:
                 headers.append(f"{d.config} (criterion {crit})")
                 cols.append(d)
-        n_tests = max((len(d.repeat_sd) for d in cols), default=0)
-        rows = [
-            [
-                f"Test {k + 1}",
-                *[fmt(d.repeat_sd[k], 4) if k < len(d.repeat_sd) else "" for d in cols],
-            ]
-            for k in range(n_tests)
-        ]
-        rows.append(["Average value", *[fmt(d.mean_repeat_sd, 4) for d in cols]])
-        out.append(grid(headers, rows, markdown=True))
+        out.append(grid(headers, repeat_sd_rows(cols), markdown=True))
+    return out
 
+
+def _variance_tables(study: StudyReport) -> list[str]:
+    """Tables 14–17 with the ANOVA and Kruskal–Wallis over each group."""
+    out: list[str] = []
+    signals = study.signals()
     for s in signals:
         name, _, t_lev, _, _ = _title(s)
-        res = _results(study, s)
+        res = study.signal_results(s)
         if not res:
             continue
         out.append(f"## {t_lev}. Variance homogeneity test result of {name}")
@@ -178,23 +174,21 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
                 markdown=True,
             )
         )
+    return out
 
+
+def _pairwise_and_boxes(study: StudyReport, images: Mapping[str, str]) -> list[str]:
+    """Tables 18–21 and Figures 14–17 (the box plots' numbers)."""
+    out: list[str] = []
+    signals = study.signals()
     for s in signals:
         name, _, _, t_pair, t_fig = _title(s)
-        res = _results(study, s)
+        res = study.signal_results(s)
         if not res:
             continue
         out.append(f"## {t_pair}. Comparison of two configurations: {name}")
         rows = [
-            [
-                f"Configuration {p.sample1}–{p.sample2}",
-                fmt(p.test_statistic),
-                fmt(p.std_error),
-                fmt(p.std_test_statistic),
-                fmt_p(p.sig),
-                fmt(p.adj_sig),
-                fmt(p.vd_a),
-            ]
+            [f"Configuration {p.sample1}–{p.sample2}", *pairwise_cells(p)]
             for _c, r in res
             for p in r.pairs
         ]
@@ -217,19 +211,7 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
         if s in images:
             out.append(f"![{t_fig}: {name}]({images[s]})")
         rows = [
-            [
-                b.label,
-                f"{b.n:,}",
-                fmt(b.median),
-                fmt(b.q1),
-                fmt(b.q3),
-                fmt(b.whisker_low),
-                fmt(b.whisker_high),
-                str(b.n_outliers),
-                str(b.n_extremes),
-            ]
-            for _c, r in res
-            for b in r.boxes
+            [cells[k] for k in _BOX_COLUMNS] for _c, r in res for cells in map(box_cells, r.boxes)
         ]
         out.append(
             grid(
@@ -248,44 +230,32 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
                 markdown=True,
             )
         )
+    return out
 
+
+def _figure18(study: StudyReport) -> list[str]:
+    """Figure 18: the level per signal and configuration."""
+    out: list[str] = []
     out.append("## Figure 18. Summary of transparency types (high, middle, low)")
     levels = study.levels()
-    cfgs = list(dict.fromkeys(c for row in levels.values() for c in row))
     if levels:
-        out.append(
-            grid(
-                ["Signal", *cfgs],
-                [[s, *[levels[s].get(c, "").upper() for c in cfgs]] for s in levels],
-                markdown=True,
-            )
-        )
+        out.append(level_matrix(levels, markdown=True))
     else:
         out.append("No configuration could be compared with its criterion.")
+    return out
 
+
+def _beyond_the_paper(study: StudyReport) -> list[str]:
+    """Time-aligned errors and the autocorrelation-aware test per signal."""
+    out: list[str] = []
+    signals = study.signals()
     out.append("## Beyond the paper: time-aligned error and autocorrelation-aware significance")
     for s in signals:
-        res = _results(study, s)
+        res = study.signal_results(s)
         rows = []
         for crit, r in res:
-            for d in r.deviations:
-                e, m = d.errors, d.mean_test
-                rows.append(
-                    [
-                        d.config,
-                        crit,
-                        fmt(e.rmse, 4),
-                        fmt(e.nrmse, 4),
-                        f"{d.lag.lag_s:g}",
-                        fmt(d.lag.rmse_aligned, 4),
-                        f"{100 * e.within_band:.1f} %",
-                        f"{m.n_eff:.0f}",
-                        fmt_p(m.pvalue),
-                        fmt(d.vd_a),
-                        d.level.upper(),
-                        d.reason,
-                    ]
-                )
+            for c in map(deviation_cells, r.deviations):
+                rows.append([c["config"], crit, *[c[k] for k in _BEYOND_COLUMNS]])
             if r.noise_floor_rmse is not None:
                 rows.append(
                     [
@@ -326,11 +296,31 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
                     markdown=True,
                 )
             )
+    return out
 
+
+def _weaknesses(study: StudyReport) -> list[str]:
+    """What weakens the comparisons, once each."""
+    out: list[str] = []
     weak = [w for g in study.groups if g.report for w in g.report.weaknesses]
     out.append(
         "## Weaknesses\n\n" + ("\n".join(f"- {w}" for w in dict.fromkeys(weak)) or "- none found")
     )
+    return out
+
+
+def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None = None) -> str:
+    """The paper's Tables 9–21 and Figure 18 in its order; ``images`` maps a signal to its box
+    plot picture."""
+    out = ["# Transparency study (Niu et al. 2018, Section 4, reproduced)"]
+    out += _intro(study)
+    out += _roundtrip(study)
+    out += _deviation_tables(study)
+    out += _variance_tables(study)
+    out += _pairwise_and_boxes(study, images or {})
+    out += _figure18(study)
+    out += _beyond_the_paper(study)
+    out += _weaknesses(study)
     return "\n\n".join(out) + "\n"
 
 
@@ -345,12 +335,9 @@ def render_study_csv(study: StudyReport) -> str:
         if g.report is None:
             continue
         for row in csv_rows(g.report):
-            w.writerow((g.criterion, *[to_jsonable(c) if isinstance(c, float) else c for c in row]))
+            w.writerow((g.criterion, *[csv_cell(c) for c in row]))
     return buf.getvalue()
 
 
 def render_study_json(study: StudyReport) -> str:
-    data = to_jsonable(study)
-    data["levels"] = study.levels()
-    data["summary"] = study.summary_text()
-    return json.dumps(data, indent=2, ensure_ascii=False) + "\n"
+    return json_document(study, study.levels(), study.summary_text())
