@@ -126,11 +126,14 @@ class RunMeta:
         if not isinstance(obj, dict):
             raise RunStoreError(f"{where} is not an object")
         known = {f.name for f in fields(cls)} - {"extra"}
-        required = ("run_id", "config", "cycle", "preset", "mode")
+        required = ("run_id", "config", "cycle")
         missing = [k for k in required if k not in obj]
         if missing:
             raise RunStoreError(f"{where}: missing key {missing[0]!r}")
         values = {k: v for k, v in obj.items() if k in known}
+        # Hand-made and older run folders may lack these; a reader then shows "?".
+        values.setdefault("preset", {})
+        values.setdefault("mode", "?")
         for key in ("config", "preset"):
             if not isinstance(values[key], dict):
                 raise RunStoreError(f"{where}: {key!r} must be an object")

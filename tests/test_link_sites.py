@@ -84,8 +84,9 @@ def test_ca(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _cmd(*args: str) -> list[str]:
-    """The quick-starting form of ``xilbench node|router ...`` (same parser, same main)."""
-    return [sys.executable, "-m", f"console.commands.{args[0]}", *args[1:]]
+    """The quick-starting form of ``xilbench node|router ...``: ``python -m link.node|router``
+    (the same options; the console's commands are thin wrappers of these)."""
+    return [sys.executable, "-m", f"link.{args[0]}", *args[1:]]
 
 
 def _start(*args: str) -> subprocess.Popen[bytes]:
