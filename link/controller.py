@@ -16,7 +16,6 @@ node's endpoint replaces E2 (both the controller and the local node connect to i
 from __future__ import annotations
 
 import functools
-import subprocess
 import sys
 import threading
 import time
@@ -31,9 +30,11 @@ import zenoh
 from link import keys
 from link import wire as w
 from link.collector import Collector, SignalsCallback, health_frame, merge_signals
+from link.local_nodes import LocalNodes
 from link.observer import Level
 from link.options import NodePlacement
 from link.plan import RunPlan
+from link.run_watch import RunWatch
 from link.session import SessionOptions, local_endpoint, open_session
 from sim.errors import LinkError
 
@@ -73,128 +74,9 @@ class Controller:
         self.log_dir = Path(log_dir)
         self.stop_event = stop or threading.Event()
         self.on_event = on_event or (lambda level, text: None)
-        self.python = python
-        self.collector = Collector(on_signals)
-        self.cond = threading.Condition()
-        self.present: set[str] = set()
-        self.ready: dict[str, dict[str, Any]] = {}
-        self.done: dict[str, dict[str, Any]] = {}
-        self.aborted: dict[str, str] = {}
-        self.abort_reason: str | None = None
-        self._lost_first: str | None = None
-        self.bad_messages = 0
-        self.procs: dict[str, subprocess.Popen[bytes]] = {}
-        self.running = False
+        self.watch = RunWatch(plan.run_id, Collector(on_signals), self.stop_event)
+        self.nodes = LocalNodes(placement, self.log_dir, self.on_event, python)
         self.seq = 0
-
-    # ------------------------------------------------------------ callbacks
-
-    def _decode(self, sample: zenoh.Sample) -> w.Message | None:
-        try:
-            return w.decode(sample.payload.to_bytes(), self.plan.run_id)
-        except w.DecodeError:
-            with self.cond:
-                self.bad_messages += 1
-            return None
-
-    def _on_data(self, sample: zenoh.Sample) -> None:
-        msg = self._decode(sample)
-        if msg is None:
-            return
-        if msg.header.kind != w.Kind.TABLE:
-            with self.cond:
-                self.bad_messages += 1
-            return
-        with self.cond:
-            self.collector.add(msg.body)
-            self.cond.notify_all()
-
-    def _on_ctl(self, sample: zenoh.Sample) -> None:
-        who = str(sample.key_expr).rsplit("/", 1)[-1]
-        if who == "ctl":
-            return  # our own START/STOP/ABORT
-        msg = self._decode(sample)
-        if msg is None:
-            return
-        with self.cond:
-            if who not in ("I", "II"):
-                self.bad_messages += 1
-            elif msg.header.kind == w.Kind.READY:
-                self.ready[who] = msg.body
-            elif msg.header.kind == w.Kind.DONE:
-                self.done[who] = msg.body
-            elif msg.header.kind == w.Kind.ABORT:
-                self.aborted[who] = msg.body
-                # A node that gives up says why, and then leaves: its reason is the better one
-                # even if its liveliness token was seen to go first.
-                if self.abort_reason is None or self._lost_first == who:
-                    self.abort_reason = f"node {who}: {msg.body}"
-                    self._lost_first = None
-            else:
-                self.bad_messages += 1
-            self.cond.notify_all()
-
-    def _on_alive(self, sample: zenoh.Sample) -> None:
-        who = str(sample.key_expr).rsplit("/", 1)[-1]
-        with self.cond:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self.present.add(who)
-            else:
-                self.present.discard(who)
-                if (
-                    self.running
-                    and who in ("I", "II")
-                    and who not in self.done
-                    and self.abort_reason is None
-                    # After a STOP a node leaves right after its DONE, and the token's drop
-                    # may overtake the DONE: that is the stop, not a loss.
-                    and not self.stop_event.is_set()
-                ):
-                    self.abort_reason = f"lost node {who} (it stopped answering)"
-                    self._lost_first = who
-            self.cond.notify_all()
-
-    # ------------------------------------------------------------ processes
-
-    def _node_command(self, role: w.Role, listen: str | None, connect: list[str]) -> list[str]:
-        cmd = [self.python, "-m", "link.node", role.name]
-        if listen is None:
-            cmd += ["--mode", "client"]
-        else:
-            cmd += ["--listen", listen]
-        for ep in connect:
-            cmd += ["--connect", ep]
-        cmd += ["--wait", f"{self.placement.appear_timeout_s + 60:g}"]
-        tls = self.placement.tls
-        if tls is not None and tls.root_ca is not None:
-            cmd += ["--tls-root-ca", str(tls.root_ca)]
-        return cmd
-
-    def _spawn(self, role: w.Role, listen: str | None, connect: list[str]) -> None:
-        log = open(self.log_dir / f"node-{role.name}.log", "wb")
-        proc = subprocess.Popen(
-            self._node_command(role, listen, connect),
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            # Out of the terminal's process group: a Ctrl-C is the controller's to turn into
-            # an orderly stop (STOP, data kept; the bench to zero torque by its node), not a
-            # KeyboardInterrupt in every node. A controller that dies is seen by its lease.
-            start_new_session=True,
-        )
-        log.close()
-        self.procs[role.name] = proc
-        where = listen or f"router {connect[0]}"
-        self.on_event("info", f"started node {role.name} (pid {proc.pid}) on {where}")
-
-    def _proc_failure(self) -> str | None:
-        for name, proc in self.procs.items():
-            code = proc.poll()
-            if code is not None and name not in self.done:
-                tail = (self.log_dir / f"node-{name}.log").read_bytes().decode(errors="replace")
-                last = tail.strip().splitlines()[-1] if tail.strip() else "no output"
-                return f"node {name} exited with status {code}: {last}"
-        return None
 
     # ------------------------------------------------------------ run
 
@@ -213,18 +95,18 @@ class Controller:
     def _wait(self, pred: Callable[[], bool], timeout_s: float) -> bool:
         """Wait for ``pred`` (under ``cond``); also stops on a fault or a dead process."""
         deadline = time.monotonic() + timeout_s
-        with self.cond:
+        with self.watch.cond:
             while not pred():
-                if self.abort_reason is not None:
+                if self.watch.abort_reason is not None:
                     return False
-                failure = self._proc_failure()
+                failure = self.nodes.failure(self.watch.done)
                 if failure is not None:
-                    self.abort_reason = failure
+                    self.watch.abort_reason = failure
                     return False
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return False
-                self.cond.wait(min(left, 0.1))
+                self.watch.cond.wait(min(left, 0.1))
         return True
 
     def run(self) -> ControllerResult:
@@ -243,51 +125,58 @@ class Controller:
         try:
             token = session.liveliness().declare_token(keys.run_alive(rid, "ctl"))
             subs = [
-                session.declare_subscriber(f"xil/{rid}/data/**", self._on_data),
-                session.declare_subscriber(keys.run_ctl(rid, "*"), self._on_ctl),
+                session.declare_subscriber(f"xil/{rid}/data/**", self.watch.on_data),
+                session.declare_subscriber(keys.run_ctl(rid, "*"), self.watch.on_ctl),
                 session.liveliness().declare_subscriber(
-                    "xil/alive/node/*", self._on_alive, history=True
+                    "xil/alive/node/*", self.watch.on_alive, history=True
                 ),
                 session.liveliness().declare_subscriber(
-                    keys.run_alive(rid, "*"), self._on_alive, history=True
+                    keys.run_alive(rid, "*"), self.watch.on_alive, history=True
                 ),
             ]
             try:
                 self._start_nodes(e0)
                 self._handshake(session)
                 self._ctl(session, w.Kind.START, time.time_ns() + self._start_margin_ns())
-                with self.cond:
-                    self.running = True
+                with self.watch.cond:
+                    self.watch.running = True
                 self.on_event("info", f"run {rid} started ({self.plan.mode})")
                 self._follow(session)
             finally:
-                if self.abort_reason is not None:
-                    status, reason = "aborted", self.abort_reason
-                    self._ctl(session, w.Kind.ABORT, self.abort_reason)
+                if self.watch.abort_reason is not None:
+                    status, reason = "aborted", self.watch.abort_reason
+                    self._ctl(session, w.Kind.ABORT, self.watch.abort_reason)
                     # Let a surviving node publish what it has.
                     self._wait(
                         lambda: all(
-                            r in self.done or r in self.aborted or r not in self.present
+                            r in self.watch.done
+                            or r in self.watch.aborted
+                            or r not in self.watch.present
                             for r in ("I", "II")
                         ),
                         3.0,
                     )
                 self._ctl(session, w.Kind.STOP, "end of run")
-                self._reap()
+                self.nodes.reap(
+                    started=self.watch.running, aborted=self.watch.abort_reason is not None
+                )
                 token.undeclare()
                 for sub in subs:
                     sub.undeclare()
         finally:
             session.close()
-        with self.cond:
-            col = self.collector
+        with self.watch.cond:
+            col = self.watch.collector
             signals = merge_signals(
                 col.frame(w.Table.SIGNALS, w.Role.I), col.frame(w.Table.SIGNALS, w.Role.II)
             )
             link = col.frame(w.Table.LINK, w.Role.I)
             health = health_frame(col)
-            nodes = {r: {**self.ready.get(r, {}), **self.done.get(r, {})} for r in ("I", "II")}
-            bad = self.bad_messages
+            nodes = {
+                r: {**self.watch.ready.get(r, {}), **self.watch.done.get(r, {})}
+                for r in ("I", "II")
+            }
+            bad = self.watch.bad_messages
         return ControllerResult(
             status, reason, signals, link, health, nodes, bad, time.perf_counter() - t0
         )
@@ -304,13 +193,13 @@ class Controller:
         for role in local:
             connect = [e0]
             if pl.router:
-                self._spawn(role, None, connect)
+                self.nodes.spawn(role, None, connect)
                 continue
             if role == w.Role.I:
                 connect.append(pl.remote_endpoint or str(listen[w.Role.II]))
             elif pl.remote_role == w.Role.I and pl.remote_endpoint:
                 connect.append(pl.remote_endpoint)
-            self._spawn(role, listen[role], connect)
+            self.nodes.spawn(role, listen[role], connect)
         for role in (w.Role.I, w.Role.II):
             where = (
                 (pl.remote_endpoint or pl.router)
@@ -322,15 +211,15 @@ class Controller:
             timeout = pl.appear_timeout_s if role == pl.remote_role else LOCAL_START_S
             if not self._wait(functools.partial(self._is_present, role.name), timeout):
                 raise LinkError(
-                    self.abort_reason
+                    self.watch.abort_reason
                     or f"node {role.name} did not appear at {where} within {timeout:g} s"
                 )
 
     def _is_present(self, name: str) -> bool:
-        return name in self.present
+        return name in self.watch.present
 
     def _any_ready(self, names: tuple[str, ...]) -> bool:
-        return any(r in self.ready for r in names)
+        return any(r in self.watch.ready for r in names)
 
     def _handshake(self, session: zenoh.Session) -> None:
         hello = {
@@ -339,8 +228,8 @@ class Controller:
         }
         deadline = time.monotonic() + self.placement.appear_timeout_s + 60.0
         while True:
-            with self.cond:
-                missing = [r for r in ("I", "II") if r not in self.ready]
+            with self.watch.cond:
+                missing = [r for r in ("I", "II") if r not in self.watch.ready]
             if not missing:
                 return
             for r in missing:
@@ -348,16 +237,16 @@ class Controller:
             if time.monotonic() > deadline:
                 raise LinkError(f"node(s) {', '.join(missing)} never got ready")
             if not self._wait(functools.partial(self._any_ready, tuple(missing)), 0.25):
-                if self.abort_reason is not None:
-                    raise LinkError(self.abort_reason)
+                if self.watch.abort_reason is not None:
+                    raise LinkError(self.watch.abort_reason)
 
     def _follow(self, session: zenoh.Session) -> None:
         stop_sent = False
         while True:
-            if self._wait(lambda: len(self.done) == 2, 0.2):
+            if self._wait(lambda: len(self.watch.done) == 2, 0.2):
                 break
-            if self.abort_reason is not None:
-                self.on_event("error", f"fault: {self.abort_reason}; stopping the run")
+            if self.watch.abort_reason is not None:
+                self.on_event("error", f"fault: {self.watch.abort_reason}; stopping the run")
                 return
             if self.stop_event.is_set() and not stop_sent:
                 self._ctl(session, w.Kind.STOP, "stopped by the operator")
@@ -366,27 +255,14 @@ class Controller:
 
         # DONE says how many rows each node published; wait (briefly) until all are here.
         def complete() -> bool:
-            for role, info in self.done.items():
+            for role, info in self.watch.done.items():
                 for table, n in info.get("rows", {}).items():
                     key = (w.Table[table.upper()], w.Role[role])
-                    if self.collector.rows.get(key, 0) < n:
+                    if self.watch.collector.rows.get(key, 0) < n:
                         return False
             return True
 
         self._wait(complete, 5.0)
         if stop_sent:
-            with self.cond:
-                self.abort_reason = self.abort_reason or "stopped by the operator"
-
-    def _reap(self) -> None:
-        # A node that lost its peer exits at once; one that is hung never will.
-        timeout = 5.0 if self.abort_reason is None else 1.5
-        for name, proc in self.procs.items():
-            if not self.running and proc.poll() is None:
-                proc.terminate()  # still waiting for a HELLO that will never come
-            try:
-                proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=5.0)
-                self.on_event("warning", f"node {name} did not exit; killed")
+            with self.watch.cond:
+                self.watch.abort_reason = self.watch.abort_reason or "stopped by the operator"

@@ -25,6 +25,11 @@ LATE_NS = 1_000_000
 """A real-time exchange that starts more than one model step (1 ms) after its due time is late."""
 
 
+def _send_batch(run: NodeRun, outbox: list[w.CouplingRecord]) -> None:
+    if outbox:
+        run.channel.send(outbox[-1].step, outbox)
+
+
 def record(run: NodeRun, k: int) -> None:
     row = {"time_s": k * EXCHANGE_DT, **run.stepper.signals()}  # as the direct run: k * 0.01
     run.tables.signals.add(k, row)
@@ -53,7 +58,7 @@ def run_accelerated(run: NodeRun, inbox: AcceleratedInbox) -> int:
     for k in range(plan.n_exchanges):
         s = int(needed[k])
         if s >= 0 and not got[s]:
-            run.send_records(outbox)
+            _send_batch(run, outbox)
             outbox = []
             run.tables.publish_link()
             t_wait = clock()
@@ -72,10 +77,10 @@ def run_accelerated(run: NodeRun, inbox: AcceleratedInbox) -> int:
         seq = k + out_shift
         outbox.append(w.CouplingRecord(seq, seq, seq * EXCHANGE_NS, a, b))
         if len(outbox) >= FLUSH_RECORDS:
-            run.send_records(outbox)
+            _send_batch(run, outbox)
             outbox = []
         record(run, k)
-    run.send_records(outbox)
+    _send_batch(run, outbox)
     return plan.n_exchanges
 
 
@@ -85,8 +90,8 @@ def run_realtime(run: NodeRun, inbox: RealtimeInbox) -> int:
     clock = run.clock
     assert state.start_wall_ns is not None
     start_mono = clock() + (state.start_wall_ns - run.wall())
-    if run.echo_log is not None:
-        run.echo_log.base_ns = start_mono
+    if run.channel.echo_log is not None:
+        run.channel.echo_log.base_ns = start_mono
     # Module II ticks half an exchange after Module I: demand k (sent at I's tick k) is
     # there for II's exchange k, and II's answer is there for I's tick k+1 — the same
     # order as the direct coupling and the zero-delay accelerated loop — and the two
@@ -103,7 +108,7 @@ def run_realtime(run: NodeRun, inbox: RealtimeInbox) -> int:
     with state.cond:
         state.last_rx_ns = clock()
     if first is not None:
-        run.send_now(0, [w.CouplingRecord(0, 0, clock(), *to_values(first))])
+        run.channel.send(0, [w.CouplingRecord(0, 0, clock(), *to_values(first))])
     out_shift = 1 if run.role == w.Role.II else 0
     # The bookkeeping of exchange k (health row, signals row, publishing) runs at the start
     # of tick k+1, before the module moves on: right after a put the node sleeps, so the
@@ -130,7 +135,7 @@ def run_realtime(run: NodeRun, inbox: RealtimeInbox) -> int:
                 incoming = inbox.latest_value
             a, b = to_values(stepper.step(incoming))
             sent = clock()
-            run.send_now(k, [w.CouplingRecord(k + out_shift, k, sent, a, b)])
+            run.channel.send(k, [w.CouplingRecord(k + out_shift, k, sent, a, b)])
             pending = (k, target, now, clock(), prev)
             prev = now
     finally:

@@ -19,9 +19,9 @@ import zenoh
 
 from link import keys
 from link import wire as w
+from link.channel import CouplingChannel
 from link.delay import NoDelay, parse_link_spec
-from link.holdqueue import HoldQueue
-from link.inbox import AcceleratedInbox, EchoLog, Inbox, RealtimeInbox
+from link.inbox import AcceleratedInbox, RealtimeInbox
 from link.loops import run_accelerated, run_realtime
 from link.plan import RunPlan
 from link.runstate import RunState
@@ -63,90 +63,14 @@ class NodeRun:
         )
         model = parse_link_spec(plan.link) if plan.emulate else NoDelay()
         self.draw = model.draw(plan.n_exchanges + 1, plan.seed)
-        self.queue: HoldQueue | None = None
-        self.inbox: Inbox
-        if plan.mode == "accelerated":
-            self.inbox = AcceleratedInbox(self.state, self.draw, plan.n_exchanges, plan.emulate)
-        else:
-            self.queue = HoldQueue(self.state.cond, clock, self._publish_pending_echoes)
-            self.inbox = RealtimeInbox(
-                self.state, self.draw, plan.n_exchanges, plan.emulate, self.queue, clock
-            )
-        self.echo_log = (
-            EchoLog(
-                self.state,
-                self.draw,
-                plan.n_exchanges,
-                plan.emulate,
-                self.tables,
-                queue=self.queue,
-                clock=clock,
-            )
-            if role == w.Role.I
-            else None
+        self.channel = CouplingChannel(
+            session, plan, self.state, self.draw, self.tables, clock=clock, next_seq=self.next_seq
         )
         self.stepper: Stepper
         self.bench_health: dict[str, Any] | None = None
 
     def next_seq(self) -> int:
         return next(self._seqs)  # called from several threads; next() on a count is atomic
-
-    # ------------------------------------------------------------ Zenoh callbacks
-
-    def _on_coupling(self, sample: zenoh.Sample) -> None:
-        msg = self.state.decode(sample)
-        if msg is None:
-            return
-        expected = w.Kind.FEEDBACK if self.role == w.Role.I else w.Kind.DEMAND
-        if msg.header.kind != expected:
-            self.state.count_bad()
-            return
-        now = self.clock()
-        with self.state.cond:
-            self.state.last_rx_ns = now
-            self.inbox.accept(msg.body, now)
-            echoes = self.inbox.take_echoes()
-            self.state.cond.notify_all()
-        if echoes:
-            self._publish_echo(echoes)
-
-    def _on_echo(self, sample: zenoh.Sample) -> None:
-        msg = self.state.decode(sample)
-        if msg is None:
-            return
-        if msg.header.kind != w.Kind.ECHO or self.echo_log is None:
-            self.state.count_bad()
-            return
-        now = self.clock()
-        with self.state.cond:
-            self.state.last_rx_ns = now
-            self.echo_log.accept(msg.body, now)
-            self.state.cond.notify_all()
-
-    def _publish_pending_echoes(self) -> None:
-        with self.state.cond:
-            echoes = self.inbox.take_echoes()
-        if echoes:
-            self._publish_echo(echoes)
-
-    def _publish_echo(self, echoes: list[w.EchoRecord]) -> None:
-        self.pub_echo.put(w.encode_echo(self.plan.run_id, self.next_seq(), 0, self.clock(), echoes))
-
-    # ------------------------------------------------------------ outgoing
-
-    def send_records(self, records: list[w.CouplingRecord]) -> None:
-        """Accelerated: a batch of records, in messages of at most ``MAX_RECORDS``."""
-        if not records:
-            return
-        step = records[-1].step
-        for i in range(0, len(records), w.MAX_RECORDS):
-            self.send_now(step, records[i : i + w.MAX_RECORDS])
-
-    def send_now(self, step: int, records: list[w.CouplingRecord]) -> None:
-        kind = w.Kind.DEMAND if self.role == w.Role.I else w.Kind.FEEDBACK
-        self.pub_out.put(
-            w.encode_coupling(kind, self.plan.run_id, self.next_seq(), step, self.clock(), records)
-        )
 
     def _ctl(self, kind: w.Kind, body: Any) -> None:
         rid = self.plan.run_id
@@ -172,39 +96,27 @@ class NodeRun:
         build_stepper(self.role, plan, warmup=True).step(INITIAL_INCOMING[self.role])
         self.stepper = build_stepper(self.role, plan, bench=self.bench, log=self.log)
         self.log("module built")
-        out_key, in_key = (
-            ("demand", "feedback") if self.role == w.Role.I else ("feedback", "demand")
-        )
-
-        # BLOCK, not DROP: the accelerated loop is deterministic only if nothing is dropped.
-        # Default priority, no express: REAL_TIME + express was no faster here (bench_link_rtt).
-        def publisher(key: str) -> zenoh.Publisher:
-            return s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
-
-        self.pub_out = publisher(keys.coupling(rid, out_key))
-        self.pub_echo = publisher(keys.coupling(rid, "echo"))
+        self.channel.open()
         subs = [
-            s.declare_subscriber(keys.coupling(rid, in_key), self._on_coupling),
             s.declare_subscriber(keys.run_ctl(rid, "ctl"), state.on_ctl),
             s.declare_subscriber(keys.run_ctl(rid, state.peer.name), state.on_ctl),
             s.liveliness().declare_subscriber(
                 keys.run_alive(rid, "*"), state.on_alive, history=True
             ),
         ]
-        if self.role == w.Role.I:
-            subs.append(s.declare_subscriber(keys.coupling(rid, "echo"), self._on_echo))
         token = s.liveliness().declare_token(keys.run_alive(rid, self.role.name))
         try:
             self._handshake()
-            if self.queue is not None:
-                self.queue.start()
+            if self.channel.queue is not None:
+                self.channel.queue.start()
             t0 = time.perf_counter()
             self.log(f"started ({plan.mode})")
-            if isinstance(self.inbox, AcceleratedInbox):
-                steps = run_accelerated(self, self.inbox)
+            inbox = self.channel.inbox
+            if isinstance(inbox, AcceleratedInbox):
+                steps = run_accelerated(self, inbox)
             else:
-                assert isinstance(self.inbox, RealtimeInbox)
-                steps = run_realtime(self, self.inbox)
+                assert isinstance(inbox, RealtimeInbox)
+                steps = run_realtime(self, inbox)
             # The bench goes to zero torque the moment the loop ends (end of run or stop).
             self._close_stepper()
             self._finish()
@@ -236,13 +148,10 @@ class NodeRun:
             raise
         finally:
             self._close_stepper()
-            if self.queue is not None:
-                self.queue.stop()
+            self.channel.close()
             token.undeclare()
             for sub in subs:
                 sub.undeclare()
-            self.pub_out.undeclare()
-            self.pub_echo.undeclare()
 
     def _handshake(self) -> None:
         """Peer's token seen → READY → START (or an abort); raises on a timeout."""
@@ -279,22 +188,11 @@ class NodeRun:
 
     def _finish(self) -> None:
         """After the last exchange: wait for the packets still in flight, publish the rest."""
-        emulate = self.plan.emulate
-        inbox_max = int(self.inbox.delay_ns.max(initial=0)) if emulate else 0
-        if self.role == w.Role.I and emulate:
-            inbox_max += int(self.draw.forward_ns.max(initial=0))
-        deadline = self.clock() + inbox_max + GRACE_NS
+        deadline = self.clock() + self.channel.max_delay_ns(self.draw) + GRACE_NS
         state = self.state
         with state.cond:
             while self.clock() < deadline and state.abort_reason is None:
-                if self._in_flight_done():
+                if self.channel.in_flight_done():
                     break
                 state.cond.wait(0.05)
         self.tables.flush()
-
-    def _in_flight_done(self) -> bool:
-        if self.inbox.in_flight():
-            return False
-        if self.echo_log is None:  # Module II: every demand is here
-            return bool(self.inbox.got.all())
-        return self.state.counters.echoes >= self.echo_log.expected()

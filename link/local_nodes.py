@@ -1,0 +1,86 @@
+"""The node processes a controller starts on this machine: ``python -m link.node ...``.
+
+Each node's output goes to ``node-<role>.log`` in the run folder; a node that exits before its
+DONE is a failure told with the last line of its log.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Callable, Container
+from pathlib import Path
+
+from link import wire as w
+from link.options import NodePlacement
+
+
+class LocalNodes:
+    def __init__(
+        self,
+        placement: NodePlacement,
+        log_dir: Path,
+        on_event: Callable[..., None],
+        python: str = sys.executable,
+    ) -> None:
+        self.placement = placement
+        self.log_dir = Path(log_dir)
+        self.on_event = on_event
+        self.python = python
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+
+    def command(self, role: w.Role, listen: str | None, connect: list[str]) -> list[str]:
+        """The node's command line (the options of ``link.node_args``)."""
+        cmd = [self.python, "-m", "link.node", role.name]
+        if listen is None:
+            cmd += ["--mode", "client"]
+        else:
+            cmd += ["--listen", listen]
+        for ep in connect:
+            cmd += ["--connect", ep]
+        cmd += ["--wait", f"{self.placement.appear_timeout_s + 60:g}"]
+        tls = self.placement.tls
+        if tls is not None and tls.root_ca is not None:
+            cmd += ["--tls-root-ca", str(tls.root_ca)]
+        return cmd
+
+    def spawn(self, role: w.Role, listen: str | None, connect: list[str]) -> None:
+        log = open(self.log_dir / f"node-{role.name}.log", "wb")
+        proc = subprocess.Popen(
+            self.command(role, listen, connect),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            # Out of the terminal's process group: a Ctrl-C is the controller's to turn into
+            # an orderly stop (STOP, data kept; the bench to zero torque by its node), not a
+            # KeyboardInterrupt in every node. A controller that dies is seen by its lease.
+            start_new_session=True,
+        )
+        log.close()
+        self.procs[role.name] = proc
+        where = listen or f"router {connect[0]}"
+        self.on_event("info", f"started node {role.name} (pid {proc.pid}) on {where}")
+
+    def failure(self, done: Container[str]) -> str | None:
+        """A node that exited without having said DONE, with the last line of its log."""
+        for name, proc in self.procs.items():
+            code = proc.poll()
+            if code is not None and name not in done:
+                tail = (self.log_dir / f"node-{name}.log").read_bytes().decode(errors="replace")
+                last = tail.strip().splitlines()[-1] if tail.strip() else "no output"
+                return f"node {name} exited with status {code}: {last}"
+        return None
+
+    def reap(self, *, started: bool, aborted: bool) -> None:
+        """Wait for the nodes to leave; terminate ones never started, kill hung ones."""
+        # A node that lost its peer exits at once; one that is hung never will.
+        timeout = 1.5 if aborted else 5.0
+        for name, proc in self.procs.items():
+            if not started and proc.poll() is None:
+                proc.terminate()  # still waiting for a HELLO that will never come
+            try:
+                proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=5.0)
+                self.on_event("warning", f"node {name} did not exit; killed")

@@ -1,0 +1,109 @@
+"""The controller's view of a run's nodes, kept up to date by Zenoh's callbacks.
+
+Which nodes are present (liveliness), READY, DONE or ABORTed, why the run must stop (the first
+fault wins, but a node's own ABORT reason beats the loss of its token), the TABLE batches
+(``Collector``) and the count of messages that were not valid for this protocol and run. All
+fields are guarded by ``cond``.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+import zenoh
+
+from link import wire as w
+from link.collector import Collector
+
+
+class RunWatch:
+    def __init__(self, run_id: str, collector: Collector, stop_event: threading.Event) -> None:
+        self.run_id = run_id
+        self.collector = collector
+        self.stop_event = stop_event
+        self.cond = threading.Condition()
+        self.present: set[str] = set()
+        self.ready: dict[str, dict[str, Any]] = {}
+        self.done: dict[str, dict[str, Any]] = {}
+        self.aborted: dict[str, str] = {}
+        self.abort_reason: str | None = None
+        self._lost_first: str | None = None
+        self.bad_messages = 0
+        self.running = False
+        """START was sent: from now on a node that leaves before DONE is lost."""
+
+    def _decode(self, sample: zenoh.Sample) -> w.Message | None:
+        try:
+            return w.decode(sample.payload.to_bytes(), self.run_id)
+        except w.DecodeError:
+            with self.cond:
+                self.bad_messages += 1
+            return None
+
+    def on_data(self, sample: zenoh.Sample) -> None:
+        msg = self._decode(sample)
+        if msg is None:
+            return
+        if msg.header.kind != w.Kind.TABLE:
+            with self.cond:
+                self.bad_messages += 1
+            return
+        with self.cond:
+            self.collector.add(msg.body)
+            self.cond.notify_all()
+
+    def on_ctl(self, sample: zenoh.Sample) -> None:
+        who = str(sample.key_expr).rsplit("/", 1)[-1]
+        if who == "ctl":
+            return  # our own START/STOP/ABORT
+        msg = self._decode(sample)
+        if msg is None:
+            return
+        with self.cond:
+            if who not in ("I", "II"):
+                self.bad_messages += 1
+            elif msg.header.kind == w.Kind.READY:
+                self.ready[who] = msg.body
+            elif msg.header.kind == w.Kind.DONE:
+                self.done[who] = msg.body
+            elif msg.header.kind == w.Kind.ABORT:
+                self.aborted[who] = msg.body
+                # A node that gives up says why, and then leaves: its reason is the better one
+                # even if its liveliness token was seen to go first.
+                if self.abort_reason is None or self._lost_first == who:
+                    self.abort_reason = f"node {who}: {msg.body}"
+                    self._lost_first = None
+            else:
+                self.bad_messages += 1
+            self.cond.notify_all()
+
+    def on_alive(self, sample: zenoh.Sample) -> None:
+        who = str(sample.key_expr).rsplit("/", 1)[-1]
+        with self.cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.present.add(who)
+            else:
+                self.present.discard(who)
+                if (
+                    self.running
+                    and who in ("I", "II")
+                    and who not in self.done
+                    and self.abort_reason is None
+                    # After a STOP a node leaves right after its DONE, and the token's drop
+                    # may overtake the DONE: that is the stop, not a loss.
+                    and not self.stop_event.is_set()
+                ):
+                    self.abort_reason = f"lost node {who} (it stopped answering)"
+                    self._lost_first = who
+            self.cond.notify_all()
+
+    def settled(self) -> bool:
+        """Each node has said DONE or ABORT, or is gone (called with ``cond`` held)."""
+        return all(
+            r in self.done or r in self.aborted or r not in self.present for r in ("I", "II")
+        )
+
+    def node_info(self) -> dict[str, dict[str, Any]]:
+        """Per node: what it said in READY and DONE (pid, steps, counters, rows, bench)."""
+        return {r: {**self.ready.get(r, {}), **self.done.get(r, {})} for r in ("I", "II")}
