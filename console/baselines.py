@@ -8,10 +8,10 @@ file maps group -> run id and is replaced atomically, so a crash never leaves ha
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 from sim.errors import RunStoreError
+from store.files import write_text_atomic
 
 BASELINES = "baselines.json"
 
@@ -39,12 +39,5 @@ def load_baselines(runs_dir: Path) -> dict[str, str]:
 def set_baseline(runs_dir: Path, group: str, run_id: str) -> dict[str, str]:
     """Mark ``run_id`` as the baseline of ``group``; returns the new mapping."""
     data = load_baselines(runs_dir) | {group: run_id}
-    path = baselines_path(runs_dir)
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-        os.replace(tmp, path)
-    except OSError as err:
-        raise RunStoreError(f"{path}: cannot write baselines: {err.strerror}") from err
+    write_text_atomic(baselines_path(runs_dir), json.dumps(data, indent=2, sort_keys=True) + "\n")
     return data

@@ -13,9 +13,8 @@ During a live run the same stream goes to the run's file and to a viewer at once
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import rerun as rr
@@ -25,6 +24,10 @@ from console.viewer import check_viewer_url
 from link.run import RunRequest, SampleBatch
 from sim.errors import RunStoreError
 from store import RECORDING, StoredRun
+from store.files import write_atomic
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TIMELINE = "sim_time"
 APP_ID = "xilbench"
@@ -225,10 +228,20 @@ def export_run(run: StoredRun, path: Path) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise RunStoreError(f"{path.parent}: cannot create folder: {err.strerror}") from err
-    tmp = path.with_name(f".{path.name}.tmp")
-    rec = rr.RecordingStream(APP_ID, recording_id=run.run_id)
-    rec.save(tmp, default_blueprint=blueprint())
-    rec.send_recording_name(f"{run.run_id} ({run.config})")
+
+    def write(tmp: Path) -> None:
+        rec = rr.RecordingStream(APP_ID, recording_id=run.run_id)
+        rec.save(tmp, default_blueprint=blueprint())
+        rec.send_recording_name(f"{run.run_id} ({run.config})")
+        _send_stored(rec, run, signals)
+        rec.flush()
+        rec.disconnect()
+
+    write_atomic(path, write)
+    return path
+
+
+def _send_stored(rec: rr.RecordingStream, run: StoredRun, signals: pd.DataFrame) -> None:
     t = signals["time_s"].to_numpy(np.float64)
     cols = {
         c: signals[c].to_numpy(np.float64) for c in signals.columns if c not in ("time_s", "rtt_s")
@@ -244,10 +257,3 @@ def export_run(run: StoredRun, path: Path) -> Path:
                 ok &= ~link["lost"].to_numpy(bool)
             send_batch(rec, link[tcol].to_numpy(np.float64)[ok], {"rtt_s": rtt[ok]})
     send_events(rec, *_stored_events(run, float(t[-1]) if len(t) else 0.0))
-    rec.flush()
-    rec.disconnect()
-    try:
-        os.replace(tmp, path)
-    except OSError as err:
-        raise RunStoreError(f"{path}: cannot write recording: {err.strerror}") from err
-    return path

@@ -16,21 +16,14 @@ from pathlib import Path
 from types import TracebackType
 from urllib.parse import quote, urlsplit
 
+from hw.ports import LOOPBACK, free_port
 from sim.errors import LinkError
-
-LOOPBACK = "127.0.0.1"
 
 
 def rerun_binary() -> Path:
     import rerun_cli
 
     return Path(rerun_cli.__file__).parent / "rerun"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind((LOOPBACK, 0))
-        return int(s.getsockname()[1])
 
 
 def _connectable(host: str, port: int, timeout_s: float) -> OSError | None:

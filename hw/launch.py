@@ -23,20 +23,13 @@ from typing import IO, Any
 from hw.bus import DEFAULT_BITRATE, BusSpec
 from hw.client import DEFAULT_CLIENT, BenchDrivetrain, ClientConfig
 from hw.emulator import DEFAULT_WATCHDOG_S
+from hw.ports import LOOPBACK, free_port
 from hw.scaling import BenchScaling, VehicleMotorRating, derive_scaling
 from hw.service import READY_LINE
 from sim.errors import BenchError
 
-LOOPBACK = "127.0.0.1"
 STARTUP_TIMEOUT_S = 20.0
 STOP_GRACE_S = 5.0
-
-
-def free_port(host: str = LOOPBACK) -> int:
-    """A TCP port on ``host`` that is free right now (bind to 0 and ask)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind((host, 0))
-        return int(sock.getsockname()[1])
 
 
 def _wait_for_port(proc: subprocess.Popen[bytes], host: str, port: int, timeout_s: float) -> None:

@@ -1,8 +1,8 @@
 """Zenoh session setup for nodes, the run controller and the router.
 
-Every session is configured explicitly (API-NOTES): multicast scouting off (it would leave
-loopback), explicit listen and connect endpoints (a peer's default listen is every interface),
-and a 1 s lease so that a hung peer (SIGSTOP) is detected within about a second — a killed one
+Every session is configured explicitly (as eclipse-zenoh 1.10.2 behaves): multicast scouting
+off (it would leave loopback), explicit listen and connect endpoints (a peer's default listen is
+every interface), and a 1 s lease so that a hung peer (SIGSTOP) is detected within about a second — a killed one
 is seen at once because its TCP connection closes. The lease must be set on both sides.
 """
 
@@ -15,7 +15,18 @@ from typing import Any, Literal
 
 import zenoh
 
+from hw.ports import free_port
 from sim.errors import ConfigError, LinkError
+
+__all__ = [
+    "LEASE_MS",
+    "SessionOptions",
+    "TlsOptions",
+    "check_endpoint",
+    "free_port",
+    "local_endpoint",
+    "open_session",
+]
 
 SessionMode = Literal["peer", "router", "client"]
 LEASE_MS = 1000
@@ -122,15 +133,6 @@ def open_session(opts: SessionOptions) -> zenoh.Session:
                 time.sleep(0.2)
                 continue
             raise LinkError(f"cannot open Zenoh {opts.mode} on {opts.endpoints()}: {err}") from err
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago (the OS picks it)."""
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def local_endpoint() -> str:

@@ -2,7 +2,7 @@
 
 Module I (driver, ECU, EMS, fuel cell, battery) sends a ``TorqueDemand``; Module II
 (drivetrain, vehicle) answers with ``VehicleFeedback``. These are the only things that cross
-the link between the two sites (DESIGN.md, "The loop"). The drivetrain is a protocol so that
+the link between the two sites (ARCHITECTURE.md, "The loop"). The drivetrain is a protocol so that
 the MiniHiL bench (``hw/``) can stand in for the in-wheel motor model.
 """
 
