@@ -15,6 +15,7 @@ from analysis.posthoc import PairwiseRow
 from analysis.roundtrip import RoundtripRow
 from analysis.stats import AnovaResult, KruskalResult, LeveneResult
 from analysis.timeseries import ErrorMetrics, LagResult, MeanDiffTest
+from sim.units import EXCHANGE_DT
 
 
 @dataclass(frozen=True)
@@ -126,7 +127,7 @@ class ComparisonResult:
     method: str
     correction: str
     samples: int = 0
-    dt_s: float = 0.01
+    dt_s: float = EXCHANGE_DT
     roundtrip: tuple[RoundtripRow, ...] = ()
     """Table 9 per configuration of the compared runs."""
 

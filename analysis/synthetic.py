@@ -12,9 +12,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from sim.units import EXCHANGE_DT
 from store import CycleInfo, LinkSummary, RunMeta, RunWriter
 
-DT = 0.01
+DT = EXCHANGE_DT
 SYNTHETIC_START = "2026-12-13T08:00:00+00:00"
 
 

@@ -38,6 +38,7 @@ from analysis.timeseries import (
 )
 from analysis.tolerances import Tolerances, load_tolerances
 from sim.errors import AnalysisError
+from sim.units import EXCHANGE_DT
 from store import StoredRun, load_run
 
 __all__ = ["DEFAULT_SIGNALS", "ComparisonReport", "compare_paths", "compare_runs", "unit_of"]
@@ -135,7 +136,7 @@ def _common_span(
             raise AnalysisError(
                 f"run {rid}: time_s does not match baseline {baseline_id}'s time grid"
             )
-    return n, float(np.median(np.diff(t_base))) if n > 1 else 0.01
+    return n, float(np.median(np.diff(t_base))) if n > 1 else EXCHANGE_DT
 
 
 def _compare_signal(
@@ -312,5 +313,5 @@ def compare_runs(
         correction=CORRECTION,
         roundtrip=tuple(roundtrip_row(c, rs) for c, rs in groups.items()),
         samples=n,
-        dt_s=dt if math.isfinite(dt) else 0.01,
+        dt_s=dt if math.isfinite(dt) else EXCHANGE_DT,
     )

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from sim.errors import ConfigError
+from sim.units import EXCHANGE_DT
 
 NS = 1_000_000_000
 
@@ -114,7 +115,7 @@ class ProfileDelay:
         scale = self.body_sd_s**2 / excess
         if self.correlation_time_s > 0:
             rtt = self.min_s + _correlated_gamma(
-                r_body, n, shape, scale, math.exp(-EXCHANGE_S / self.correlation_time_s)
+                r_body, n, shape, scale, math.exp(-EXCHANGE_DT / self.correlation_time_s)
             )
         else:
             rtt = self.min_s + r_body.gamma(shape, scale, n)
@@ -144,7 +145,6 @@ class ReplayDelay:
 
 
 DelayModel = NoDelay | FixedDelay | ProfileDelay | ReplayDelay
-EXCHANGE_S = 0.01
 
 
 def _correlated_gamma(

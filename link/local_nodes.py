@@ -68,7 +68,9 @@ class LocalNodes:
             if code is not None and name not in done:
                 tail = (self.log_dir / f"node-{name}.log").read_bytes().decode(errors="replace")
                 last = tail.strip().splitlines()[-1] if tail.strip() else "no output"
-                return f"node {name} exited with status {code}: {last}"
+                # Worded as the loss of its liveliness token, which races with this: one
+                # reason whichever is seen first, with what only the process can tell.
+                return f"lost node {name} (its process exited with status {code}: {last})"
         return None
 
     def reap(self, *, started: bool, aborted: bool) -> None:

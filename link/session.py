@@ -2,8 +2,9 @@
 
 Every session is configured explicitly (as eclipse-zenoh 1.10.2 behaves): multicast scouting
 off (it would leave loopback), explicit listen and connect endpoints (a peer's default listen is
-every interface), and a 1 s lease so that a hung peer (SIGSTOP) is detected within about a second — a killed one
-is seen at once because its TCP connection closes. The lease must be set on both sides.
+every interface), and a 1 s lease so that a hung peer (SIGSTOP) is detected within about a
+second — a killed one is seen at once because its TCP connection closes. The lease must be set
+on both sides.
 """
 
 from __future__ import annotations

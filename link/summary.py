@@ -7,6 +7,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from sim.units import EXCHANGE_DT
+
 LINK_COLUMNS = ("seq", "sent_s", "received_s", "rtt_s", "lost", "late")
 
 
@@ -25,7 +27,7 @@ def link_table(raw: pd.DataFrame, packets: int) -> pd.DataFrame:
             out[col] = r[col].reindex(out["seq"]).to_numpy()
         out["late"] = r["late"].reindex(out["seq"]).fillna(0).to_numpy().astype(bool)
     out["lost"] = ~np.isfinite(out["rtt_s"].to_numpy(dtype=float))
-    sent = np.arange(packets) * 0.01
+    sent = np.arange(packets) * EXCHANGE_DT
     out["sent_s"] = out["sent_s"].fillna(pd.Series(sent))
     return out[list(LINK_COLUMNS)]
 

@@ -29,7 +29,7 @@ SPIKE_MIN_S = 0.05
 _NODE_EVENT = re.compile(r"^(?:node|peer) (?P<name>\S+) (?P<state>online|offline)\b")
 _NODE_STARTED = re.compile(r"^started node (?P<name>\S+) \(pid (?P<pid>\d+)\)")
 
-# The signals the live view plots (the run-folder names of ARCHITECTURE.md), with the display unit and scale.
+# The signals the live view plots (run-folder names, ARCHITECTURE.md), display unit and scale.
 PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
     "speed": ("Speed vs reference", ("vehicle_speed_mps", "vehicle_speed_ref_mps"), 3.6, "km/h"),
     "fc": ("Fuel cell power", ("fc_power_w",), 1e-3, "kW"),
