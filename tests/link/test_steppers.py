@@ -1,0 +1,87 @@
+"""One Module II stepper for any drivetrain: the model gives the same answers as ModuleII
+itself; a drivetrain fault aborts the run in plain words; closing is safe and idempotent."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from link.plan import RunPlan, resolve
+from link.request import RunRequest
+from link.steppers import INITIAL_INCOMING, ModuleIIStepper, build_stepper, from_values, to_values
+from link.wire import Role
+from sim.coupling import DrivetrainCommand, DrivetrainState, TorqueDemand, VehicleFeedback
+from sim.errors import BenchError, RunAbortedError
+from sim.modules import ModelDrivetrain, ModuleII
+
+
+def _plan() -> RunPlan:
+    return resolve(RunRequest(config="A2", duration_s=2.0), lambda n: f"x-{n}").plan
+
+
+def test_coupling_values_round_trip_by_receiver() -> None:
+    d = TorqueDemand(wheel_torque_nm=120.5, brake_force_n=3.0)
+    f = VehicleFeedback(vehicle_speed_mps=4.25, motor_power_w=-800.0)
+    assert from_values(Role.II, *to_values(d)) == d
+    assert from_values(Role.I, *to_values(f)) == f
+    assert INITIAL_INCOMING[Role.I] == VehicleFeedback(0.0, 0.0)
+
+
+def test_model_stepper_is_module_ii_exactly() -> None:
+    plan = _plan()
+    stepper = build_stepper(Role.II, plan)
+    reference = ModuleII(plan.preset, ModelDrivetrain(plan.preset))
+    assert stepper.initial_output() == reference.feedback()
+    for k in range(50):
+        demand = TorqueDemand(wheel_torque_nm=400.0 * (k < 30), brake_force_n=0.0)
+        assert stepper.step(demand) == reference.advance(demand)
+    assert stepper.signals() == reference.signals()
+    assert stepper.health() is None  # a model has no hardware health
+
+
+class _FailingDrivetrain:
+    """A drivetrain that faults on its third exchange, as a bench whose bus goes off."""
+
+    def __init__(self, plan: RunPlan) -> None:
+        self.model = ModelDrivetrain(plan.preset)
+        self.calls = 0
+        self.closed = 0
+
+    def exchange(self, command: DrivetrainCommand) -> DrivetrainState:
+        self.calls += 1
+        if self.calls == 3:
+            raise BenchError("no status frame for 200 ms")
+        return self.model.exchange(command)
+
+    def close(self) -> None:
+        self.closed += 1
+
+
+def test_a_drivetrain_fault_aborts_in_plain_words_and_close_is_idempotent() -> None:
+    plan = _plan()
+    dt = _FailingDrivetrain(plan)
+    health_calls: list[int] = []
+
+    def health() -> dict[str, Any]:
+        health_calls.append(dt.closed)
+        return {"closed": dt.closed}
+
+    extra_closed: list[bool] = []
+    stepper = ModuleIIStepper(
+        plan,
+        dt,
+        extra_signals=lambda: {"bench_x": 1.0},
+        health=health,
+        on_close=lambda: extra_closed.append(True),
+    )
+    demand = TorqueDemand(100.0, 0.0)
+    stepper.step(demand)
+    assert stepper.signals()["bench_x"] == 1.0
+    stepper.step(demand)
+    with pytest.raises(RunAbortedError, match=r"zero torque.*no status frame for 200 ms"):
+        stepper.step(demand)
+    stepper.close()
+    stepper.close()
+    assert dt.closed == 1 and extra_closed == [True]
+    assert stepper.health() == {"closed": 1}  # the health taken after the close, kept
