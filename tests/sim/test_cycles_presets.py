@@ -99,7 +99,7 @@ def test_default_preset_changes_only_the_motors() -> None:
     ],
 )
 def test_bad_preset_names_file_and_key(tmp_path: Path, edit, message: str) -> None:
-    text = (Path(__file__).parents[1] / "sim" / "presets" / "paper.toml").read_text()
+    text = (Path(__file__).parents[2] / "sim" / "presets" / "paper.toml").read_text()
     path = tmp_path / "mine.toml"
     path.write_text(edit(text))
     with pytest.raises(ConfigError, match=message) as err:

@@ -1,6 +1,6 @@
 """Networked runs with real node processes over Zenoh on loopback (toy modules: the link only).
 
-The paper's model runs are in ``test_link_fcev.py``; these use ``link.toy`` so that they test
+The paper's model runs are in ``test_fcev.py``; these use ``link.toy`` so that they test
 the loop, the clocks, the link emulation and the faults in a few seconds each.
 """
 

@@ -72,7 +72,7 @@ def test_bad_profile_files_name_file_and_key(tmp_path: Path, text: str, match: s
 
 
 def test_bad_profile_values(tmp_path: Path) -> None:
-    good = (Path(__file__).parents[1] / "link/profiles/campus-ethernet.toml").read_text()
+    good = (Path(__file__).parents[2] / "link/profiles/campus-ethernet.toml").read_text()
     path = tmp_path / "p.toml"
     path.write_text(good.replace("loss_rate = 0.0", "loss_rate = 1.5"))
     with pytest.raises(ConfigError, match=r"p.toml: \[profile\].loss_rate"):
@@ -93,7 +93,7 @@ def test_bad_specs(spec: str) -> None:
 def test_correlated_profile_keeps_the_distribution_and_reorders_less(tmp_path: Path) -> None:
     from link.schedule import newest_usable, usable_from
 
-    good = (Path(__file__).parents[1] / "link/profiles/internet-cn-de.toml").read_text()
+    good = (Path(__file__).parents[2] / "link/profiles/internet-cn-de.toml").read_text()
     path = tmp_path / "slow.toml"
     path.write_text(good + "correlation_time_s = 2.0\n")
     slow, fast = parse_link_spec(f"profile:{path}"), parse_link_spec("profile:internet-cn-de")
