@@ -6,6 +6,7 @@ Every file is written under a hidden temporary name beside its target and rename
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 from collections.abc import Callable
@@ -27,7 +28,8 @@ def write_atomic(path: Path, write: Callable[[Path], object]) -> Path:
         write(tmp)
         os.replace(tmp, path)
     except OSError as err:
-        tmp.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):  # e.g. the parent is a file: there is no tmp
+            tmp.unlink(missing_ok=True)
         raise RunStoreError(f"cannot write {path}: {err.strerror or err}") from err
     return path
 
