@@ -1,16 +1,193 @@
-"""Each package imports in a fresh interpreter without pulling in what it must not (DESIGN.md)."""
+"""The packages are layers: each imports only the packages below it, and no heavy dependency
+it has no use for.
 
+Between xilbench's own packages (``ALLOWED``):
+
+* ``sim`` (physics, units, the exception tree) imports none of the others;
+* ``store`` (the run folder) imports only ``sim``;
+* ``hw`` (the MiniHiL bench) imports only ``sim``;
+* ``link`` (nodes, run orchestration) may import ``sim``, ``hw`` and ``store``, never
+  ``analysis`` or ``console``;
+* ``analysis`` (statistics, transparency) may import ``sim`` and ``store``, never ``hw``,
+  ``link`` or ``console``;
+* ``console`` (CLI, TUI, Rerun) may import every package, and nothing but ``console`` itself
+  imports ``console``.
+
+This is checked statically, over every import statement in each package's source: at module
+level, inside functions and under ``if TYPE_CHECKING:`` alike (a lazy or type-only import is
+still a dependency), relative imports resolved, and ``importlib.import_module`` /
+``__import__`` calls whose module name starts with a literal. Each violation is reported as
+``file:line imports X``.
+
+Third-party modules (``FORBIDDEN``): importing every module of a package in a fresh
+interpreter must not load a UI, network, bus or recording library the package does not need,
+so that e.g. the physics runs and the run store reads without textual, zenoh, python-can or
+rerun installed, and listing runs does not load pandas.
+"""
+
+from __future__ import annotations
+
+import ast
 import subprocess
 import sys
+import tomllib
+from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
+ROOT = Path(__file__).resolve().parents[1]
+
+ALLOWED: dict[str, frozenset[str]] = {
+    "sim": frozenset(),
+    "store": frozenset({"sim"}),
+    "hw": frozenset({"sim"}),
+    "link": frozenset({"sim", "hw", "store"}),
+    "analysis": frozenset({"sim", "store"}),
+    "console": frozenset({"sim", "store", "hw", "link", "analysis"}),
+}
+"""Package -> the other project packages it may import."""
+
 FORBIDDEN = {
     "sim": ["textual", "zenoh", "can", "rerun", "pandas", "cantools"],
+    # pandas and pyarrow load when a table is read or written, not when a run is listed.
+    "store": ["textual", "zenoh", "can", "rerun", "cantools", "pandas", "pyarrow"],
     "analysis": ["textual", "zenoh", "can", "rerun"],
     "hw": ["textual", "zenoh", "rerun"],
     "link": ["textual", "rerun"],
 }
+
+
+def imported_modules(
+    source: str, module: str, is_package: bool = False
+) -> Iterator[tuple[int, str]]:
+    """``(line, module)`` for every import in ``source``, the source of module ``module``."""
+    package = module.split(".") if is_package else module.split(".")[:-1]
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield node.lineno, alias.name
+        elif isinstance(node, ast.ImportFrom):
+            if node.level == 0:
+                yield node.lineno, node.module or ""
+                continue
+            up = node.level - 1
+            if up >= len(package):  # beyond the top-level package: fails at run time anyway
+                yield node.lineno, "." * node.level + (node.module or "")
+                continue
+            base = package[: len(package) - up]
+            yield node.lineno, ".".join([*base, *([node.module] if node.module else [])])
+        elif isinstance(node, ast.Call) and _is_dynamic_import(node.func) and node.args:
+            name = _literal_prefix(node.args[0])
+            if name:
+                yield node.lineno, name
+
+
+def _is_dynamic_import(func: ast.expr) -> bool:
+    name = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", None)
+    return name in {"import_module", "__import__"}
+
+
+def _literal_prefix(arg: ast.expr) -> str | None:
+    """``"a.b"`` -> ``a.b``; ``f"a.b.{x}"`` -> ``a.b.``; anything else: None."""
+    if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+        return arg.value
+    if isinstance(arg, ast.JoinedStr) and arg.values:
+        first = arg.values[0]
+        if isinstance(first, ast.Constant) and isinstance(first.value, str):
+            return first.value
+    return None
+
+
+def violations(package: str, root: Path = ROOT) -> list[str]:
+    found = []
+    for path in sorted((root / package).rglob("*.py")):
+        rel = path.relative_to(root)
+        is_package = path.name == "__init__.py"
+        parts = rel.with_suffix("").parts
+        module = ".".join(parts[:-1] if is_package else parts)
+        imports = imported_modules(path.read_text(encoding="utf-8"), module, is_package)
+        for line, name in sorted(imports):
+            top = name.split(".")[0]
+            if name.startswith(".") or (
+                top in ALLOWED and top != package and top not in ALLOWED[package]
+            ):
+                found.append(f"{rel}:{line} imports {name}")
+    return found
+
+
+def test_every_package_has_a_rule() -> None:
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    packages = project["tool"]["hatch"]["build"]["targets"]["wheel"]["packages"]
+    assert set(packages) == set(ALLOWED)
+    on_disk = {p.parent.name for p in ROOT.glob("*/__init__.py")}
+    assert on_disk == set(ALLOWED)
+
+
+def test_nothing_but_console_may_import_console() -> None:
+    assert [p for p, allowed in ALLOWED.items() if "console" in allowed] == []
+
+
+def test_the_scanner_sees_every_kind_of_import() -> None:
+    source = (
+        "from __future__ import annotations\n"
+        "import os, link.run\n"
+        "from typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n"
+        "    from console.tui import App\n"
+        "def f():\n"
+        "    import analysis.stats as s\n"
+        "    from . import sibling\n"
+        "    from ..errors import SimError\n"
+        "    importlib.import_module('hw.bus')\n"
+        "    __import__(f'store.{x}')\n"
+        "class C:\n"
+        "    def g(self):\n"
+        "        from sim import units\n"
+    )
+    assert sorted(imported_modules(source, "sim.sub.mod")) == [
+        (1, "__future__"),
+        (2, "link.run"),
+        (2, "os"),
+        (3, "typing"),
+        (5, "console.tui"),
+        (7, "analysis.stats"),
+        (8, "sim.sub"),
+        (9, "sim.errors"),
+        (10, "hw.bus"),
+        (11, "store."),
+        (14, "sim"),
+    ]
+    assert list(imported_modules("from . import x\n", "sim", is_package=True)) == [(1, "sim")]
+    assert list(imported_modules("from .. import x\n", "sim.mod")) == [(1, "..")]
+
+
+def test_violations_are_reported_as_file_line_imports_module(tmp_path: Path) -> None:
+    (tmp_path / "analysis" / "sub").mkdir(parents=True)
+    (tmp_path / "analysis" / "__init__.py").write_text('"""Doc."""\nfrom analysis import sub\n')
+    (tmp_path / "analysis" / "sub" / "__init__.py").write_text(
+        "from typing import TYPE_CHECKING\n"
+        "import store, sim.units\n"
+        "if TYPE_CHECKING:\n"
+        "    from link.run import RunResult\n"
+        "def late():\n"
+        "    import console.cli\n"
+        "    from hw import bus\n"
+        "    from ... import oops\n"
+    )
+    assert violations("analysis", tmp_path) == [
+        "analysis/sub/__init__.py:4 imports link.run",
+        "analysis/sub/__init__.py:6 imports console.cli",
+        "analysis/sub/__init__.py:7 imports hw",
+        "analysis/sub/__init__.py:8 imports ...",
+    ]
+
+
+@pytest.mark.parametrize("package", sorted(ALLOWED))
+def test_package_imports_only_the_packages_below_it(package: str) -> None:
+    found = violations(package)
+    allowed = ", ".join(sorted(ALLOWED[package])) or "none of the other packages"
+    assert found == [], f"{package} may import {allowed}:\n" + "\n".join(found)
 
 
 @pytest.mark.parametrize("package", sorted(FORBIDDEN))
