@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-RPM_PER_RADPS = 60.0 / (2.0 * math.pi)
+from sim.units import RPM_PER_RADPS
 
 
 @dataclass(frozen=True)

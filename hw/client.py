@@ -31,7 +31,7 @@ from typing import Any
 import can
 
 from hw.bench_link import BenchLink, Setpoint
-from hw.bench_physics import DEFAULT_BENCH, RPM_PER_RADPS, BenchParams
+from hw.bench_physics import DEFAULT_BENCH, BenchParams
 from hw.bus import BusSpec, TrafficLog, open_bus
 from hw.load_law import target_acceleration_radps2, torque_setpoints
 from hw.protocol import (
@@ -52,6 +52,7 @@ from hw.scaling import BenchScaling
 from hw.telemetry import BenchTelemetry
 from sim.coupling import Drivetrain, DrivetrainCommand, DrivetrainState
 from sim.errors import BenchError
+from sim.units import RPM_PER_RADPS
 
 
 @dataclass(frozen=True)

@@ -18,10 +18,11 @@ from textual_plotext import PlotextPlot
 
 from console.comparison_view import AnalysisUnavailableError, ComparisonView, compare
 from sim.errors import XilbenchError
+from sim.units import KMH_PER_MPS
 from store.files import write_text_atomic
 
 UNITS = {
-    "vehicle_speed_mps": ("Speed", 3.6, "km/h"),
+    "vehicle_speed_mps": ("Speed", KMH_PER_MPS, "km/h"),
     "fc_power_w": ("FC power", 1e-3, "kW"),
     "battery_power_w": ("Battery power", 1e-3, "kW"),
     "motor_torque_nm": ("Motor torque", 1.0, "N·m"),

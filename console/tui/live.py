@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sim.units import KMH_PER_MPS
+
 if TYPE_CHECKING:
     from link.run import SampleBatch
 
@@ -31,7 +33,12 @@ _NODE_STARTED = re.compile(r"^started node (?P<name>\S+) \(pid (?P<pid>\d+)\)")
 
 # The signals the live view plots (run-folder names, ARCHITECTURE.md), display unit and scale.
 PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
-    "speed": ("Speed vs reference", ("vehicle_speed_mps", "vehicle_speed_ref_mps"), 3.6, "km/h"),
+    "speed": (
+        "Speed vs reference",
+        ("vehicle_speed_mps", "vehicle_speed_ref_mps"),
+        KMH_PER_MPS,
+        "km/h",
+    ),
     "fc": ("Fuel cell power", ("fc_power_w",), 1e-3, "kW"),
     "battery": ("Battery power", ("battery_power_w",), 1e-3, "kW"),
     "soc": ("Battery SOC", ("battery_soc_pct",), 1.0, "%"),
