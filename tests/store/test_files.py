@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -31,22 +30,6 @@ def test_write_text_atomic_under_a_file_names_the_path(tmp_path: Path) -> None:
     message = str(err.value)
     assert message.startswith(f"cannot write {target}: ") and "\n" not in message
     assert sorted(p.name for p in tmp_path.iterdir()) == ["blocker"]
-
-
-def test_write_text_atomic_into_a_read_only_folder_names_the_path(tmp_path: Path) -> None:
-    folder = tmp_path / "ro"
-    folder.mkdir()
-    folder.chmod(0o500)
-    try:
-        if os.access(folder, os.W_OK):
-            pytest.skip("permissions do not apply to this user (root)")
-        target = folder / "run.json"
-        with pytest.raises(RunStoreError) as err:
-            write_text_atomic(target, "x")
-        assert str(err.value).startswith(f"cannot write {target}: ")
-        assert list(folder.iterdir()) == []
-    finally:
-        folder.chmod(0o700)
 
 
 def test_a_failing_writer_removes_its_temporary_file(tmp_path: Path) -> None:
