@@ -14,7 +14,7 @@ import numpy as np
 from sim.coupling import Drivetrain
 from sim.cycles import DriveCycle
 from sim.errors import XilbenchError
-from sim.modules import EXCHANGE_DT, ModuleI, ModuleII
+from sim.modules import EXCHANGE_DT, ModuleI, ModuleII, exchange_direct
 from sim.params import Preset
 
 SIGNALS = ("time_s", *ModuleI.SIGNALS, *ModuleII.SIGNALS, "rtt_s")
@@ -41,21 +41,16 @@ def run_direct(
     m2 = ModuleII(preset, drivetrain)
     data = np.zeros((n, len(SIGNALS)))
     data[:, 0] = np.arange(n) * EXCHANGE_DT
-    i1 = 1 + len(ModuleI.SIGNALS)
-    i2 = i1 + len(ModuleII.SIGNALS)
-    feedback = m2.feedback()
     done = 0
     fault = None
     try:
-        for k in range(n):
-            feedback = m2.advance(m1.advance(feedback))
-            data[k, 1:i1] = m1.sample()
-            data[k, i1:i2] = m2.sample()
-            if k + 1 - done == batch or k == n - 1:
-                keep_going = on_batch(done, k + 1, data)
-                done = k + 1
-                if not keep_going:
-                    break
+        while done < n:
+            stop = min(done + batch, n)
+            exchange_direct(m1, m2, data, done, stop)  # one compiled call per batch (a model)
+            keep_going = on_batch(done, stop, data)
+            done = stop
+            if not keep_going:
+                break
     except XilbenchError as err:
         fault = str(err)
     finally:

@@ -48,6 +48,42 @@ def _vehicle_advance(y: np.ndarray, drive_nm: float, brake_n: float, packed: np.
     vehicle.advance(y, drive_nm, brake_n, unpack(packed)[0], MODEL_DT, STEPS_PER_EXCHANGE)
 
 
+# Module II's accumulators (``ModuleII._acc``): last motor power and the two energy integrals.
+_POWER_W, _MOTOR_ENERGY_J, _MOTOR_MECH_J = range(3)
+
+
+@njit(cache=True)
+def _module_ii_model_exchange(
+    y: np.ndarray,
+    acc: np.ndarray,
+    row: np.ndarray,
+    wheel_torque_nm: float,
+    brake_force_n: float,
+    packed: np.ndarray,
+) -> None:
+    """One exchange of Module II with the motor model as its drivetrain, in one compiled call.
+
+    The same operations in the same order as ``ModuleII.advance`` on ``ModelDrivetrain``
+    (results identical to the last bit); writes the sample into ``row`` (``ModuleII.SIGNALS``
+    order) and updates ``acc`` (``_POWER_W``, ``_MOTOR_ENERGY_J``, ``_MOTOR_MECH_J``).
+    """
+    veh, mot, _, _, _, _ = unpack(packed)
+    v = y[0]
+    omega = v / veh.tyre_radius_m
+    road = vehicle.road_load(v, veh)
+    # ModelDrivetrain.exchange
+    omega_m = omega * veh.gear_ratio
+    torque, power = motor.operate(wheel_torque_nm / (veh.gear_ratio * mot.n_motors), omega_m, mot)
+    wheel_torque = torque * mot.n_motors * veh.gear_ratio
+    electrical = mot.n_motors * power
+    acc[_POWER_W] = electrical
+    row[0], row[1], row[2] = v, y[1], wheel_torque / veh.gear_ratio
+    row[3], row[4], row[5] = omega_m * motor.RPM_PER_RADPS, electrical, road
+    acc[_MOTOR_ENERGY_J] += electrical * EXCHANGE_DT
+    acc[_MOTOR_MECH_J] += wheel_torque * omega * EXCHANGE_DT
+    vehicle.advance(y, wheel_torque, brake_force_n, veh, MODEL_DT, STEPS_PER_EXCHANGE)
+
+
 class ModelDrivetrain:
     """The four in-wheel motors as a quasi-steady model (implements ``Drivetrain``)."""
 
@@ -107,6 +143,45 @@ def _module_i_exchange(
     powersources.advance(y, bus_demand, target, fc, bat, MODEL_DT, STEPS_PER_EXCHANGE)
     ctrl[1] += motor_power_w * EXCHANGE_DT
     return drive, brake
+
+
+@njit(cache=True)
+def _direct_exchanges(
+    y1: np.ndarray,
+    ctrl: np.ndarray,
+    row1: np.ndarray,
+    v_ref: np.ndarray,
+    a_ref: np.ndarray,
+    k1: int,
+    y2: np.ndarray,
+    acc2: np.ndarray,
+    row2: np.ndarray,
+    data: np.ndarray,
+    start: int,
+    stop: int,
+    packed1: np.ndarray,
+    packed2: np.ndarray,
+) -> None:
+    """Exchanges ``start..stop-1`` of Module I and Module II (motor model) coupled directly.
+
+    What ``ModuleI.advance`` and ``ModuleII.advance`` do per exchange, in one compiled call
+    for a whole batch: Module I gets Module II's last feedback, Module II its torque demand.
+    Row ``k`` of ``data`` gets both samples after column 0 (``link.direct.SIGNALS`` order);
+    Module I's exchange count starts at ``k1``.
+    """
+    last = len(v_ref) - 1
+    n1 = len(row1)
+    n2 = len(row2)
+    for k in range(start, stop):
+        i = min(k1 + k - start, last)
+        drive, brake = _module_i_exchange(
+            y1, ctrl, row1, v_ref[i], a_ref[i], y2[0], acc2[_POWER_W], packed1
+        )
+        _module_ii_model_exchange(y2, acc2, row2, drive, brake, packed2)
+        for j in range(n1):
+            data[k, 1 + j] = row1[j]
+        for j in range(n2):
+            data[k, 1 + n1 + j] = row2[j]
 
 
 class ModuleI:
@@ -203,19 +278,35 @@ class ModuleII:
         self._packed = pack(preset)
         self.k = 0
         self.y = np.zeros(5)  # v, x, W_traction, W_road, W_brake (see sim.vehicle.advance)
-        self._motor_energy_j = 0.0
-        self._motor_mech_j = 0.0
-        self._power_w = 0.0
-        self._row: tuple[float, ...] = ()
+        self._acc = np.zeros(3)  # last motor power, motor energy drawn, mechanical energy
+        self._row = np.zeros(len(self.SIGNALS))
 
     @property
     def time_s(self) -> float:
         return self.k * EXCHANGE_DT
 
+    @property
+    def has_model_drivetrain(self) -> bool:
+        """The drivetrain is the motor model: an exchange is one compiled call."""
+        return type(self.drivetrain) is ModelDrivetrain
+
     def feedback(self) -> VehicleFeedback:
-        return VehicleFeedback(vehicle_speed_mps=float(self.y[0]), motor_power_w=self._power_w)
+        return VehicleFeedback(
+            vehicle_speed_mps=float(self.y[0]), motor_power_w=float(self._acc[_POWER_W])
+        )
 
     def advance(self, demand: TorqueDemand) -> VehicleFeedback:
+        if self.has_model_drivetrain:
+            _module_ii_model_exchange(
+                self.y,
+                self._acc,
+                self._row,
+                demand.wheel_torque_nm,
+                demand.brake_force_n,
+                self._packed,
+            )
+            self.k += 1
+            return self.feedback()
         veh = self.preset.vehicle
         v = float(self.y[0])
         omega = v / veh.tyre_radius_m
@@ -228,35 +319,67 @@ class ModuleII:
                 interval_s=EXCHANGE_DT,
             )
         )
-        self._power_w = state.electrical_power_w
-        self._row = (
-            v,
-            float(self.y[1]),
-            state.wheel_torque_nm / veh.gear_ratio,
-            state.motor_speed_rpm,
-            state.electrical_power_w,
-            road,
-        )
-        self._motor_energy_j += state.electrical_power_w * EXCHANGE_DT
-        self._motor_mech_j += state.wheel_torque_nm * omega * EXCHANGE_DT
+        acc, row = self._acc, self._row
+        acc[_POWER_W] = state.electrical_power_w
+        row[0], row[1], row[2] = v, self.y[1], state.wheel_torque_nm / veh.gear_ratio
+        row[3], row[4], row[5] = state.motor_speed_rpm, state.electrical_power_w, road
+        acc[_MOTOR_ENERGY_J] += state.electrical_power_w * EXCHANGE_DT
+        acc[_MOTOR_MECH_J] += state.wheel_torque_nm * omega * EXCHANGE_DT
         _vehicle_advance(self.y, state.wheel_torque_nm, demand.brake_force_n, self._packed)
         self.k += 1
         return self.feedback()
 
-    def sample(self) -> tuple[float, ...]:
+    def sample(self) -> np.ndarray:
+        """The last recorded sample, in ``SIGNALS`` order (a view: copy to keep it)."""
         return self._row
 
     def signals(self) -> dict[str, float]:
-        return dict(zip(self.SIGNALS, self._row, strict=True))
+        return dict(zip(self.SIGNALS, self._row.tolist(), strict=True))
 
     def energy(self) -> dict[str, float]:
         veh = self.preset.vehicle
         v = float(self.y[0])
         return {
-            "motor_electrical_j": self._motor_energy_j,
-            "motor_mechanical_j": self._motor_mech_j,
+            "motor_electrical_j": float(self._acc[_MOTOR_ENERGY_J]),
+            "motor_mechanical_j": float(self._acc[_MOTOR_MECH_J]),
             "traction_wheel_j": float(self.y[2]),
             "road_load_j": float(self.y[3]),
             "brake_j": float(self.y[4]),
             "kinetic_j": 0.5 * veh.rotating_mass_factor * veh.mass_kg * v * v,
         }
+
+
+def exchange_direct(m1: ModuleI, m2: ModuleII, data: np.ndarray, start: int, stop: int) -> None:
+    """Exchanges ``start..stop-1`` of ``m1`` and ``m2`` coupled directly (zero delay).
+
+    The same as ``m2.advance(m1.advance(m2.feedback()))`` per exchange with both samples
+    written into ``data[k, 1:]``, bit for bit; with the motor model as drivetrain the whole
+    batch is one compiled call, otherwise (a bench) it goes exchange by exchange.
+    """
+    if m2.has_model_drivetrain:
+        _direct_exchanges(
+            m1.y,
+            m1._ctrl,
+            m1._row,
+            m1._v_ref,
+            m1._a_ref,
+            m1.k,
+            m2.y,
+            m2._acc,
+            m2._row,
+            data,
+            start,
+            stop,
+            m1._params,
+            m2._packed,
+        )
+        m1.k += stop - start
+        m2.k += stop - start
+        return
+    i1 = 1 + len(m1.SIGNALS)
+    i2 = i1 + len(m2.SIGNALS)
+    feedback = m2.feedback()
+    for k in range(start, stop):
+        feedback = m2.advance(m1.advance(feedback))
+        data[k, 1:i1] = m1.sample()
+        data[k, i1:i2] = m2.sample()
