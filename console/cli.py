@@ -19,21 +19,30 @@ from sim.errors import XilbenchError
 COMMANDS = ("configs", "run", "node", "router", "bench_emulator", "compare", "study", "runs")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser with every subcommand, or with only the one of module ``only`` (``COMMANDS``).
+
+    Registering a subcommand imports its module; some import a lot (``bench-emulator`` loads
+    python-can, cantools and the bench emulator: half a second), so a command line that
+    names its subcommand gets a parser with only that one. Its options, help and errors are
+    the same; ``xilbench --help`` and unknown commands still get the full list.
+    """
     parser = argparse.ArgumentParser(
         prog="xilbench",
         description="Operator console for distributed X-in-the-loop FCEV powertrain tests. "
         "With no subcommand, opens the console (TUI).",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMANDS:
+    for name in COMMANDS if only is None else (only,):
         importlib.import_module(f"console.commands.{name}").register(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("RERUN_ANALYTICS", "0")
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    module = {name.replace("_", "-"): name for name in COMMANDS}.get(argv[0]) if argv else None
+    parser = build_parser(module)
     args = parser.parse_args(argv)
     try:
         if args.command is None:
