@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 import threading
@@ -91,8 +92,16 @@ def _options(pairs: list[str]) -> dict[str, str]:
 
 
 def main(args: argparse.Namespace) -> int:
-    from console.recording import RerunRecorder
-    from link.run import FanOut, RunRequest, StopRequest, execute_run
+    # The run's modules (numba, pandas, pyarrow, rerun: some 1,500) stay until exit; the
+    # cycle collector walking them again and again while they load, and on every full
+    # collection afterwards, cost about half a second of a run. They are frozen instead.
+    gc.disable()
+    try:
+        from console.recording import RerunRecorder
+        from link.run import FanOut, RunRequest, StopRequest, execute_run
+    finally:
+        gc.enable()
+    gc.freeze()
 
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(f"--duration must be positive, got {args.duration:g}")
