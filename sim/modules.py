@@ -184,6 +184,50 @@ def _direct_exchanges(
             data[k, 1 + n1 + j] = row2[j]
 
 
+@njit(cache=True)
+def _module_i_exchanges(
+    y: np.ndarray,
+    ctrl: np.ndarray,
+    row: np.ndarray,
+    v_ref: np.ndarray,
+    a_ref: np.ndarray,
+    k0: int,
+    speed: np.ndarray,
+    motor_power: np.ndarray,
+    drive_out: np.ndarray,
+    brake_out: np.ndarray,
+    rows: np.ndarray,
+    packed: np.ndarray,
+) -> None:
+    """``len(speed)`` exchanges of Module I from exchange ``k0``, one feedback each."""
+    last = len(v_ref) - 1
+    for j in range(len(speed)):
+        i = min(k0 + j, last)
+        drive_out[j], brake_out[j] = _module_i_exchange(
+            y, ctrl, row, v_ref[i], a_ref[i], speed[j], motor_power[j], packed
+        )
+        rows[j, :] = row
+
+
+@njit(cache=True)
+def _module_ii_model_exchanges(
+    y: np.ndarray,
+    acc: np.ndarray,
+    row: np.ndarray,
+    torque: np.ndarray,
+    brake: np.ndarray,
+    speed_out: np.ndarray,
+    power_out: np.ndarray,
+    rows: np.ndarray,
+    packed: np.ndarray,
+) -> None:
+    """``len(torque)`` exchanges of Module II (motor model), one demand each."""
+    for j in range(len(torque)):
+        _module_ii_model_exchange(y, acc, row, torque[j], brake[j], packed)
+        speed_out[j], power_out[j] = y[0], acc[_POWER_W]
+        rows[j, :] = row
+
+
 class ModuleI:
     """Driver, ECU, EMS, fuel cell and battery."""
 
@@ -237,6 +281,39 @@ class ModuleI:
         )
         self.k += 1
         return TorqueDemand(wheel_torque_nm=drive, brake_force_n=brake)
+
+    def advance_many(
+        self, speed_mps: np.ndarray, motor_power_w: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``len(speed_mps)`` exchanges in one compiled call, one feedback per exchange.
+
+        The same as calling ``advance`` with ``VehicleFeedback(speed_mps[j],
+        motor_power_w[j])`` for each j, to the last bit; returns the torque demands, the
+        brake forces and the samples (one row per exchange, ``SIGNALS`` order). For a node
+        that has the peer's feedback for several exchanges at once (accelerated mode).
+        """
+        speed = np.ascontiguousarray(speed_mps, dtype=np.float64)
+        power = np.ascontiguousarray(motor_power_w, dtype=np.float64)
+        n = len(speed)
+        drive, brake = np.empty(n), np.empty(n)
+        rows = np.empty((n, len(self.SIGNALS)))
+        if n:
+            _module_i_exchanges(
+                self.y,
+                self._ctrl,
+                self._row,
+                self._v_ref,
+                self._a_ref,
+                self.k,
+                speed,
+                power,
+                drive,
+                brake,
+                rows,
+                self._params,
+            )
+        self.k += n
+        return drive, brake, rows
 
     def sample(self) -> np.ndarray:
         """The last recorded sample, in ``SIGNALS`` order (a view: copy to keep it)."""
@@ -328,6 +405,34 @@ class ModuleII:
         _vehicle_advance(self.y, state.wheel_torque_nm, demand.brake_force_n, self._packed)
         self.k += 1
         return self.feedback()
+
+    def advance_many(
+        self, torque_nm: np.ndarray, brake_n: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``len(torque_nm)`` exchanges, one torque demand each: (speeds, motor powers, rows).
+
+        The same as calling ``advance`` with ``TorqueDemand(torque_nm[j], brake_n[j])`` for
+        each j, to the last bit: with the motor model one compiled call, with a bench one
+        exchange after the other. The speeds and powers are the feedback after each exchange;
+        rows are the samples (``SIGNALS`` order).
+        """
+        torque = np.ascontiguousarray(torque_nm, dtype=np.float64)
+        brake = np.ascontiguousarray(brake_n, dtype=np.float64)
+        n = len(torque)
+        speed, power = np.empty(n), np.empty(n)
+        rows = np.empty((n, len(self.SIGNALS)))
+        if not self.has_model_drivetrain:
+            for j in range(n):
+                fb = self.advance(TorqueDemand(float(torque[j]), float(brake[j])))
+                speed[j], power[j] = fb.vehicle_speed_mps, fb.motor_power_w
+                rows[j] = self._row
+            return speed, power, rows
+        if n:
+            _module_ii_model_exchanges(
+                self.y, self._acc, self._row, torque, brake, speed, power, rows, self._packed
+            )
+        self.k += n
+        return speed, power, rows
 
     def sample(self) -> np.ndarray:
         """The last recorded sample, in ``SIGNALS`` order (a view: copy to keep it)."""
