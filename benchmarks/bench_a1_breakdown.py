@@ -38,7 +38,10 @@ def mark(name):
 mark("start")
 import console.cli
 mark("import console.cli")
-console.cli.build_parser("run")
+try:
+    console.cli.build_parser("run")  # what `xilbench run` builds
+except TypeError:  # a revision whose parser always registers every subcommand
+    console.cli.build_parser()
 mark("build the CLI parser (subcommand modules)")
 import numpy
 mark("import numpy")
