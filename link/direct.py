@@ -14,8 +14,9 @@ import numpy as np
 from sim.coupling import Drivetrain
 from sim.cycles import DriveCycle
 from sim.errors import XilbenchError
-from sim.modules import EXCHANGE_DT, ModuleI, ModuleII, exchange_direct
+from sim.modules import ModuleI, ModuleII, exchange_direct
 from sim.params import Preset
+from sim.units import EXCHANGE_DT
 
 SIGNALS = ("time_s", *ModuleI.SIGNALS, *ModuleII.SIGNALS, "rtt_s")
 

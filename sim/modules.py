@@ -13,9 +13,8 @@ Time is always ``k · EXCHANGE_DT`` from the integer exchange count, never a run
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
-from sim import driver, ecu, ems, fuelcell, motor, powersources, vehicle
+from sim import kernels, powersources
 from sim.coupling import (
     Drivetrain,
     DrivetrainCommand,
@@ -24,59 +23,8 @@ from sim.coupling import (
     VehicleFeedback,
 )
 from sim.cycles import DriveCycle
-from sim.params import Preset, pack, unpack
-from sim.units import EXCHANGE_DT, MODEL_DT, RPM_PER_RADPS, STEPS_PER_EXCHANGE
-
-
-@njit(cache=True)
-def _motor_operate(torque_cmd: float, omega: float, packed: np.ndarray) -> tuple[float, float]:
-    return motor.operate(torque_cmd, omega, unpack(packed)[1])
-
-
-@njit(cache=True)
-def _road_load(v: float, packed: np.ndarray) -> float:
-    return vehicle.road_load(v, unpack(packed)[0])
-
-
-@njit(cache=True)
-def _vehicle_advance(y: np.ndarray, drive_nm: float, brake_n: float, packed: np.ndarray) -> None:
-    vehicle.advance(y, drive_nm, brake_n, unpack(packed)[0], MODEL_DT, STEPS_PER_EXCHANGE)
-
-
-# Module II's accumulators (``ModuleII._acc``): last motor power and the two energy integrals.
-_POWER_W, _MOTOR_ENERGY_J, _MOTOR_MECH_J = range(3)
-
-
-@njit(cache=True)
-def _module_ii_model_exchange(
-    y: np.ndarray,
-    acc: np.ndarray,
-    row: np.ndarray,
-    wheel_torque_nm: float,
-    brake_force_n: float,
-    packed: np.ndarray,
-) -> None:
-    """One exchange of Module II with the motor model as its drivetrain, in one compiled call.
-
-    The same operations in the same order as ``ModuleII.advance`` on ``ModelDrivetrain``
-    (results identical to the last bit); writes the sample into ``row`` (``ModuleII.SIGNALS``
-    order) and updates ``acc`` (``_POWER_W``, ``_MOTOR_ENERGY_J``, ``_MOTOR_MECH_J``).
-    """
-    veh, mot, _, _, _, _ = unpack(packed)
-    v = y[0]
-    omega = v / veh.tyre_radius_m
-    road = vehicle.road_load(v, veh)
-    # ModelDrivetrain.exchange
-    omega_m = omega * veh.gear_ratio
-    torque, power = motor.operate(wheel_torque_nm / (veh.gear_ratio * mot.n_motors), omega_m, mot)
-    wheel_torque = torque * mot.n_motors * veh.gear_ratio
-    electrical = mot.n_motors * power
-    acc[_POWER_W] = electrical
-    row[0], row[1], row[2] = v, y[1], wheel_torque / veh.gear_ratio
-    row[3], row[4], row[5] = omega_m * motor.RPM_PER_RADPS, electrical, road
-    acc[_MOTOR_ENERGY_J] += electrical * EXCHANGE_DT
-    acc[_MOTOR_MECH_J] += wheel_torque * omega * EXCHANGE_DT
-    vehicle.advance(y, wheel_torque, brake_force_n, veh, MODEL_DT, STEPS_PER_EXCHANGE)
+from sim.params import Preset, pack
+from sim.units import EXCHANGE_DT, RPM_PER_RADPS
 
 
 class ModelDrivetrain:
@@ -90,7 +38,7 @@ class ModelDrivetrain:
     def exchange(self, command: DrivetrainCommand) -> DrivetrainState:
         p = self.motor
         omega = command.wheel_speed_radps * self.gear_ratio
-        torque, power = _motor_operate(
+        torque, power = kernels.motor_operate(
             command.wheel_torque_nm / (self.gear_ratio * p.n_motors), omega, self._packed
         )
         return DrivetrainState(
@@ -101,126 +49,6 @@ class ModelDrivetrain:
 
     def close(self) -> None:
         """A model has nothing to make safe."""
-
-
-@njit(cache=True)
-def _module_i_exchange(
-    y: np.ndarray,
-    ctrl: np.ndarray,
-    row: np.ndarray,
-    v_ref: float,
-    a_ref: float,
-    v: float,
-    motor_power_w: float,
-    packed: np.ndarray,
-) -> tuple[float, float]:
-    """One exchange of Module I: controllers at the start, then the plant over the interval.
-
-    One compiled call per exchange, parameters as one packed vector (``sim.params.pack``):
-    each call from Python costs far more than the work, and this runs 180,001 times per
-    cycle. Writes the sample into ``row`` (``ModuleI.SIGNALS`` order) and returns
-    (drive torque, brake force).
-    """
-    veh, mot, fc, bat, drv, em = unpack(packed)
-    force, ctrl[0] = driver.force_demand(v_ref, a_ref, v, ctrl[0], EXCHANGE_DT, drv, veh)
-    bus_demand = motor_power_w + em.auxiliary_power_w
-    i_fc, u_fc, p_fc, i_b, u_b, p_b = powersources.outputs(y, bus_demand, fc, bat)
-    drive, brake = ecu.command(
-        force, v, u_b, fc.dcdc_efficiency * p_fc, em.auxiliary_power_w, veh, mot, bat
-    )
-    soc = y[powersources.SOC]
-    target = ems.fuel_cell_target(bus_demand, soc, em, fc)
-    row[0], row[1], row[2], row[3] = v_ref, drive, brake, bus_demand
-    row[4], row[5], row[6], row[7] = p_fc, target, i_fc, u_fc
-    row[8] = u_fc / fc.cells / fuelcell.LHV_VOLTAGE_V if i_fc > 0.0 else 0.0
-    row[9], row[10], row[11], row[12] = y[powersources.H2_G], p_b, i_b, u_b
-    row[13], row[14] = soc * 100.0, y[powersources.TEMP_C]
-    powersources.advance(y, bus_demand, target, fc, bat, MODEL_DT, STEPS_PER_EXCHANGE)
-    ctrl[1] += motor_power_w * EXCHANGE_DT
-    return drive, brake
-
-
-@njit(cache=True)
-def _direct_exchanges(
-    y1: np.ndarray,
-    ctrl: np.ndarray,
-    row1: np.ndarray,
-    v_ref: np.ndarray,
-    a_ref: np.ndarray,
-    k1: int,
-    y2: np.ndarray,
-    acc2: np.ndarray,
-    row2: np.ndarray,
-    data: np.ndarray,
-    start: int,
-    stop: int,
-    packed1: np.ndarray,
-    packed2: np.ndarray,
-) -> None:
-    """Exchanges ``start..stop-1`` of Module I and Module II (motor model) coupled directly.
-
-    What ``ModuleI.advance`` and ``ModuleII.advance`` do per exchange, in one compiled call
-    for a whole batch: Module I gets Module II's last feedback, Module II its torque demand.
-    Row ``k`` of ``data`` gets both samples after column 0 (``link.direct.SIGNALS`` order);
-    Module I's exchange count starts at ``k1``.
-    """
-    last = len(v_ref) - 1
-    n1 = len(row1)
-    n2 = len(row2)
-    for k in range(start, stop):
-        i = min(k1 + k - start, last)
-        drive, brake = _module_i_exchange(
-            y1, ctrl, row1, v_ref[i], a_ref[i], y2[0], acc2[_POWER_W], packed1
-        )
-        _module_ii_model_exchange(y2, acc2, row2, drive, brake, packed2)
-        for j in range(n1):
-            data[k, 1 + j] = row1[j]
-        for j in range(n2):
-            data[k, 1 + n1 + j] = row2[j]
-
-
-@njit(cache=True)
-def _module_i_exchanges(
-    y: np.ndarray,
-    ctrl: np.ndarray,
-    row: np.ndarray,
-    v_ref: np.ndarray,
-    a_ref: np.ndarray,
-    k0: int,
-    speed: np.ndarray,
-    motor_power: np.ndarray,
-    drive_out: np.ndarray,
-    brake_out: np.ndarray,
-    rows: np.ndarray,
-    packed: np.ndarray,
-) -> None:
-    """``len(speed)`` exchanges of Module I from exchange ``k0``, one feedback each."""
-    last = len(v_ref) - 1
-    for j in range(len(speed)):
-        i = min(k0 + j, last)
-        drive_out[j], brake_out[j] = _module_i_exchange(
-            y, ctrl, row, v_ref[i], a_ref[i], speed[j], motor_power[j], packed
-        )
-        rows[j, :] = row
-
-
-@njit(cache=True)
-def _module_ii_model_exchanges(
-    y: np.ndarray,
-    acc: np.ndarray,
-    row: np.ndarray,
-    torque: np.ndarray,
-    brake: np.ndarray,
-    speed_out: np.ndarray,
-    power_out: np.ndarray,
-    rows: np.ndarray,
-    packed: np.ndarray,
-) -> None:
-    """``len(torque)`` exchanges of Module II (motor model), one demand each."""
-    for j in range(len(torque)):
-        _module_ii_model_exchange(y, acc, row, torque[j], brake[j], packed)
-        speed_out[j], power_out[j] = y[0], acc[_POWER_W]
-        rows[j, :] = row
 
 
 class ModuleI:
@@ -264,7 +92,7 @@ class ModuleI:
 
     def advance(self, feedback: VehicleFeedback) -> TorqueDemand:
         k = min(self.k, len(self._v_ref) - 1)
-        drive, brake = _module_i_exchange(
+        drive, brake = kernels.module_i_exchange(
             self.y,
             self._ctrl,
             self._row,
@@ -293,7 +121,7 @@ class ModuleI:
         drive, brake = np.empty(n), np.empty(n)
         rows = np.empty((n, len(self.SIGNALS)))
         if n:
-            _module_i_exchanges(
+            kernels.module_i_exchanges(
                 self.y,
                 self._ctrl,
                 self._row,
@@ -364,12 +192,12 @@ class ModuleII:
 
     def feedback(self) -> VehicleFeedback:
         return VehicleFeedback(
-            vehicle_speed_mps=float(self.y[0]), motor_power_w=float(self._acc[_POWER_W])
+            vehicle_speed_mps=float(self.y[0]), motor_power_w=float(self._acc[kernels.POWER_W])
         )
 
     def advance(self, demand: TorqueDemand) -> VehicleFeedback:
         if self.has_model_drivetrain:
-            _module_ii_model_exchange(
+            kernels.module_ii_model_exchange(
                 self.y,
                 self._acc,
                 self._row,
@@ -382,7 +210,7 @@ class ModuleII:
         veh = self.preset.vehicle
         v = float(self.y[0])
         omega = v / veh.tyre_radius_m
-        road = _road_load(v, self._packed)
+        road = kernels.road_load(v, self._packed)
         state = self.drivetrain.exchange(
             DrivetrainCommand(
                 wheel_torque_nm=demand.wheel_torque_nm,
@@ -392,12 +220,12 @@ class ModuleII:
             )
         )
         acc, row = self._acc, self._row
-        acc[_POWER_W] = state.electrical_power_w
+        acc[kernels.POWER_W] = state.electrical_power_w
         row[0], row[1], row[2] = v, self.y[1], state.wheel_torque_nm / veh.gear_ratio
         row[3], row[4], row[5] = state.motor_speed_rpm, state.electrical_power_w, road
-        acc[_MOTOR_ENERGY_J] += state.electrical_power_w * EXCHANGE_DT
-        acc[_MOTOR_MECH_J] += state.wheel_torque_nm * omega * EXCHANGE_DT
-        _vehicle_advance(self.y, state.wheel_torque_nm, demand.brake_force_n, self._packed)
+        acc[kernels.MOTOR_ENERGY_J] += state.electrical_power_w * EXCHANGE_DT
+        acc[kernels.MOTOR_MECH_J] += state.wheel_torque_nm * omega * EXCHANGE_DT
+        kernels.vehicle_advance(self.y, state.wheel_torque_nm, demand.brake_force_n, self._packed)
         self.k += 1
         return self.feedback()
 
@@ -423,7 +251,7 @@ class ModuleII:
                 rows[j] = self._row
             return speed, power, rows
         if n:
-            _module_ii_model_exchanges(
+            kernels.module_ii_model_exchanges(
                 self.y, self._acc, self._row, torque, brake, speed, power, rows, self._packed
             )
         self.k += n
@@ -440,8 +268,8 @@ class ModuleII:
         veh = self.preset.vehicle
         v = float(self.y[0])
         return {
-            "motor_electrical_j": float(self._acc[_MOTOR_ENERGY_J]),
-            "motor_mechanical_j": float(self._acc[_MOTOR_MECH_J]),
+            "motor_electrical_j": float(self._acc[kernels.MOTOR_ENERGY_J]),
+            "motor_mechanical_j": float(self._acc[kernels.MOTOR_MECH_J]),
             "traction_wheel_j": float(self.y[2]),
             "road_load_j": float(self.y[3]),
             "brake_j": float(self.y[4]),
@@ -457,7 +285,7 @@ def exchange_direct(m1: ModuleI, m2: ModuleII, data: np.ndarray, start: int, sto
     batch is one compiled call, otherwise (a bench) it goes exchange by exchange.
     """
     if m2.has_model_drivetrain:
-        _direct_exchanges(
+        kernels.direct_exchanges(
             m1.y,
             m1._ctrl,
             m1._row,
