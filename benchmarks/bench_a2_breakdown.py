@@ -31,7 +31,8 @@ import json, sys, time
 T0 = time.time()
 t = time.perf_counter
 start = t()
-import console.cli, console.recording, link.run, link.netrun, link.controller
+import console.cli, console.recording, link.run, link.netrun, link.controller, link.finish
+import link.local_nodes
 import store.writer as W
 imported = t()
 acc = {}
@@ -56,13 +57,14 @@ C.run = run
 C._start_nodes = timed("start the node processes until both are present", C._start_nodes)
 C._handshake = timed("handshake: HELLO until both READY (modules built)", C._handshake)
 C._follow = timed("exchange loop: START until both DONE, all rows in", C._follow)
-C._reap = timed("stop the nodes, wait for them to exit", C._reap)
+N = link.local_nodes.LocalNodes
+N.reap = timed("stop the nodes, wait for them to exit", N.reap)
 orig_open = link.controller.open_session
 link.controller.open_session = timed("open the controller's session", orig_open)
 R = console.recording.RerunRecorder
 R.on_samples = timed("recording: send samples (Zenoh callback thread)", R.on_samples)
 R.on_finish = timed("recording: flush and close", R.on_finish)
-link.netrun.trace_check = timed("WLTP trace check", link.netrun.trace_check)
+link.finish.trace_check = timed("WLTP trace check", link.finish.trace_check)
 orig_table = W.RunWriter.write_table
 def write_table(self, name, frame):
     t0 = t()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
 import zenoh
 
 from link import keys
@@ -94,6 +95,17 @@ class CouplingChannel:
             chunk = records[i : i + w.MAX_RECORDS]
             self._out.put(
                 w.encode_coupling(
+                    self._kind_out, self.plan.run_id, self.next_seq(), step, self.clock(), chunk
+                )
+            )
+
+    def send_block(self, records: np.ndarray) -> None:
+        """Records held as ``wire.COUPLING_DTYPE`` (accelerated), the same messages as ``send``."""
+        for i in range(0, len(records), w.MAX_RECORDS):
+            chunk = records[i : i + w.MAX_RECORDS]
+            step = int(chunk["step"][-1])
+            self._out.put(
+                w.encode_coupling_block(
                     self._kind_out, self.plan.run_id, self.next_seq(), step, self.clock(), chunk
                 )
             )

@@ -25,7 +25,7 @@ from link.delay import LinkDraw
 from link.holdqueue import HoldQueue
 from link.runstate import RunState
 from link.schedule import Schedule
-from link.steppers import INITIAL_INCOMING, Coupling, from_values
+from link.steppers import INITIAL_INCOMING, Coupling, from_values, to_values
 from link.tables import TablePublisher
 
 
@@ -90,6 +90,18 @@ class AcceleratedInbox(Inbox):
             flags = w.FLAG_LATE if self.schedule.superseded[r.seq] else 0
             arrival = r.sent_ns + int(self.delay_ns[r.seq])
             self.pending_echoes.append(w.EchoRecord(r.seq, r.sent_ns, arrival, flags))
+
+    def block_values(self, needed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The incoming values of the leading exchanges of ``needed`` whose records are here
+        (at least the first, which the caller waited for); −1: the peer's initial state."""
+        first_missing = np.flatnonzero((needed >= 0) & ~self.got[np.maximum(needed, 0)])
+        m = int(first_missing[0]) if len(first_missing) else len(needed)
+        idx = needed[: max(m, 1)]
+        a0, b0 = to_values(INITIAL_INCOMING[self.role])
+        with self.state.cond:  # a record's values are stored after it is marked received
+            a = np.where(idx >= 0, self.a[np.maximum(idx, 0)], a0)
+            b = np.where(idx >= 0, self.b[np.maximum(idx, 0)], b0)
+        return a, b
 
     def value(self, s: int) -> Coupling:
         """Record ``s`` as the receiver's coupling signal (−1: the peer's initial state)."""

@@ -25,11 +25,6 @@ LATE_NS = 1_000_000
 """A real-time exchange that starts more than one model step (1 ms) after its due time is late."""
 
 
-def _send_batch(run: NodeRun, outbox: list[w.CouplingRecord]) -> None:
-    if outbox:
-        run.channel.send(outbox[-1].step, outbox)
-
-
 def record(run: NodeRun, k: int) -> None:
     row = {"time_s": k * EXCHANGE_DT, **run.stepper.signals()}  # as the direct run: k * 0.01
     run.tables.signals.add(k, row)
@@ -41,25 +36,28 @@ def run_accelerated(run: NodeRun, inbox: AcceleratedInbox) -> int:
 
     That is conservative synchronization: a node never uses a sample before it would have
     arrived and never misses one that would have; the result depends only on the seed. The
-    lookahead the delay allows is used by batching outgoing records.
+    exchanges whose records are all here are stepped as one block (one compiled call for the
+    models); the lookahead the delay allows is used by batching outgoing records.
     """
     state, plan, stepper = run.state, run.plan, run.stepper
-    outbox: list[w.CouplingRecord] = []
+    outbox = Outbox(run)
     first = stepper.initial_output()
     if first is not None:  # Module II's feedback at t = 0 is record 0
-        outbox.append(w.CouplingRecord(0, 0, 0, *to_values(first)))
+        outbox.add(np.zeros(1, dtype=np.int64), *(np.array([v]) for v in to_values(first)))
     out_shift = 1 if run.role == w.Role.II else 0
     needed = inbox.schedule.needed
     got = inbox.got
     clock = run.clock
+    n = plan.n_exchanges
+    names = ["time_s", *stepper.columns]
     progress_timeout_ns = int(plan.peer_timeout_s * 1e9)
     with state.cond:
         state.last_rx_ns = clock()  # the silence clock starts with the run, not the setup
-    for k in range(plan.n_exchanges):
+    k = 0
+    while k < n:
         s = int(needed[k])
         if s >= 0 and not got[s]:
-            _send_batch(run, outbox)
-            outbox = []
+            outbox.send()
             run.tables.publish_link()
             t_wait = clock()
             with state.cond:
@@ -73,15 +71,47 @@ def run_accelerated(run: NodeRun, inbox: AcceleratedInbox) -> int:
         state.check_abort()
         if state.stop_requested:
             return k
-        a, b = to_values(stepper.step(inbox.value(s)))
-        seq = k + out_shift
-        outbox.append(w.CouplingRecord(seq, seq, seq * EXCHANGE_NS, a, b))
+        a_in, b_in = inbox.block_values(needed[k : min(n, k + FLUSH_RECORDS)])
+        a_out, b_out, rows = stepper.step_block(a_in, b_in)
+        steps = np.arange(k, k + len(a_in), dtype=np.int64)
+        outbox.add(steps + out_shift, a_out, b_out)
         if len(outbox) >= FLUSH_RECORDS:
-            _send_batch(run, outbox)
-            outbox = []
-        record(run, k)
-    _send_batch(run, outbox)
-    return plan.n_exchanges
+            outbox.send()
+        block = np.empty((len(steps), len(names)))
+        block[:, 0] = steps * EXCHANGE_DT  # as the direct run: k * 0.01
+        block[:, 1:] = rows
+        run.tables.signals.add_block(k, names, block)
+        run.tables.publish(run.tables.signals)
+        k += len(a_in)
+    outbox.send()
+    return n
+
+
+class Outbox:
+    """Accelerated: outgoing records collected as arrays, sent in one message each flush."""
+
+    def __init__(self, run: NodeRun) -> None:
+        self.run = run
+        self.blocks: list[np.ndarray] = []
+        self.count = 0
+
+    def __len__(self) -> int:
+        return self.count
+
+    def add(self, seqs: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
+        block = np.empty(len(seqs), dtype=w.COUPLING_DTYPE)
+        block["seq"] = block["step"] = seqs
+        block["sent_ns"] = seqs * EXCHANGE_NS  # virtual send time of record s: s · 10 ms
+        block["a"], block["b"] = a, b
+        self.blocks.append(block)
+        self.count += len(block)
+
+    def send(self) -> None:
+        if not self.count:
+            return
+        records = self.blocks[0] if len(self.blocks) == 1 else np.concatenate(self.blocks)
+        self.run.channel.send_block(records)
+        self.blocks, self.count = [], 0
 
 
 def run_realtime(run: NodeRun, inbox: RealtimeInbox) -> int:

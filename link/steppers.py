@@ -10,6 +10,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol
 
+import numpy as np
+
 from link.wire import Role
 from sim.coupling import Drivetrain, TorqueDemand, VehicleFeedback
 from sim.errors import BenchError, RunAbortedError
@@ -42,6 +44,9 @@ def from_values(receiver: Role, a: float, b: float) -> Coupling:
 
 
 class Stepper(Protocol):
+    columns: tuple[str, ...]
+    """The names of ``signals()``, in order (the node's signals table after ``time_s``)."""
+
     def initial_output(self) -> Coupling | None:
         """What the module sends before its first step (Module II's feedback at t = 0)."""
         ...
@@ -49,6 +54,12 @@ class Stepper(Protocol):
     def step(self, incoming: Any) -> Coupling: ...
 
     def signals(self) -> dict[str, float]: ...
+
+    def step_block(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``len(a)`` steps with incoming values (a[j], b[j]) (``to_values`` order): the
+        outgoing values and one signals row per step (``columns`` order) — the same as
+        ``len(a)`` calls of ``step`` and ``signals``, to the last bit."""
+        ...
 
     def health(self) -> dict[str, Any] | None:
         """Hardware health for run.json (the bench's), or None."""
@@ -66,12 +77,16 @@ class ModuleIStepper:
         from sim.modules import ModuleI
 
         self.module = ModuleI(plan.preset, plan.cycle, plan.duration_s)
+        self.columns: tuple[str, ...] = ModuleI.SIGNALS
 
     def initial_output(self) -> Coupling | None:
         return None
 
     def step(self, incoming: VehicleFeedback) -> TorqueDemand:
         return self.module.advance(incoming)
+
+    def step_block(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.module.advance_many(a, b)
 
     def signals(self) -> dict[str, float]:
         return self.module.signals()
@@ -103,6 +118,7 @@ class ModuleIIStepper:
         from sim.modules import ModuleII
 
         self.module = ModuleII(plan.preset, drivetrain=drivetrain)
+        self.columns: tuple[str, ...] = ModuleII.SIGNALS
         self._extra_signals = extra_signals
         self._health = health
         self._final_health: dict[str, Any] | None = None
@@ -115,6 +131,15 @@ class ModuleIIStepper:
     def step(self, incoming: TorqueDemand) -> VehicleFeedback:
         try:
             return self.module.advance(incoming)
+        except BenchError as err:
+            raise RunAbortedError(plain_bench_error(err)) from err
+
+    def step_block(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self._extra_signals is not None:
+            # Blocks are for virtual time; a plan with the bench is real time only.
+            raise NotImplementedError("the bench steps in real time, one exchange at a time")
+        try:
+            return self.module.advance_many(a, b)
         except BenchError as err:
             raise RunAbortedError(plain_bench_error(err)) from err
 
@@ -139,6 +164,21 @@ class ModuleIIStepper:
             # After the close: the health then also counts the safe stop of the close.
             if self._health is not None:
                 self._final_health = self._health()
+
+
+def step_each(
+    stepper: Stepper, receiver: Role, a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``step_block`` for a stepper without a compiled one: step by step."""
+    out_a, out_b = np.empty(len(a)), np.empty(len(a))
+    rows = np.empty((len(a), len(stepper.columns)))
+    for j in range(len(a)):
+        out_a[j], out_b[j] = to_values(
+            stepper.step(from_values(receiver, float(a[j]), float(b[j])))
+        )
+        row = stepper.signals()
+        rows[j] = [row[name] for name in stepper.columns]
+    return out_a, out_b, rows
 
 
 def plain_bench_error(err: BenchError) -> str:

@@ -21,30 +21,57 @@ from link import wire as w
 
 @dataclass
 class TableRows:
-    """Rows of one table of one node (columns fixed by the first row)."""
+    """Rows of one table of one node (columns fixed by the first row or block)."""
 
     table: w.Table
     role: w.Role
     names: list[str] = field(default_factory=list)
     rows: list[tuple[float, ...]] = field(default_factory=list)
+    """Rows added one at a time (real time), not yet in ``blocks``."""
+    blocks: list[np.ndarray] = field(default_factory=list)
+    """Row blocks (accelerated: one per stepped block), in order."""
+    pending: int = 0
     first_step: int = 0
     published: int = 0
+
+    def __len__(self) -> int:
+        return self.pending
 
     def add(self, step: int, row: dict[str, float]) -> None:
         if not self.names:
             self.names = list(row)
-        if not self.rows:
+        if not self.pending:
             self.first_step = step
         self.rows.append(tuple(float(row.get(n, np.nan)) for n in self.names))
+        self.pending += 1
+
+    def add_block(self, first_step: int, names: list[str], block: np.ndarray) -> None:
+        """Consecutive rows from ``first_step`` on, columns ``names`` (as the first block's)."""
+        if not self.names:
+            self.names = list(names)
+        elif names != self.names:
+            raise ValueError(f"{self.table.name}: columns changed within a run")
+        if not self.pending:
+            self.first_step = first_step
+        self._rows_to_block()
+        self.blocks.append(block)
+        self.pending += len(block)
+
+    def _rows_to_block(self) -> None:
+        if self.rows:
+            arr = np.array(self.rows, dtype=np.float64).reshape(len(self.rows), len(self.names))
+            self.blocks.append(arr)
+            self.rows = []
 
     def take(self) -> w.TableBatch | None:
-        if not self.rows:
+        if not self.pending:
             return None
-        arr = np.array(self.rows, dtype=np.float64).reshape(len(self.rows), len(self.names))
-        cols = {n: arr[:, i] for i, n in enumerate(self.names)}
+        self._rows_to_block()
+        arr = self.blocks[0] if len(self.blocks) == 1 else np.concatenate(self.blocks)
+        cols = {n: np.ascontiguousarray(arr[:, i]) for i, n in enumerate(self.names)}
         batch = w.TableBatch(self.table, self.role, self.first_step, cols)
-        self.published += len(self.rows)
-        self.rows = []
+        self.published += self.pending
+        self.blocks, self.pending = [], 0
         return batch
 
 
@@ -78,7 +105,7 @@ class TablePublisher:
             self.link.add(step, row)
 
     def publish(self, rows: TableRows, force: bool = False) -> None:
-        if not force and len(rows.rows) < self.rows_per_batch:
+        if not force and len(rows) < self.rows_per_batch:
             return
         batch = rows.take()
         if batch is None:
@@ -92,7 +119,7 @@ class TablePublisher:
 
     def publish_link(self, force: bool = False) -> None:
         with self.link_lock:
-            if force or len(self.link.rows) >= self.rows_per_batch:
+            if force or len(self.link) >= self.rows_per_batch:
                 self.publish(self.link, force=True)
 
     def flush(self) -> None:

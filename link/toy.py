@@ -5,12 +5,19 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
+from link.steppers import step_each
+from link.wire import Role
 from sim.coupling import TorqueDemand, VehicleFeedback
 from sim.units import EXCHANGE_DT as DT
 
 
 class ToyI:
     """Driver: wheel torque [N·m] proportional to the speed error against a 1 m/s² ramp."""
+
+    columns: tuple[str, ...] = ("vehicle_speed_ref_mps", "toy_torque_demand_nm", "toy_power_seen_w")
+    receiver = Role.I
 
     def __init__(self) -> None:
         self.k = 0
@@ -35,6 +42,9 @@ class ToyI:
     def signals(self) -> dict[str, float]:
         return self.row
 
+    def step_block(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return step_each(self, self.receiver, a, b)
+
     def health(self) -> dict[str, Any] | None:
         return None
 
@@ -44,6 +54,9 @@ class ToyI:
 
 class ToyII:
     """Vehicle: 1000 kg on a 0.3 m wheel, m·dv/dt = T/r − 20·v."""
+
+    columns: tuple[str, ...] = ("vehicle_speed_mps", "motor_torque_nm", "motor_power_w")
+    receiver = Role.II
 
     def __init__(self) -> None:
         self.v = 0.0
@@ -66,6 +79,9 @@ class ToyII:
 
     def signals(self) -> dict[str, float]:
         return self.row
+
+    def step_block(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return step_each(self, self.receiver, a, b)
 
     def health(self) -> dict[str, Any] | None:
         return None

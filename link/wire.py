@@ -175,6 +175,25 @@ def encode_coupling(
     return b"".join(parts)
 
 
+COUPLING_DTYPE = np.dtype(
+    [("seq", "<u4"), ("step", "<u4"), ("sent_ns", "<i8"), ("a", "<f8"), ("b", "<f8")]
+)
+"""One coupling record as a packed numpy record: the same 32 bytes as ``_COUPLING``."""
+
+
+def encode_coupling_block(
+    kind: Kind, run_id: str, seq: int, step: int, sent_ns: int, records: np.ndarray
+) -> bytes:
+    """``encode_coupling`` for records held in an array of ``COUPLING_DTYPE`` (byte for byte
+    the same message), without a Python object per record."""
+    if kind not in _COUPLING_KINDS:
+        raise ValueError(f"{kind!r} is not a coupling kind")
+    if records.dtype != COUPLING_DTYPE or not 0 < len(records) <= MAX_RECORDS:
+        raise ValueError("a coupling block holds 1..65535 records of COUPLING_DTYPE")
+    head = _header(kind, run_id, seq, step, sent_ns) + _COUNT.pack(len(records))
+    return head + np.ascontiguousarray(records).tobytes()
+
+
 def encode_echo(run_id: str, seq: int, step: int, sent_ns: int, records: list[EchoRecord]) -> bytes:
     if not 0 < len(records) <= MAX_RECORDS:
         raise ValueError("an echo message holds 1..65535 records")
