@@ -1,6 +1,6 @@
 """Accelerated A2 over the full WLTC class 3b with the two nodes in separate processes.
 
-Goal (issue 3): at least 100× real time. Baseline in the same run: A1 (both modules in one
+Goal: at least 150× real time (the whole command: `bench_a2_breakdown.py`). Baseline in the same run: A1 (both modules in one
 process, no link). Also measures the zero-delay lock step (one roundtrip per exchange) on a
 shorter stretch with ``--lockstep-duration``.
 
@@ -74,8 +74,8 @@ def main() -> None:
         f"{loop0 / m0['samples'] * 1e6:.0f} us per exchange"
     )
     print(
-        f"ratio A2 run / A1 run wall: {wall2 / wall1:.2f}; goal >= 100x: "
-        f"{'met' if sim / wall2 >= 100 else 'NOT met'}"
+        f"ratio A2 run / A1 run wall: {wall2 / wall1:.2f}; goal >= 150x: "
+        f"{'met' if sim / wall2 >= 150 else 'NOT met'}"
     )
 
 

@@ -56,12 +56,13 @@ class Inbox:
             if self.got[s]:
                 counters.duplicates += 1
                 continue
-            self.got[s] = True
             counters.received += 1
-            if self.emulate and self.lost[s]:
+            if not (self.emulate and self.lost[s]):
+                self._arrived(r, now_ns)
+            else:
                 counters.lost_emulated += 1
-                continue
-            self._arrived(r, now_ns)
+            # Marked last: the loop reads a record's values once it sees it marked, unlocked.
+            self.got[s] = True
 
     def take_echoes(self) -> list[w.EchoRecord]:
         echoes, self.pending_echoes = self.pending_echoes, []

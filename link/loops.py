@@ -71,18 +71,26 @@ def run_accelerated(run: NodeRun, inbox: AcceleratedInbox) -> int:
         state.check_abort()
         if state.stop_requested:
             return k
-        a_in, b_in = inbox.block_values(needed[k : min(n, k + FLUSH_RECORDS)])
-        a_out, b_out, rows = stepper.step_block(a_in, b_in)
-        steps = np.arange(k, k + len(a_in), dtype=np.int64)
-        outbox.add(steps + out_shift, a_out, b_out)
+        after = int(needed[k + 1]) if k + 1 < n else 0
+        if after >= 0 and not got[after]:  # lock step: nothing to look ahead, arrays only cost
+            a, b = to_values(stepper.step(inbox.value(s)))
+            outbox.add_one(k + out_shift, a, b)
+            record(run, k)
+            step_count = 1
+        else:
+            a_in, b_in = inbox.block_values(needed[k : min(n, k + FLUSH_RECORDS)])
+            a_out, b_out, rows = stepper.step_block(a_in, b_in)
+            steps = np.arange(k, k + len(a_in), dtype=np.int64)
+            outbox.add(steps + out_shift, a_out, b_out)
+            block = np.empty((len(steps), len(names)))
+            block[:, 0] = steps * EXCHANGE_DT  # as the direct run: k * 0.01
+            block[:, 1:] = rows
+            run.tables.signals.add_block(k, names, block)
+            run.tables.publish(run.tables.signals)
+            step_count = len(a_in)
         if len(outbox) >= FLUSH_RECORDS:
             outbox.send()
-        block = np.empty((len(steps), len(names)))
-        block[:, 0] = steps * EXCHANGE_DT  # as the direct run: k * 0.01
-        block[:, 1:] = rows
-        run.tables.signals.add_block(k, names, block)
-        run.tables.publish(run.tables.signals)
-        k += len(a_in)
+        k += step_count
     outbox.send()
     return n
 
@@ -93,12 +101,24 @@ class Outbox:
     def __init__(self, run: NodeRun) -> None:
         self.run = run
         self.blocks: list[np.ndarray] = []
+        self.ones: list[tuple[int, int, int, float, float]] = []
+        """Single records (lock step), not yet in ``blocks``."""
         self.count = 0
+
+    def add_one(self, seq: int, a: float, b: float) -> None:
+        self.ones.append((seq, seq, seq * EXCHANGE_NS, a, b))
+        self.count += 1
+
+    def _ones_to_block(self) -> None:
+        if self.ones:
+            self.blocks.append(np.array(self.ones, dtype=w.COUPLING_DTYPE))
+            self.ones = []
 
     def __len__(self) -> int:
         return self.count
 
     def add(self, seqs: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
+        self._ones_to_block()
         block = np.empty(len(seqs), dtype=w.COUPLING_DTYPE)
         block["seq"] = block["step"] = seqs
         block["sent_ns"] = seqs * EXCHANGE_NS  # virtual send time of record s: s · 10 ms
@@ -109,6 +129,7 @@ class Outbox:
     def send(self) -> None:
         if not self.count:
             return
+        self._ones_to_block()
         records = self.blocks[0] if len(self.blocks) == 1 else np.concatenate(self.blocks)
         self.run.channel.send_block(records)
         self.blocks, self.count = [], 0
