@@ -51,7 +51,7 @@ import pandas, pyarrow.parquet
 mark("import pandas, pyarrow")
 import rerun, rerun.blueprint
 mark("import rerun")
-import console.recording, link.run, link.direct
+import console.recording, link.run, link.direct, link.directrun, link.finish
 mark("import xilbench's run modules")
 from sim.cycles import load_cycle
 from sim.presets import load_preset
@@ -73,14 +73,14 @@ def timed(key, fn):
     return wrapper
 
 stamps = {}
-orig_run_direct = link.run.run_direct
+orig_run_direct = link.directrun.run_direct
 def run_direct(*a, on_batch, **k):
     stamps["loop_start"] = t()
     out = orig_run_direct(*a, on_batch=timed("loop: per-batch callbacks", on_batch), **k)
     stamps["loop_end"] = t()
     return out
-link.run.run_direct = run_direct
-link.run.trace_check = timed("WLTP trace check", link.run.trace_check)
+link.directrun.run_direct = run_direct
+link.finish.trace_check = timed("WLTP trace check", link.finish.trace_check)
 R = console.recording.RerunRecorder
 R.on_samples = timed("recording: send samples", R.on_samples)
 R.on_start = timed("recording: open", R.on_start)
