@@ -30,6 +30,10 @@ if TYPE_CHECKING:
     from link.bench import BenchOptions
 
 
+MAX_REFUSED = 64
+"""Refused run ids remembered (so that a repeated HELLO is told once)."""
+
+
 class Node:
     """One module as a node. ``clock`` (monotonic ns) and ``wall`` (epoch ns) are injected."""
 
@@ -130,6 +134,8 @@ class Node:
             self.bad_hellos += 1
             if run_id in self._refused:
                 return
+            if len(self._refused) >= MAX_REFUSED:  # forged HELLOs must not grow it forever
+                self._refused.pop(next(iter(self._refused)))
             self._refused[run_id] = reason
         self.log(f"refused run {run_id}: {reason}")
         if self._session is not None:

@@ -69,6 +69,21 @@ class RunPlan:
             return self.batch_rows
         return 500 if self.mode == "accelerated" else 10
 
+    def summary(self) -> dict[str, Any]:
+        """What run.json records of the plan the nodes ran (the values themselves are in its
+        ``preset`` and ``cycle``)."""
+        return {
+            "n_exchanges": self.n_exchanges,
+            "link": self.link,
+            "emulate": self.emulate,
+            "model": self.model,
+            "drivetrain": self.drivetrain,
+            "can": self.can.as_dict() if self.can is not None else None,
+            "peer_timeout_s": self.peer_timeout_s,
+            "preset_checksum": self.preset.checksum(),
+            "cycle_checksum": self.cycle.checksum(),
+        }
+
     # ------------------------------------------------------------ the wire form
 
     def to_json(self) -> dict[str, Any]:

@@ -64,6 +64,7 @@ def execute_run(
         network = NetworkRun(resolved)  # checks the placement options: before any folder
         writer = RunWriter(request.runs_dir, plan.run_id)
         meta = base_meta(resolved)
+        meta.plan = network.plan.summary()
         return finish_run(writer, meta, network.run(writer, observer, stop), observer)
     if cfg.coupling != "direct":
         raise ConfigError(f"configuration {cfg.name}: unknown coupling {cfg.coupling!r}")
@@ -71,6 +72,7 @@ def execute_run(
 
     writer = RunWriter(request.runs_dir, plan.run_id)
     meta = base_meta(resolved)
+    meta.plan = plan.summary()
     meta.sites = direct_sites()
     writer.write_meta(meta)
     observer.on_start(plan.run_id, writer.dir, plan.duration_s)

@@ -76,7 +76,8 @@ class RunMeta:
     """``running`` (only while a run is written), ``complete`` or ``aborted``."""
     reason: str | None = None
     plan: Json | None = None
-    """The resolved run plan (``link.plan.RunPlan``) every node ran."""
+    """What the resolved run plan held (``link.plan.RunPlan.summary``): exchanges, link,
+    emulation, model, drivetrain, CAN bus, the preset's and cycle's checksums."""
     ended_at: str | None = None
     samples: int | None = None
     simulated_s: float | None = None
