@@ -1,8 +1,8 @@
 """Accelerated A2 over the full WLTC class 3b with the two nodes in separate processes.
 
 Goal: at least 150× real time (the whole command: ``bench_a2_breakdown.py``). Baseline in
-the same run: A1 (both modules in one process, no link). Also measures the zero-delay lock step (one roundtrip per exchange) on a
-shorter stretch with ``--lockstep-duration``.
+the same run: A1 (both modules in one process, no link). Also measures the zero-delay lock
+step (one roundtrip per exchange) on a shorter stretch with ``--lockstep-duration``.
 
     uv run python benchmarks/bench_link_accelerated.py [--duration S] [--lockstep-duration 120]
 """
