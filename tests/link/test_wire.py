@@ -101,3 +101,16 @@ def test_random_garbage_and_bit_flips_raise_only_decode_error() -> None:
             w.decode(buf, RID)
         except w.DecodeError:
             pass
+
+
+def test_a_block_of_records_encodes_byte_for_byte_as_the_records() -> None:
+
+    recs = [w.CouplingRecord(s, s, s * 10_000_000, 0.5 * s, -1.25 * s) for s in range(1, 300)]
+    block = np.zeros(len(recs), dtype=w.COUPLING_DTYPE)
+    for j, r in enumerate(recs):
+        block[j] = (r.seq, r.step, r.sent_ns, r.a, r.b)
+    one = w.encode_coupling(w.Kind.DEMAND, "run-1", 7, 299, 123, recs)
+    assert w.encode_coupling_block(w.Kind.DEMAND, "run-1", 7, 299, 123, block) == one
+    assert w.decode(one, "run-1").body == recs
+    with pytest.raises(ValueError, match="COUPLING_DTYPE"):
+        w.encode_coupling_block(w.Kind.DEMAND, "run-1", 7, 0, 0, np.zeros(3))
