@@ -12,11 +12,20 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from sim.errors import XilbenchError
 
 # Order is the order in --help.
 COMMANDS = ("configs", "run", "node", "router", "bench_emulator", "compare", "study", "runs")
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """A bad option is one line naming it (``xilbench run: error: argument --seed: invalid int
+    value: 'abc'``) and exit status 2; ``--help`` still shows the usage."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
@@ -27,7 +36,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     names its subcommand gets a parser with only that one. Its options, help and errors are
     the same; ``xilbench --help`` and unknown commands still get the full list.
     """
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="xilbench",
         description="Operator console for distributed X-in-the-loop FCEV powertrain tests. "
         "With no subcommand, opens the console (TUI).",

@@ -87,15 +87,37 @@ def _parse_csv(source: str, text: str) -> tuple[np.ndarray, np.ndarray]:
             raise ConfigError(f"{source}: line {lineno}: time {t} is not after {times[-1]}")
         times.append(t)
         speeds.append(v)
-    _check_trace(source, times)
-    return np.asarray(times), np.asarray(speeds) / KMH_PER_MPS
+    t, v = np.asarray(times), np.asarray(speeds) / KMH_PER_MPS
+    _check_trace(source, t, v)
+    return t, v
 
 
-def _check_trace(source: str, times: list[float]) -> None:
-    if len(times) < 2:
+MAX_SPEED_KMH = 200.0
+"""Fastest cycle speed accepted (WLTC class 3b peaks at 131.3 km/h)."""
+MAX_ACCEL_MPS2 = 10.0
+"""Steepest speed change between two cycle points accepted, about 1 g (WLTC: 1.75 m/s²)."""
+
+
+def _check_trace(source: str, t: np.ndarray, v: np.ndarray) -> None:
+    if len(t) < 2:
         raise ConfigError(f"{source}: a cycle needs at least two points")
-    if times[0] != 0.0:
-        raise ConfigError(f"{source}: the cycle must start at time_s = 0, got {times[0]}")
+    if t[0] != 0.0:
+        raise ConfigError(f"{source}: the cycle must start at time_s = 0, got {t[0]}")
+    too_fast = np.flatnonzero(v * KMH_PER_MPS > MAX_SPEED_KMH)
+    if len(too_fast):
+        i = int(too_fast[0])
+        raise ConfigError(
+            f"{source}: speed {v[i] * KMH_PER_MPS:g} km/h at time_s = {t[i]:g} is above "
+            f"{MAX_SPEED_KMH:g} km/h"
+        )
+    accel = np.abs(np.diff(v) / np.diff(t))
+    steep = np.flatnonzero(accel > MAX_ACCEL_MPS2)
+    if len(steep):
+        i = int(steep[0])
+        raise ConfigError(
+            f"{source}: speed changes by {accel[i]:.3g} m/s² between time_s = {t[i]:g} and "
+            f"{t[i + 1]:g} (at most {MAX_ACCEL_MPS2:g} m/s²)"
+        )
 
 
 def cycle_from_samples(
@@ -116,7 +138,7 @@ def cycle_from_samples(
         raise ConfigError(f"{where}: negative speed")
     if np.any(np.diff(t) <= 0):
         raise ConfigError(f"{where}: time_s must increase strictly")
-    _check_trace(where, t.tolist())
+    _check_trace(where, t, v)
     return DriveCycle(name=name, source=source, time_s=t, speed_mps=v)
 
 

@@ -8,6 +8,7 @@ shipped preset and list only what it changes.
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import typing
 from importlib import resources
@@ -94,8 +95,9 @@ def _field_value(source: str, key: str, value: Any, kind: Any) -> Any:
         ok = isinstance(value, list) and all(
             isinstance(v, int | float) and not isinstance(v, bool) for v in value
         )
+        ok = ok and all(math.isfinite(v) for v in value)
         if not ok or len(value) != OCV_POINTS:
-            raise ConfigError(f"{source}: {key} must be a list of {OCV_POINTS} numbers")
+            raise ConfigError(f"{source}: {key} must be a list of {OCV_POINTS} finite numbers")
         return tuple(float(v) for v in value)
     if kind is int:
         if not isinstance(value, int) or isinstance(value, bool):
@@ -103,6 +105,8 @@ def _field_value(source: str, key: str, value: Any, kind: Any) -> Any:
         return value
     if not isinstance(value, int | float) or isinstance(value, bool):
         raise ConfigError(f"{source}: {key} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{source}: {key} must be a finite number, got {value!r}")
     return float(value)
 
 
@@ -136,6 +140,32 @@ def _check_ranges(source: str, p: Preset) -> None:
     for key, value in positive.items():
         if value <= 0:
             raise ConfigError(f"{source}: {key} must be > 0, got {value}")
+    # Coefficients and losses that only a sign error makes negative.
+    non_negative = {
+        "vehicle.rolling_coeff": p.vehicle.rolling_coeff,
+        "vehicle.drag_coeff": p.vehicle.drag_coeff,
+        "motor.copper_loss_coeff": p.motor.copper_loss_coeff,
+        "motor.iron_loss_coeff": p.motor.iron_loss_coeff,
+        "motor.windage_loss_coeff": p.motor.windage_loss_coeff,
+        "motor.constant_loss_w": p.motor.constant_loss_w,
+        "fuel_cell.internal_resistance_ohm": p.fuel_cell.internal_resistance_ohm,
+        "fuel_cell.equivalent_resistance_ohm": p.fuel_cell.equivalent_resistance_ohm,
+        "battery.cell_resistance_ohm": p.battery.cell_resistance_ohm,
+        "ems.auxiliary_power_w": p.ems.auxiliary_power_w,
+    }
+    for key, value in non_negative.items():
+        if value < 0:
+            raise ConfigError(f"{source}: {key} must be >= 0, got {value}")
+    # Physical bounds: a road vehicle, wheels and gearing that exist.
+    bounded = {
+        "vehicle.mass_kg": (p.vehicle.mass_kg, 50.0, 60_000.0),
+        "vehicle.tyre_radius_m": (p.vehicle.tyre_radius_m, 0.05, 2.0),
+        "vehicle.gear_ratio": (p.vehicle.gear_ratio, 0.1, 50.0),
+        "vehicle.rotating_mass_factor": (p.vehicle.rotating_mass_factor, 1.0, 3.0),
+    }
+    for key, (value, low, high) in bounded.items():
+        if not low <= value <= high:
+            raise ConfigError(f"{source}: {key} must be in [{low:g}, {high:g}], got {value}")
     fractions = {
         "vehicle.transmission_efficiency": p.vehicle.transmission_efficiency,
         "fuel_cell.dcdc_efficiency": p.fuel_cell.dcdc_efficiency,
