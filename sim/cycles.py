@@ -87,9 +87,9 @@ def _parse_csv(source: str, text: str) -> tuple[np.ndarray, np.ndarray]:
             raise ConfigError(f"{source}: line {lineno}: time {t} is not after {times[-1]}")
         times.append(t)
         speeds.append(v)
-    t, v = np.asarray(times), np.asarray(speeds) / KMH_PER_MPS
-    _check_trace(source, t, v)
-    return t, v
+    time_s, speed_mps = np.asarray(times), np.asarray(speeds) / KMH_PER_MPS
+    _check_trace(source, time_s, speed_mps)
+    return time_s, speed_mps
 
 
 MAX_SPEED_KMH = 200.0
