@@ -13,7 +13,34 @@ from sim.coupling import TorqueDemand, VehicleFeedback
 from sim.units import EXCHANGE_DT as DT
 
 
-class ToyI:
+class _Toy:
+    """What both toy modules share: their signals row, stepping a block one by one, no
+    hardware."""
+
+    columns: tuple[str, ...]
+    receiver: Role
+    row: dict[str, float]
+
+    def initial_output(self) -> VehicleFeedback | None:
+        raise NotImplementedError
+
+    def step(self, incoming: Any) -> Any:
+        raise NotImplementedError
+
+    def signals(self) -> dict[str, float]:
+        return self.row
+
+    def step_block(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return step_each(self, self.receiver, a, b)
+
+    def health(self) -> dict[str, Any] | None:
+        return None
+
+    def close(self) -> None:
+        pass
+
+
+class ToyI(_Toy):
     """Driver: wheel torque [N·m] proportional to the speed error against a 1 m/s² ramp."""
 
     columns: tuple[str, ...] = ("vehicle_speed_ref_mps", "toy_torque_demand_nm", "toy_power_seen_w")
@@ -39,20 +66,8 @@ class ToyI:
         }
         return TorqueDemand(wheel_torque_nm=torque, brake_force_n=0.0)
 
-    def signals(self) -> dict[str, float]:
-        return self.row
 
-    def step_block(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return step_each(self, self.receiver, a, b)
-
-    def health(self) -> dict[str, Any] | None:
-        return None
-
-    def close(self) -> None:
-        pass
-
-
-class ToyII:
+class ToyII(_Toy):
     """Vehicle: 1000 kg on a 0.3 m wheel, m·dv/dt = T/r − 20·v."""
 
     columns: tuple[str, ...] = ("vehicle_speed_mps", "motor_torque_nm", "motor_power_w")
@@ -76,15 +91,3 @@ class ToyII:
             "motor_power_w": power,
         }
         return VehicleFeedback(vehicle_speed_mps=self.v, motor_power_w=power)
-
-    def signals(self) -> dict[str, float]:
-        return self.row
-
-    def step_block(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return step_each(self, self.receiver, a, b)
-
-    def health(self) -> dict[str, Any] | None:
-        return None
-
-    def close(self) -> None:
-        pass
