@@ -13,6 +13,9 @@ During a live run the same stream goes to the run's file and to a viewer at once
 
 from __future__ import annotations
 
+import math
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
@@ -35,6 +38,10 @@ LIVE_WINDOW_S = 60.0
 """Seconds of data the views show while following a live run."""
 FILE_CHUNK_SAMPLES = 6000
 """Samples sent at once when only files are written (60 s of a run)."""
+LIVE_SEND_S = 0.1
+"""With a viewer: held samples go out at least this often (wall time), or once a file chunk is
+full — an accelerated run makes a batch every millisecond, and a send per batch made streaming
+cost four fifths of the run's speed."""
 _VIEWS = (
     ("Speed", ("vehicle_speed_mps", "vehicle_speed_ref_mps")),
     ("Powers", ("fc_power_w", "battery_power_w", "motor_power_w")),
@@ -88,7 +95,8 @@ class RerunRecorder:
     ``LIVE_WINDOW_S``); an unreachable viewer fails here, before the run starts
     (``LinkError``), not silently later. Without a viewer nobody watches the stream, so
     samples are held and sent ``FILE_CHUNK_SAMPLES`` at a time: one ``send_columns`` per
-    signal costs about the same for 200 samples as for 6,000.
+    signal costs about the same for 200 samples as for 6,000. With one they go out every
+    ``LIVE_SEND_S`` of wall time (``clock``).
     """
 
     def __init__(
@@ -97,6 +105,7 @@ class RerunRecorder:
         extra_rrd: Path | None = None,
         window_s: float | None = None,
         check_viewer: bool = True,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if viewer_url and check_viewer:
             check_viewer_url(viewer_url)
@@ -106,7 +115,10 @@ class RerunRecorder:
         self.rec: rr.RecordingStream | None = None
         self.path: Path | None = None
         self._last_time = 0.0
-        self._chunk = 1 if viewer_url else FILE_CHUNK_SAMPLES
+        self._chunk = FILE_CHUNK_SAMPLES
+        self._live = bool(viewer_url)
+        self._clock = clock
+        self._sent_at = -math.inf
         self._held: list[SampleBatch] = []
         self._held_samples = 0
 
@@ -129,13 +141,16 @@ class RerunRecorder:
         self._held.append(batch)
         self._held_samples += len(batch.time_s)
         self._last_time = float(batch.time_s[-1])
-        if self._held_samples >= self._chunk:
+        if self._held_samples >= self._chunk or (
+            self._live and self._clock() - self._sent_at >= LIVE_SEND_S
+        ):
             self._send_held()
 
     def _send_held(self) -> None:
         if self.rec is None or not self._held:
             return
         held, self._held, self._held_samples = self._held, [], 0
+        self._sent_at = self._clock()
         columns = {
             name: np.concatenate([b.columns[name] for b in held]) for name in held[0].columns
         }
