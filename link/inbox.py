@@ -25,7 +25,7 @@ from link.delay import LinkDraw
 from link.holdqueue import HoldQueue
 from link.runstate import RunState
 from link.schedule import Schedule
-from link.steppers import INITIAL_INCOMING, Coupling, from_values, to_values
+from link.stepping import INITIAL_INCOMING, Coupling, from_values, to_values
 from link.tables import TablePublisher
 
 

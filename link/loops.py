@@ -7,17 +7,37 @@ STOP ends them early, an abort raises ``RunAbortedError``.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from link import wire as w
-from link.steppers import to_values
+from link.stepping import to_values
 from sim.units import EXCHANGE_DT, EXCHANGE_NS
 
 if TYPE_CHECKING:
+    from link.channel import CouplingChannel
     from link.inbox import AcceleratedInbox, RealtimeInbox
-    from link.noderun import NodeRun
+    from link.plan import RunPlan
+    from link.runstate import RunState
+    from link.stepping import Stepper
+    from link.tables import TablePublisher
+
+
+class NodeRun(Protocol):
+    """What a loop needs of its run (``link.noderun.NodeRun``)."""
+
+    role: w.Role
+    plan: RunPlan
+    state: RunState
+    stepper: Stepper
+    tables: TablePublisher
+    channel: CouplingChannel
+    clock: Callable[[], int]
+    wall: Callable[[], int]
+    sleep: Callable[[float], None]
+
 
 FLUSH_RECORDS = 256
 """Accelerated: outgoing records are sent when the node must wait, or every this many."""

@@ -6,11 +6,13 @@ not match is refused with one line, told to the controller as ABORT), run it
 (``link.noderun.NodeRun``) and wait for the next HELLO, ``runs`` times.
 
 Entry point: ``python -m link.node {I,II} --listen ... --connect ...`` (what the controller
-starts and a remote site runs as ``xilbench node``); the options are in ``link.node_args``.
+starts and a remote site runs as ``xilbench node``); the options are defined in
+``link.node_args``.
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 import threading
 import time
@@ -21,10 +23,11 @@ import zenoh
 
 from link import keys
 from link import wire as w
+from link.node_args import add_node_arguments, session_options
 from link.noderun import NodeRun
 from link.plan import RunPlan
 from link.session import SessionOptions, open_session
-from sim.errors import LinkError, RunAbortedError, XilbenchError
+from sim.errors import ConfigError, LinkError, RunAbortedError, XilbenchError
 
 if TYPE_CHECKING:
     from link.bench import BenchOptions
@@ -153,10 +156,38 @@ class Node:
             return self._plan
 
 
-if __name__ == "__main__":
-    # Run as ``python -m link.node``: this module is ``__main__``; make ``link.node`` the same
-    # module rather than a second copy when the options module imports it.
-    sys.modules["link.node"] = sys.modules["__main__"]
-    from link.node_args import main
+def run_node(args: argparse.Namespace) -> int:
+    """Serve ``args.runs`` runs; 0 if all completed, 3 if one was aborted."""
+    if not args.listen and not args.connect:
+        raise ConfigError("node: give --listen and/or --connect endpoints")
+    bench = None
+    if args.can_interface or args.can_channel or args.can_bitrate or args.can_log:
+        from hw.bus import spec_from_options
+        from link.bench import BenchOptions
 
+        if args.role != "II":
+            raise ConfigError("node I: the --can-* options belong to node II (the bench)")
+        bus = spec_from_options(
+            args.can_interface, args.can_channel, args.can_bitrate, where="xilbench node II"
+        )
+        bench = BenchOptions(bus, args.can_log)
+    node = Node(w.Role[args.role], session_options(args), bench=bench)
+    return node.serve(hello_timeout_s=args.wait, runs=args.runs)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m link.node ...``: errors are one line and exit status 2."""
+    parser = argparse.ArgumentParser(prog="python -m link.node")
+    add_node_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        sys.exit(run_node(args))
+    except XilbenchError as err:
+        print(f"xilbench: error: {err}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        sys.exit(130)
+
+
+if __name__ == "__main__":
     main()

@@ -1,5 +1,6 @@
 """The command-line options of a node (``python -m link.node``, ``xilbench node``) and of a
 router (``xilbench router``): the Zenoh session, the bench's CAN adapter, and how long to wait.
+``link.node.run_node`` runs a node from them.
 
 This is the node's whole command-line contract: the controller starts local nodes with
 exactly these options, and a remote site types them.
@@ -8,11 +9,8 @@ exactly these options, and a remote site types them.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
-
-from sim.errors import ConfigError, XilbenchError
 
 if TYPE_CHECKING:
     from link.session import SessionMode, SessionOptions
@@ -95,39 +93,3 @@ def add_node_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--runs", type=int, default=1, help="runs to serve before exiting")
     add_can_options(p, "Module II's MiniHiL bench at this site (B1-B3)")
     p.add_argument("--can-log", type=Path, help="write the bench's CAN traffic here (.blf/.asc)")
-
-
-def run_node(args: argparse.Namespace) -> int:
-    """Serve ``args.runs`` runs; 0 if all completed, 3 if one was aborted."""
-    from link.node import Node
-    from link.wire import Role
-
-    if not args.listen and not args.connect:
-        raise ConfigError("node: give --listen and/or --connect endpoints")
-    bench = None
-    if args.can_interface or args.can_channel or args.can_bitrate or args.can_log:
-        from hw.bus import spec_from_options
-        from link.bench import BenchOptions
-
-        if args.role != "II":
-            raise ConfigError("node I: the --can-* options belong to node II (the bench)")
-        bus = spec_from_options(
-            args.can_interface, args.can_channel, args.can_bitrate, where="xilbench node II"
-        )
-        bench = BenchOptions(bus, args.can_log)
-    node = Node(Role[args.role], session_options(args), bench=bench)
-    return node.serve(hello_timeout_s=args.wait, runs=args.runs)
-
-
-def main(argv: list[str] | None = None) -> None:
-    """``python -m link.node ...``: errors are one line and exit status 2."""
-    parser = argparse.ArgumentParser(prog="python -m link.node")
-    add_node_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        sys.exit(run_node(args))
-    except XilbenchError as err:
-        print(f"xilbench: error: {err}", file=sys.stderr)
-        sys.exit(2)
-    except KeyboardInterrupt:
-        sys.exit(130)

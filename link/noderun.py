@@ -25,7 +25,8 @@ from link.inbox import AcceleratedInbox, RealtimeInbox
 from link.loops import run_accelerated, run_realtime
 from link.plan import RunPlan
 from link.runstate import RunState
-from link.steppers import INITIAL_INCOMING, Stepper, build_stepper
+from link.steppers import build_stepper
+from link.stepping import INITIAL_INCOMING, Stepper
 from link.tables import TablePublisher
 from sim.errors import LinkError, RunAbortedError
 

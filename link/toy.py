@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from link.steppers import step_each
+from link.stepping import step_each
 from link.wire import Role
 from sim.coupling import TorqueDemand, VehicleFeedback
 from sim.units import EXCHANGE_DT as DT

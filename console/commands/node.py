@@ -10,10 +10,16 @@ from __future__ import annotations
 
 import argparse
 
-from link.node_args import add_node_arguments, run_node
+from link.node_args import add_node_arguments
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("node", help="run Module I or II as a node at a site")
     add_node_arguments(p)
-    p.set_defaults(func=run_node)
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    from link.node import run_node  # zenoh loads only when a node runs
+
+    return run_node(args)

@@ -67,7 +67,7 @@ def test_typed_can_bus_travels_in_the_plan() -> None:
     ("where", "value", "match"),
     [
         (("preset", "vehicle", "mass_kg"), 2000.0, "preset 'default' checksum mismatch"),
-        (("cycle", "speed_mps", 100), 33.0, "cycle 'wltc-class3b' checksum mismatch"),
+        (("cycle", "speed_mps", 100), None, "cycle 'wltc-class3b' checksum mismatch"),
         (("preset_checksum",), "0" * 64, "checksum mismatch"),
     ],
 )
@@ -78,7 +78,8 @@ def test_a_value_changed_after_the_checksum_is_refused(
     target = obj
     for key in where[:-1]:
         target = target[key]
-    target[where[-1]] = value
+    # None: nudge the value (a plausible trace, only its checksum tells)
+    target[where[-1]] = target[where[-1]] + 0.01 if value is None else value
     with pytest.raises(ConfigError, match=match):
         RunPlan.from_json(obj)
 

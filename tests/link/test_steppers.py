@@ -9,7 +9,8 @@ import pytest
 
 from link.plan import RunPlan, resolve
 from link.request import RunRequest
-from link.steppers import INITIAL_INCOMING, ModuleIIStepper, build_stepper, from_values, to_values
+from link.steppers import ModuleIIStepper, build_stepper
+from link.stepping import INITIAL_INCOMING, from_values, to_values
 from link.wire import Role
 from sim.coupling import DrivetrainCommand, DrivetrainState, TorqueDemand, VehicleFeedback
 from sim.errors import BenchError, RunAbortedError
