@@ -57,6 +57,9 @@ class Paced:
         self.t0 = time.monotonic()
         self.inner.on_start(run_id, run_dir, duration_s)
 
+    def on_link(self, batch: SampleBatch) -> None:
+        self.inner.on_link(batch)
+
     def on_samples(self, batch: SampleBatch) -> None:
         for i in range(0, len(batch.time_s), 10):
             part = slice(i, i + 10)

@@ -53,6 +53,8 @@ _VIEWS = (
 def entity_for(signal: str) -> str:
     if signal == "rtt_s":
         return "/link/rtt_s"
+    if signal.startswith("link_"):
+        return f"/link/{signal.removeprefix('link_')}"
     if signal.startswith("health_"):
         return f"/health/{signal.removeprefix('health_')}"
     return f"/signals/{signal}"
@@ -145,6 +147,13 @@ class RerunRecorder:
             self._live and self._clock() - self._sent_at >= LIVE_SEND_S
         ):
             self._send_held()
+
+    def on_link(self, batch: SampleBatch) -> None:
+        """Roundtrips (``/link/rtt_s``, ``/link/late``) and loop health (``/health/...``) go
+        out as they come: they arrive in batches of hundreds accelerated, every 0.1 s in real
+        time."""
+        if self.rec is not None and len(batch.time_s):
+            send_batch(self.rec, batch.time_s, batch.columns)
 
     def _send_held(self) -> None:
         if self.rec is None or not self._held:

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from link import wire as w
+from sim.units import EXCHANGE_DT
 
 SignalsCallback = Callable[[np.ndarray, dict[str, np.ndarray]], None]
 
@@ -19,7 +20,10 @@ SignalsCallback = Callable[[np.ndarray, dict[str, np.ndarray]], None]
 class Collector:
     """TABLE batches by (table, role), and the live merge of both nodes' signal rows."""
 
-    def __init__(self, on_signals: SignalsCallback | None) -> None:
+    def __init__(
+        self, on_signals: SignalsCallback | None, on_link: SignalsCallback | None = None
+    ) -> None:
+        self.on_link = on_link
         self.batches: dict[tuple[w.Table, w.Role], list[w.TableBatch]] = {}
         self.rows: dict[tuple[w.Table, w.Role], int] = {}
         self.on_signals = on_signals
@@ -34,6 +38,25 @@ class Collector:
         if batch.table == w.Table.SIGNALS and self.on_signals is not None:
             self._pending[batch.role].append(batch)
             self._emit()
+        elif self.on_link is not None:
+            self._emit_link(batch)
+
+    def _emit_link(self, batch: w.TableBatch) -> None:
+        """Link rows (Module I's echoes) and health rows, passed on as they come."""
+        cols = batch.columns
+        if batch.table == w.Table.LINK and {"sent_s", "rtt_s", "late"} <= set(cols):
+            assert self.on_link is not None
+            self.on_link(cols["sent_s"], {"rtt_s": cols["rtt_s"], "link_late": cols["late"]})
+        elif batch.table == w.Table.HEALTH and {"step", "lateness_s", "compute_s"} <= set(cols):
+            assert self.on_link is not None
+            node = batch.role.name
+            self.on_link(
+                cols["step"] * EXCHANGE_DT,
+                {
+                    f"health_{node}_lateness_s": cols["lateness_s"],
+                    f"health_{node}_compute_s": cols["compute_s"],
+                },
+            )
 
     def _emit(self) -> None:
         # Both nodes' rows of the same exchanges, in order (batches arrive in order per node).

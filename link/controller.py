@@ -66,6 +66,7 @@ class Controller:
         *,
         stop: threading.Event | None = None,
         on_signals: SignalsCallback | None = None,
+        on_link: SignalsCallback | None = None,
         on_event: EventCallback | None = None,
         python: str = sys.executable,
     ) -> None:
@@ -74,7 +75,7 @@ class Controller:
         self.log_dir = Path(log_dir)
         self.stop_event = stop or threading.Event()
         self.on_event = on_event or (lambda level, text: None)
-        self.watch = RunWatch(plan.run_id, Collector(on_signals), self.stop_event)
+        self.watch = RunWatch(plan.run_id, Collector(on_signals, on_link), self.stop_event)
         self.nodes = LocalNodes(placement, self.log_dir, self.on_event, python)
         self.seq = 0
 

@@ -55,12 +55,16 @@ class NetworkRun:
         def on_signals(time_s: np.ndarray, cols: dict[str, np.ndarray]) -> None:
             observer.on_samples(SampleBatch(time_s=time_s, columns=cols))
 
+        def on_link(time_s: np.ndarray, cols: dict[str, np.ndarray]) -> None:
+            observer.on_link(SampleBatch(time_s=time_s, columns=cols))
+
         ctl = Controller(
             plan,
             placement,
             writer.dir,
             stop=stop,
             on_signals=on_signals,
+            on_link=on_link,
             on_event=observer.on_event,
         )
         try:

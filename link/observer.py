@@ -34,6 +34,13 @@ class RunObserver(Protocol):
 
     def on_samples(self, batch: SampleBatch) -> None: ...
 
+    def on_link(self, batch: SampleBatch) -> None:
+        """Networked runs, as it arrives: each echoed packet's roundtrip at the time it was sent
+        (``rtt_s``, ``link_late``), and each node's loop health per exchange in real time
+        (``health_<node>_lateness_s``, ``health_<node>_compute_s``); times are not in order
+        with ``on_samples``'s."""
+        ...
+
     def on_event(self, level: Level, text: str) -> None: ...
 
     def on_finish(self, status: str, reason: str | None) -> None:
@@ -46,6 +53,9 @@ class NullObserver:
         pass
 
     def on_samples(self, batch: SampleBatch) -> None:
+        pass
+
+    def on_link(self, batch: SampleBatch) -> None:
         pass
 
     def on_event(self, level: Level, text: str) -> None:
@@ -68,6 +78,10 @@ class FanOut:
     def on_samples(self, batch: SampleBatch) -> None:
         for obs in self.observers:
             obs.on_samples(batch)
+
+    def on_link(self, batch: SampleBatch) -> None:
+        for obs in self.observers:
+            obs.on_link(batch)
 
     def on_event(self, level: Level, text: str) -> None:
         for obs in self.observers:

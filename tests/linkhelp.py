@@ -42,6 +42,8 @@ class Recorder:
     def __init__(self) -> None:
         self.events: list[tuple[str, str]] = []
         self.rows = 0
+        self.link: list[SampleBatch] = []
+        """What ``on_link`` brought: roundtrips and loop health as they arrived."""
         self.run_id: str | None = None
         self.started = threading.Event()
         self.samples = threading.Event()
@@ -49,6 +51,9 @@ class Recorder:
 
     def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
         self.run_id = run_id
+
+    def on_link(self, batch: SampleBatch) -> None:
+        self.link.append(batch)
 
     def on_samples(self, batch: SampleBatch) -> None:
         self.rows += len(batch.time_s)

@@ -61,6 +61,9 @@ class ProgressBar:
         self.duration = duration_s
         self.t0 = time.monotonic()
 
+    def on_link(self, batch: SampleBatch) -> None:
+        pass  # the bar follows the signals' time
+
     def on_samples(self, batch: SampleBatch) -> None:
         if not self.enabled or self.duration <= 0:
             return

@@ -51,6 +51,9 @@ class _Progress:
     def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
         print(f"study: {self.label}: {run_id} ({duration_s:g} s)", file=sys.stderr)
 
+    def on_link(self, batch: object) -> None:
+        pass
+
     def on_samples(self, batch: object) -> None:
         pass
 

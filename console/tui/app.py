@@ -280,6 +280,7 @@ class XilbenchApp(App[None]):
             return
         drained = self.observer.drain()
         lines = extra + self.model.ingest(drained.batches, drained.events)  # type: ignore[arg-type]
+        lines += self.model.ingest_link(drained.link)
         now = self.clock()
         # Plots cost the most to draw: twice a second in real time, once when accelerated
         # (where every redraw takes the interpreter from the run thread).

@@ -24,9 +24,11 @@ if TYPE_CHECKING:
 WINDOW_S = 60.0
 """Seconds of signal history the live plots show."""
 WLTP_EVENT = "WLTP trace left"
-"""How a run's live trace check words a band violation (link/run.py, sim/wltp.py)."""
+"""How a run's live trace check words a band violation (link/directrun.py, sim/wltp.py)."""
 SPIKE_MIN_S = 0.05
 """A roundtrip delay counts as a spike above max(3 × median, median + 50 ms)."""
+LATE_S = 0.001
+"""A real-time exchange that starts more than one model step late is late (as the nodes count)."""
 
 _NODE_EVENT = re.compile(r"^(?:node|peer) (?P<name>\S+) (?P<state>online|offline)\b")
 _NODE_STARTED = re.compile(r"^started node (?P<name>\S+) \(pid (?P<pid>\d+)\)")
@@ -127,6 +129,8 @@ class LiveModel:
     violations: int = 0
     spikes: int = 0
     _window: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    _rtt_window: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    """Networked runs: (send time, roundtrip) of the echoed packets in the plot window."""
     _rtt_hist: RttHistogram = field(default_factory=RttHistogram, repr=False)
     _rtt_sum: float = 0.0
     _in_spike: bool = False
@@ -167,8 +171,9 @@ class LiveModel:
                 self.health[f"{node} overruns"] = float(h.get("overruns", 0))
 
     def link_summary(self, summary: object) -> None:
-        """Take the roundtrip statistics from run.json when the live stream had none."""
-        if self.rtt.received or not isinstance(summary, dict):
+        """At the end, the roundtrip statistics of run.json (they also count the packets that
+        never came back, which the live stream cannot); the newest live value is kept."""
+        if not isinstance(summary, dict):
             return
 
         def num(key: str) -> float | None:
@@ -176,7 +181,7 @@ class LiveModel:
             return float(v) if isinstance(v, int | float) else None
 
         self.rtt = RttStats(
-            current_s=None,
+            current_s=self.rtt.current_s,
             mean_s=num("mean_s"),
             p99_s=num("p99_s"),
             received=int(num("received") or 0),
@@ -206,6 +211,8 @@ class LiveModel:
 
     def series(self, name: str) -> tuple[np.ndarray, np.ndarray] | None:
         """(time_s, values) of ``name`` in the plot window, or ``None`` if the run lacks it."""
+        if name == "rtt_s" and self._rtt_window is not None:
+            return self._rtt_window
         if name not in self._window:
             return None
         return self._window["time_s"], self._window[name]
@@ -251,6 +258,34 @@ class LiveModel:
             elif name.startswith("bench_"):
                 self.bench[name] = float(v[-1])
         return lines
+
+    def ingest_link(self, batches: list[SampleBatch]) -> list[LogLine]:
+        """Networked runs: echoed roundtrips (``rtt_s``) and loop health per node
+        (``health_<node>_lateness_s``) as they arrive (``RunObserver.on_link``)."""
+        lines: list[LogLine] = []
+        for b in batches:
+            if not len(b.time_s):
+                continue
+            if "rtt_s" in b.columns:
+                lines += self._ingest_rtt(b.time_s, b.columns["rtt_s"], None)
+                self._append_rtt_window(b.time_s, np.asarray(b.columns["rtt_s"], dtype=float))
+            for name, values in b.columns.items():
+                if name.startswith("health_") and name.endswith("_lateness_s"):
+                    node = name.removeprefix("health_").removesuffix("_lateness_s")
+                    late = int((np.asarray(values) > LATE_S).sum())
+                    self.health[f"{node} late"] = self.health.get(f"{node} late", 0.0) + late
+                    worst = max(self.health.get(f"{node} worst ms", 0.0), 1e3 * float(values.max()))
+                    self.health[f"{node} worst ms"] = round(worst, 1)
+        return lines
+
+    def _append_rtt_window(self, t: np.ndarray, rtt: np.ndarray) -> None:
+        if self._rtt_window is not None:
+            t = np.concatenate([self._rtt_window[0], t])
+            rtt = np.concatenate([self._rtt_window[1], rtt])
+        order = np.argsort(t, kind="stable")  # echoes of several nodes' batches interleave
+        t, rtt = t[order], rtt[order]
+        keep = t >= t[-1] - WINDOW_S
+        self._rtt_window = (t[keep], rtt[keep])
 
     def _append_window(self, t: np.ndarray, cols: dict[str, np.ndarray]) -> None:
         new = {"time_s": t, **cols}

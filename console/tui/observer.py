@@ -29,6 +29,8 @@ class Drained:
     """What arrived since the last drain."""
 
     batches: list[SampleBatch] = field(default_factory=list)
+    link: list[SampleBatch] = field(default_factory=list)
+    """Roundtrips and loop health (``RunObserver.on_link``)."""
     events: list[tuple[Level, str, float]] = field(default_factory=list)
     """(level, text, sim time in s of the newest sample when the event arrived)."""
     newest_arrival: float | None = None
@@ -56,6 +58,10 @@ class TuiObserver:
 
     def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
         self._post(RunStarted(run_id, run_dir, duration_s))
+
+    def on_link(self, batch: SampleBatch) -> None:
+        with self._lock:
+            self._pending.link.append(batch)
 
     def on_samples(self, batch: SampleBatch) -> None:
         now = self._clock()

@@ -112,6 +112,9 @@ class Paced:
         self.t0 = time.monotonic()
         self.inner.on_start(run_id, run_dir, duration_s)
 
+    def on_link(self, batch: Any) -> None:
+        self.inner.on_link(batch)
+
     def on_samples(self, batch: Any) -> None:
         from link.run import SampleBatch
 

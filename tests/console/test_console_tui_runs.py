@@ -65,7 +65,8 @@ async def test_run_baseline_second_run_and_compare(tmp_path: Path) -> None:
         assert app.model.state == "complete", notes(app)
         assert screen_text(app, "#run-status").startswith("A2 · complete")
         assert app.model.rtt.mean_s is not None  # from run.json's link summary
-        assert "RTT now — · mean 4" in screen_text(app, "#run-side")  # fixed 0.2 s each way
+        # fixed 0.2 s each way; "now" is the newest roundtrip that arrived live
+        assert "RTT now 400.0 · mean 400.0" in screen_text(app, "#run-side")
         second = app.last_run
         assert second is not None and second != first.run_id
 
