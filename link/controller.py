@@ -173,10 +173,7 @@ class Controller:
             )
             link = col.frame(w.Table.LINK, w.Role.I)
             health = health_frame(col)
-            nodes = {
-                r: {**self.watch.ready.get(r, {}), **self.watch.done.get(r, {})}
-                for r in ("I", "II")
-            }
+            nodes = self.watch.node_info()
             bad = self.watch.bad_messages
         return ControllerResult(
             status, reason, signals, link, health, nodes, bad, time.perf_counter() - t0

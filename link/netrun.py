@@ -108,7 +108,7 @@ class NetworkRun:
         pl = self.placement
         out = []
         for role, info in nodes.items():
-            remote = pl.remote_role is not None and pl.remote_role.name == role
+            remote = pl.is_remote(Role[role])
             out.append(
                 {
                     "module": role,

@@ -11,7 +11,7 @@ import json
 import os
 import secrets
 import shutil
-from dataclasses import is_dataclass
+from dataclasses import asdict, is_dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -109,8 +109,6 @@ def _json_default(obj: object) -> object:
         to_json = getattr(obj, "to_json", None)
         if to_json is not None:
             return to_json()
-        from dataclasses import asdict
-
         return asdict(obj)
     if hasattr(obj, "item"):  # numpy scalars
         return obj.item()
