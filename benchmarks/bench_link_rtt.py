@@ -5,17 +5,19 @@ every 10 ms, as the coupling messages): the bare one is a 64-byte put answered f
 subscriber callback, timed in the pinger's callback; the stack's is the echo of every demand
 packet of a real-time networked run (toy modules), from its link.parquet. Goal: median ≤ 1.5×.
 
-The message seal (issue 11: MAC ≤ 10 % of the stack roundtrip): every other ping of the bare
-ping-pong is a sealed demand-sized message, checked and answered sealed by the ponger and
-checked by the pinger (two seals and two checks per roundtrip, as a demand and its echo); the
-difference of the two medians, interleaved under the same load, is the seal's share.
+The message seal (issue 11: MAC ≤ 10 % of the stack roundtrip), measured where it is paid:
+the stack's echo roundtrip with the real tag against the same stack whose tag is a constant
+(every process of the run: the hash and its comparison removed, the sequence stamping and the
+framing kept), runs alternating so both see the same load. Beside it, for reference, every
+other ping of the bare ping-pong is a sealed demand, checked and answered sealed.
 
-    uv run python benchmarks/bench_link_rtt.py [--packets 3000]
+    uv run python benchmarks/bench_link_rtt.py [--packets 3000] [--pairs 2]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -113,10 +115,36 @@ def bare(packets: int, period_s: float) -> tuple[np.ndarray, np.ndarray]:
     return plain, with_seal
 
 
-def stack(packets: int) -> np.ndarray:
+# Put first on the nodes' PYTHONPATH: their tag becomes a constant (benchmark only).
+NULL_TAG = """
+import os as _os
+from link import wire as _w
+_mark = _os.path.join(_os.path.dirname(__file__), f"patched-{_os.getpid()}")
+_os.close(_os.open(_mark, _os.O_CREAT))
+_ZERO = bytes(_w.TAG_SIZE)
+def _seal(self, data, sender, seq):
+    buf = bytearray(data)
+    buf[4] = sender
+    _w._SEQ.pack_into(buf, _w._HEAD.size + buf[5], seq & 0xFFFFFFFF)
+    return bytes(buf + _ZERO)
+def _verify(self, buf):
+    if buf[-_w.TAG_SIZE:] != _ZERO:
+        raise _w.BadMacError("not the constant tag")
+    return buf[: -_w.TAG_SIZE]
+_w.WireKey.seal = _seal
+_w.WireKey.verify = _verify
+"""
+
+
+def stack(packets: int, null_tag: bool = False) -> np.ndarray:
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "configs.toml"
         cfg.write_text(CONFIG)
+        if null_tag:
+            (Path(tmp) / "sitecustomize.py").write_text(NULL_TAG)
+            os.environ["PYTHONPATH"] = tmp + os.pathsep + os.environ.get("PYTHONPATH", "")
+            real = (w.WireKey.seal, w.WireKey.verify)
+            exec(NULL_TAG, {"__file__": str(Path(tmp) / "here")})  # the controller too
         req = RunRequest(
             config="N0",
             duration_s=packets * 0.01,
@@ -125,7 +153,14 @@ def stack(packets: int) -> np.ndarray:
             config_file=cfg,
             options={"model": "toy"},
         )
-        link = load_run(execute_run(req)).link
+        try:
+            link = load_run(execute_run(req)).link
+            if null_tag:  # the controller and both nodes ran with the constant tag
+                assert len(list(Path(tmp).glob("patched-*"))) >= 3, "nodes not patched"
+        finally:
+            if null_tag:
+                os.environ["PYTHONPATH"] = os.environ["PYTHONPATH"].split(os.pathsep, 1)[1]
+                w.WireKey.seal, w.WireKey.verify = real  # type: ignore[method-assign]
     rtt = link["rtt_s"].to_numpy()
     return rtt[np.isfinite(rtt)][200:]
 
@@ -133,9 +168,14 @@ def stack(packets: int) -> np.ndarray:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--packets", type=int, default=3000)
+    ap.add_argument("--pairs", type=int, default=3, help="stack runs with/without the tag")
     args = ap.parse_args()
     b, bm = bare(args.packets, 0.01)
-    st = stack(args.packets)
+    sealed_runs, null_runs = [], []
+    for _ in range(args.pairs):
+        sealed_runs.append(stack(args.packets))
+        null_runs.append(stack(args.packets, null_tag=True))
+    st = np.concatenate(sealed_runs)
     for name, r in (
         ("bare zenoh ping-pong", b),
         ("bare + seal/check", bm),
@@ -163,7 +203,16 @@ def main() -> None:
         f"seal on/off, bare ping-pong: median {np.median(bm) * 1e6:.1f} / "
         f"{np.median(b) * 1e6:.1f} us = {np.median(bm) / np.median(b):.3f}; "
         f"added {added * 1e6:+.1f} us = {added / np.median(st) * 100:+.1f} % of the stack's "
-        f"median (goal <= 10 %)"
+        f"median (a bare ping-pong runs little else, so its code is colder)"
+    )
+    per_run = [np.median(a) / np.median(c) for a, c in zip(sealed_runs, null_runs, strict=True)]
+    share = np.median(st) / np.median(np.concatenate(null_runs)) - 1
+    print(
+        "stack with the tag / with a constant tag, per pair of runs: "
+        + ", ".join(f"{r:.3f}" for r in per_run)
+        + f"; pooled medians {np.median(st) * 1e6:.1f} / "
+        f"{np.median(np.concatenate(null_runs)) * 1e6:.1f} us: the MAC is {share * 100:+.1f} % "
+        f"of the stack's roundtrip (goal <= 10 %: {'met' if share <= 0.10 else 'NOT met'})"
     )
     print(
         f"seal + check CPU per roundtrip (2 messages, in process): {mac_s * 1e6:.2f} us = "

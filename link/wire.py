@@ -32,12 +32,12 @@ counts and drops.
 
 from __future__ import annotations
 
-import hashlib
-import hmac
 import json
 import struct
 from dataclasses import dataclass
 from enum import IntEnum
+from hashlib import blake2b
+from hmac import compare_digest
 from typing import Any, TypeVar
 
 import numpy as np
@@ -199,14 +199,12 @@ def _header(kind: Kind, run_id: str, seq: int, step: int, sent_ns: int) -> bytes
 class WireKey:
     """A run's message key: ``seal`` appends the tag, ``verify`` checks and strips it."""
 
-    __slots__ = ("_key", "_keyed")
+    __slots__ = ("_key",)
 
     def __init__(self, key: bytes) -> None:
         if len(key) != KEY_SIZE:
             raise ValueError(f"a wire key has {KEY_SIZE} bytes, not {len(key)}")
         self._key = bytes(key)
-        # The hash state after the key block: each tag copies it instead of hashing the key.
-        self._keyed = hashlib.blake2b(key=self._key, digest_size=TAG_SIZE)
 
     @classmethod
     def fresh(cls) -> WireKey:
@@ -227,29 +225,27 @@ class WireKey:
     def __repr__(self) -> str:  # never the key itself in a log or a traceback
         return "WireKey(...)"
 
-    def _tag(self, data: bytes | bytearray | memoryview) -> bytes:
-        h = self._keyed.copy()
-        h.update(data)
-        return h.digest()
-
     def seal(self, data: bytes, sender: Sender, seq: int) -> bytes:
         """``data`` (an ``encode_*`` message) with ``sender`` and ``seq`` stamped, tag appended."""
-        buf = bytearray(data)
-        if len(buf) < _HEAD.size or buf[:2] != MAGIC:
+        # Few steps and one C call per tag: a loop that seals one message per 10 ms runs this
+        # code cold every time, where each interpreter step costs far more than when warm.
+        if data[:2] != MAGIC or len(data) < _HEAD.size:
             raise ValueError("not a message of this protocol")
-        buf[4] = int(sender)
+        buf = bytearray(data)
+        buf[4] = sender
         _SEQ.pack_into(buf, _HEAD.size + buf[5], seq & 0xFFFFFFFF)
-        buf += self._tag(buf)
+        buf += blake2b(buf, key=self._key, digest_size=TAG_SIZE).digest()
         return bytes(buf)
 
     def verify(self, buf: bytes) -> bytes:
         """The message without its tag; ``DecodeError('bad MAC')`` if the tag is not ours."""
+        body = buf[:-TAG_SIZE]
         if len(buf) <= TAG_SIZE:
             raise DecodeError(f"truncated message ({len(buf)} bytes)")
-        view = memoryview(buf)
-        if not hmac.compare_digest(self._tag(view[:-TAG_SIZE]), view[-TAG_SIZE:]):
+        tag = blake2b(body, key=self._key, digest_size=TAG_SIZE).digest()
+        if not compare_digest(tag, buf[-TAG_SIZE:]):
             raise BadMacError("bad MAC (not sealed with this run's key)")
-        return buf[:-TAG_SIZE]
+        return body
 
     def open(self, buf: bytes, run_id: str | None = None) -> Message:
         """A sealed message, its tag checked, decoded (``BadMacError``, ``DecodeError``)."""
