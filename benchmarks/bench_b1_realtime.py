@@ -5,15 +5,22 @@ its own process) and, as the baseline in the same run, ``N0``: the same two node
 in-wheel motor model. Prints each node's loop health from ``health.parquet`` (late exchanges =
 started > 1 ms after due, p99 / worst lateness, overruns), the roundtrip, and the bench's
 health from ``run.json`` (frame rates vs nominal, period p99, missed / rejected frames,
-late command cycles). Ratios are B1 vs N0.
+late command cycles). Ratios are B1 vs N0. ``--load N`` keeps N other processes computing flat
+out for the whole benchmark (both cores of this machine loaded by another job, as when a second
+run shares it); ``--scheduling normal`` runs the loops without the real-time class.
 
     uv run python benchmarks/bench_b1_realtime.py [--seconds 60] [--cycle wltc-class1]
+        [--load 2] [--scheduling realtime|normal]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import subprocess
+import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 from link.run import RunRequest, execute_run
@@ -31,7 +38,19 @@ criterion = "A1"
 """
 
 
-def run(config: str, seconds: float, cycle: str, tmp: Path) -> StoredRun:
+@contextlib.contextmanager
+def cpu_load(n: int) -> Iterator[None]:
+    """``n`` processes computing flat out (ordinary priority) until the block ends."""
+    burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    try:
+        yield
+    finally:
+        for p in burners:
+            p.kill()
+            p.wait()
+
+
+def run(config: str, seconds: float, cycle: str, tmp: Path, scheduling: str) -> StoredRun:
     cfg = tmp / "configs.toml"
     cfg.write_text(N0)
     req = RunRequest(
@@ -41,6 +60,7 @@ def run(config: str, seconds: float, cycle: str, tmp: Path) -> StoredRun:
         mode="realtime",
         runs_dir=tmp / "runs",
         config_file=cfg,
+        options={"scheduling": scheduling},
     )
     return load_run(execute_run(req))
 
@@ -63,25 +83,33 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--cycle", default="wltc-class1")
+    ap.add_argument("--load", type=int, default=0, help="processes loading the CPU meanwhile")
+    ap.add_argument("--scheduling", choices=("realtime", "normal"), default="realtime")
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, cpu_load(args.load):
         # Tables load lazily: everything is read before the folder goes.
         report(
-            run("N0", args.seconds, args.cycle, Path(tmp)),
-            run("B1", args.seconds, args.cycle, Path(tmp)),
+            run("N0", args.seconds, args.cycle, Path(tmp), args.scheduling),
+            run("B1", args.seconds, args.cycle, Path(tmp), args.scheduling),
             args,
         )
 
 
 def report(base: StoredRun, b1: StoredRun, args: argparse.Namespace) -> None:
     figs = {"N0": loop_figures(base), "B1": loop_figures(b1)}
-    print(f"real time, {args.seconds:g} s of {args.cycle}, {b1.meta['samples']} exchanges")
+    print(
+        f"real time, {args.seconds:g} s of {args.cycle}, {b1.meta['samples']} exchanges, "
+        f"{args.load} CPU-bound processes meanwhile, scheduling {args.scheduling}"
+    )
     for name, r in (("N0", base), ("B1", b1)):
         rtt = r.link["rtt_s"].dropna()
         print(
             f"{name}: status {r.meta['status']}, roundtrip p50 {1e3 * rtt.median():.2f} ms "
             f"p99 {1e3 * rtt.quantile(0.99):.2f} ms"
         )
+        for site in r.meta.get("sites", []):
+            got = site.get("pacing", {})
+            print(f"  node {site['module']}: {got.get('policy')} {got.get('note', '')}")
         for node, f in figs[name].items():
             print(
                 f"  node {node}: late {f['late_pct']:.2f} %  lateness p99 {f['p99_ms']:.3f} ms "

@@ -2,10 +2,13 @@
 paced by the wall clock, with A2's 0.4 s roundtrip emulated in wall time.
 
 Prints each node's loop health — fraction of late exchanges (started > 1 ms after due), p99
-and worst lateness, overruns, mean loop period — and the roundtrip statistics. Baseline in the
-same run: the pacing alone (sleep to each 10 ms deadline, no module, no link) in this process.
+and worst lateness, overruns, mean loop period, and the scheduling class its loop got — and the
+roundtrip statistics. Baseline in the same run: the pacing alone (sleep to each 10 ms deadline,
+no module, no link) in this process, with the same scheduling claim (``hw.realtime``).
+``--scheduling normal`` runs the loops (and the baseline) without the real-time class.
 
-    uv run python benchmarks/bench_link_realtime.py [--seconds 300] [--config A2]
+    uv run python benchmarks/bench_link_realtime.py [--seconds 300] [--config A2|B1]
+        [--scheduling realtime|normal]
 """
 
 from __future__ import annotations
@@ -17,11 +20,17 @@ from pathlib import Path
 
 import numpy as np
 
+from hw.realtime import paced
 from link.run import RunRequest, execute_run
 from store import load_run
 
 
-def bare_pacing(seconds: float) -> np.ndarray:
+def bare_pacing(seconds: float, want_rt: bool) -> np.ndarray:
+    with paced(want_rt):
+        return _pace(seconds)
+
+
+def _pace(seconds: float) -> np.ndarray:
     n = int(seconds / 0.01)
     t0 = time.monotonic_ns()
     late = np.empty(n)
@@ -39,11 +48,16 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=300.0)
     ap.add_argument("--config", default="A2")
+    ap.add_argument("--scheduling", choices=("realtime", "normal"), default="realtime")
     args = ap.parse_args()
-    base = bare_pacing(min(args.seconds, 30.0))
+    base = bare_pacing(min(args.seconds, 30.0), args.scheduling == "realtime")
     with tempfile.TemporaryDirectory() as tmp:
         req = RunRequest(
-            config=args.config, duration_s=args.seconds, mode="realtime", runs_dir=Path(tmp)
+            config=args.config,
+            duration_s=args.seconds,
+            mode="realtime",
+            runs_dir=Path(tmp),
+            options={"scheduling": args.scheduling},
         )
         run = load_run(execute_run(req))
         health, meta = run.health, run.meta
@@ -52,7 +66,10 @@ def main() -> None:
         f"pacing alone: late {np.mean(base > 1e-3):.4%}, "
         f"p99 {np.quantile(base, 0.99) * 1e3:.3f} ms, worst {base.max() * 1e3:.3f} ms"
     )
+    pacing = {site["module"]: site.get("pacing", {}) for site in meta.get("sites", [])}
     for node, h in meta["health"].items():
+        got = pacing.get(node, {})
+        print(f"node {node}: {got.get('policy')} {got.get('priority')} {got.get('note', '')}")
         print(
             f"node {node}: late {h['late_fraction']:.4%} ({h['late_steps']}), "
             f"p99 lateness {h['p99_lateness_s'] * 1e3:.3f} ms, "
@@ -62,6 +79,13 @@ def main() -> None:
         lat = health[health["node"] == node]["lateness_s"].to_numpy()
         p99_ratio = np.quantile(lat, 0.99) / max(np.quantile(base, 0.99), 1e-9)
         print(f"        p99 lateness / pacing-alone p99: {p99_ratio:.2f}")
+    if "bench" in meta:
+        cmd = meta["bench"].get("command", {})
+        print(
+            f"bench commands: {cmd.get('rate_hz', 0):.2f} Hz, period p99 "
+            f"{(cmd.get('period_p99_s') or 0) * 1e3:.2f} ms, late cycles {cmd.get('late_cycles')}; "
+            f"faults {meta['bench'].get('faults_seen')}"
+        )
     link = meta["link"]
     print(
         f"roundtrip: {link['received']}/{link['packets']} packets, mean {link['mean_s']:.4f} s, "

@@ -1,4 +1,6 @@
-"""``python -m hw.die_with_parent PID ARGS...``: exec ``python ARGS...`` that dies with ``PID``.
+"""``python -m hw.die_with_parent PID [--realtime] ARGS...``: exec ``python ARGS...`` that dies
+with ``PID``; with ``--realtime`` in a real-time scheduling class where the OS permits it
+(``hw.realtime``; kept across ``exec`` and by the threads the program starts).
 
 The embedded bench's processes belong to the process that started them (a Module II node). If
 that process is killed (``kill -9``) its clean-up never runs; with this prelude the kernel
@@ -15,6 +17,7 @@ import signal
 import sys
 
 PR_SET_PDEATHSIG = 1
+REALTIME_FLAG = "--realtime"
 
 
 def main(argv: list[str]) -> None:
@@ -29,7 +32,15 @@ def main(argv: list[str]) -> None:
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
         if os.getppid() != parent:  # the parent died before the prctl: nothing to serve
             sys.exit(1)
-    os.execv(sys.executable, [sys.executable, *argv[1:]])
+    rest = argv[1:]
+    if rest[:1] == [REALTIME_FLAG]:
+        from hw.realtime import claim
+
+        rest = rest[1:]
+        got = claim()
+        if not got.realtime:
+            print(f"bench process not real time: {got.note}", file=sys.stderr, flush=True)
+    os.execv(sys.executable, [sys.executable, *rest])
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ from typing import IO, Any
 
 from hw.bus import DEFAULT_BITRATE, BusSpec, open_bus
 from hw.client import DEFAULT_CLIENT, BenchDrivetrain, ClientConfig
+from hw.die_with_parent import REALTIME_FLAG
 from hw.emulator import DEFAULT_WATCHDOG_S, EmulatorConfig
 from hw.ports import LOOPBACK, free_port
 from hw.scaling import BenchScaling, VehicleMotorRating, derive_scaling
@@ -70,9 +71,11 @@ def stop_process(proc: subprocess.Popen[bytes], grace_s: float = STOP_GRACE_S) -
     return int(proc.returncode)
 
 
-def _with_parent(cmd: list[str]) -> list[str]:
-    """``cmd`` (``python -m ...``) behind ``hw.die_with_parent``: it dies with this process."""
-    return [sys.executable, "-m", "hw.die_with_parent", str(os.getpid()), *cmd[1:]]
+def _with_parent(cmd: list[str], realtime: bool = False) -> list[str]:
+    """``cmd`` (``python -m ...``) behind ``hw.die_with_parent``: it dies with this process;
+    ``realtime``: in a real-time scheduling class where permitted (``hw.realtime``)."""
+    flag = [REALTIME_FLAG] if realtime else []
+    return [sys.executable, "-m", "hw.die_with_parent", str(os.getpid()), *flag, *cmd[1:]]
 
 
 def _child_env() -> dict[str, str]:
@@ -99,8 +102,10 @@ def remote_server(
     *,
     bitrate: int = DEFAULT_BITRATE,
     log_path: Path | None = None,
+    realtime: bool = False,
 ) -> Iterator[RemoteServer]:
-    """A python-can-remote server on 127.0.0.1 over a ``virtual`` bus."""
+    """A python-can-remote server on 127.0.0.1 over a ``virtual`` bus (``realtime``: its
+    process in a real-time scheduling class where permitted, as the emulator's)."""
     port = free_port() if port is None else port
     cmd = [
         sys.executable, "-m", "can_remote", "--interface=virtual", "--channel=0",
@@ -110,7 +115,7 @@ def remote_server(
     sink: IO[bytes] | int = open(log_path, "wb") if log_path else subprocess.DEVNULL
     try:
         proc = subprocess.Popen(
-            _with_parent(cmd),
+            _with_parent(cmd, realtime),
             stdout=sink,
             stderr=subprocess.STDOUT,
             env=_child_env(),
@@ -162,7 +167,9 @@ def emulator_process(
     errors = open(stderr_path, "w+b") if stderr_path else tempfile.TemporaryFile()
     try:
         proc = subprocess.Popen(
-            _with_parent(cmd),
+            # In real time the bench's frames keep their period on a busy machine; in lock
+            # step the emulator computes as fast as it can and must not own a core.
+            _with_parent(cmd, realtime=not lockstep),
             stdout=subprocess.PIPE,
             stderr=errors,
             env=_child_env(),
@@ -214,7 +221,7 @@ def embedded_bench(
     ``emulator_log`` keeps the emulator's standard error (its fault reports) in a file;
     ``lockstep`` starts it in virtual time.
     """
-    with remote_server(bitrate=bitrate, log_path=server_log) as server:
+    with remote_server(bitrate=bitrate, log_path=server_log, realtime=not lockstep) as server:
         spec = BusSpec(interface="remote", channel=server.url, bitrate=bitrate)
         with emulator_process(
             spec,

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 import zenoh
 
+from hw.realtime import paced
 from link import keys
 from link import wire as w
 from link.channel import CouplingChannel
@@ -136,11 +137,15 @@ class NodeRun:
             t0 = time.perf_counter()
             self.log(f"started ({plan.mode})")
             inbox = self.channel.inbox
+            pacing = None
             if isinstance(inbox, AcceleratedInbox):
                 steps = run_accelerated(self, inbox)
             else:
                 assert isinstance(inbox, RealtimeInbox)
-                steps = run_realtime(self, inbox)
+                with paced(plan.scheduling == "realtime") as pacing:
+                    if not pacing.realtime:
+                        self.log(f"paced loop not real time: {pacing.note}")
+                    steps = run_realtime(self, inbox)
             # The bench goes to zero torque the moment the loop ends (end of run or stop).
             self._close_stepper()
             self._finish()
@@ -153,6 +158,8 @@ class NodeRun:
             }
             if self.bench_health is not None:
                 summary["bench"] = self.bench_health
+            if pacing is not None:
+                summary["pacing"] = pacing.as_dict()
             summary["sealed"] = self.session.sealer.stats()
             self._ctl(w.Kind.DONE, summary)
             self.log(f"done: {steps} exchanges in {summary['wall_s']:.2f} s")

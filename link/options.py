@@ -10,6 +10,8 @@
 ``insecure``      ``1``: run between sites without mutual TLS (warned; not recommended)
 ``appear_timeout_s``  how long to wait for a node to appear (default 20, remote 120)
 ``peer_timeout_s``    give up when a peer shows no progress for this long (default 10)
+``scheduling``    ``realtime`` (default): in real time each node's paced loop asks for a
+                  real-time scheduling class where the OS allows it; ``normal``: it does not
 ``model``         ``fcev`` (default) or ``toy`` (a trivial stand-in, for link tests)
 ``can_interface``, ``can_channel``, ``can_bitrate``  B1–B3: the bench's CAN adapter (the
                   ``--can-*`` flags of ``xilbench run``); without them Module II's node starts
@@ -45,6 +47,7 @@ OPTIONS = (
     "can_channel",
     "can_bitrate",
     "insecure",
+    "scheduling",
 )
 CAN_OPTIONS = ("can_interface", "can_channel", "can_bitrate")
 

@@ -57,6 +57,9 @@ class RunPlan:
     ``--can-*`` options uses those instead."""
     compensation: str = "none"
     """Delay compensation at the coupling point (``link.compensation``)."""
+    scheduling: Literal["realtime", "normal"] = "realtime"
+    """Real time: each node's paced loop asks for a real-time scheduling class
+    (``hw.realtime``; where the OS refuses, run.json's ``sites`` says so); ``normal``: not."""
     can_log: str | None = None
     """Where a local Module II node writes the bench's CAN traffic (``can.blf`` in the run
     folder); None for a remote node, whose file system the controller does not know."""
@@ -81,6 +84,7 @@ class RunPlan:
             "model": self.model,
             "drivetrain": self.drivetrain,
             "compensation": self.compensation,
+            "scheduling": self.scheduling,
             "can": self.can.as_dict() if self.can is not None else None,
             "peer_timeout_s": self.peer_timeout_s,
             "preset_checksum": self.preset.checksum(),
@@ -169,6 +173,7 @@ class RunPlan:
                 "peer_timeout_s",
             ),
             (self.can_log is None or isinstance(self.can_log, str), "can_log"),
+            (self.scheduling in ("realtime", "normal"), f"scheduling {self.scheduling!r}"),
         )
         for ok, what in checks:
             if not ok:
@@ -228,6 +233,7 @@ def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedR
     model: Model = "fcev"
     bus = None
     peer_timeout = 10.0
+    scheduling: Literal["realtime", "normal"] = "realtime"
     if cfg.coupling == "network":
         from link.delay import parse_link_spec
         from link.options import bench_bus, check_known, seconds_option
@@ -244,6 +250,10 @@ def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedR
             raise ConfigError(f"xilbench run {cfg.name}: {accelerated_bench_error(bus)}")
         parse_link_spec(cfg.link, where=f"configuration {cfg.name}: link")
         peer_timeout = seconds_option(request.options, "peer_timeout_s", 10.0)
+        sched_opt = request.options.get("scheduling", "realtime")
+        if sched_opt not in ("realtime", "normal"):
+            raise ConfigError(f"option scheduling={sched_opt!r}: expected realtime or normal")
+        scheduling = "normal" if sched_opt == "normal" else "realtime"
     elif request.options:
         raise ConfigError(
             f"configuration {cfg.name} runs in one process: option "
@@ -270,5 +280,6 @@ def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedR
         drivetrain=cfg.drivetrain,
         can=bus,
         compensation=comp.spec,
+        scheduling=scheduling,
     )
     return ResolvedRun(request=request, config=cfg, plan=plan)

@@ -28,6 +28,7 @@ from hw.launch import (
     stop_process,
 )
 from hw.protocol import CMD, STATUS_ELEC, STATUS_FRAMES, STATUS_MECH, FrameDecoder, FrameEncoder
+from hw.realtime import BENCH_PRIORITY
 from hw.scaling import VehicleMotorRating, derive_scaling
 from sim.coupling import DrivetrainCommand
 from sim.errors import BenchError
@@ -221,7 +222,26 @@ def test_embedded_default_starts_and_stops_both_processes() -> None:
     with embedded_bench(timeout_ms=WATCHDOG_MS) as bench:
         pids = (bench.server_pid, bench.emulator_pid)
         assert all(_alive(p) for p in pids)
+        # Real time: both bench processes keep their period on a busy machine (hw.realtime).
+        if _may_be_realtime():
+            assert [os.sched_getscheduler(p) for p in pids] == [os.SCHED_FIFO] * 2
+            assert {os.sched_getparam(p).sched_priority for p in pids} == {BENCH_PRIORITY}
     assert not any(_alive(p) for p in pids)
+    with embedded_bench(timeout_ms=WATCHDOG_MS, lockstep=True) as bench:
+        # Lock step computes flat out: never a real-time class that could own a core.
+        pids = (bench.server_pid, bench.emulator_pid)
+        assert [os.sched_getscheduler(p) for p in pids] == [os.SCHED_OTHER] * 2
+
+
+def _may_be_realtime() -> bool:
+    return (
+        subprocess.run(
+            [sys.executable, "-c", "from hw.realtime import claim; assert claim().realtime"],
+            capture_output=True,
+            check=False,
+        ).returncode
+        == 0
+    )
 
 
 def test_bench_session_for_a_module_ii_node() -> None:

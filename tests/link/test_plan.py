@@ -97,6 +97,7 @@ def test_a_value_changed_after_the_checksum_is_refused(
         ({"surprise": 1}, "unknown key 'surprise'"),
         ({"peer_timeout_s": -1}, "peer_timeout_s"),
         ({"can": {"interface": "udp_multicast", "channel": "x"}}, "udp_multicast"),
+        ({"scheduling": "max"}, "scheduling 'max'"),
     ],
 )
 def test_a_forged_plan_is_refused_with_the_key(change: dict[str, Any], match: str) -> None:
@@ -119,6 +120,9 @@ def test_options_that_do_not_apply_are_errors_before_any_folder(tmp_path: Path) 
         _resolve(config="A1", options={"endpoint": "tcp/127.0.0.1:1"}, runs_dir=tmp_path)
     with pytest.raises(ConfigError, match="has no bench"):
         _resolve(config="A2", can_interface="virtual", can_channel="x")
+    with pytest.raises(ConfigError, match="scheduling='fast': expected realtime or normal"):
+        _resolve(config="A2", options={"scheduling": "fast"}, runs_dir=tmp_path)
+    assert _resolve(config="A2", options={"scheduling": "normal"}).scheduling == "normal"
     assert not any(tmp_path.iterdir())
 
 

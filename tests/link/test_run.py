@@ -132,6 +132,10 @@ def test_short_real_time_run_records_loop_health(tmp_path: Path) -> None:
     assert set(h["node"]) == {"I", "II"} and len(h) == 402
     assert {"lateness_s", "period_s", "late", "overrun"} <= set(h.columns)
     assert rt.meta["health"]["I"]["steps"] == 201
+    # Each node says what scheduling its paced loop got (real time, or why not).
+    for site in rt.meta["sites"]:
+        pacing = site["pacing"]
+        assert pacing["policy"] == "SCHED_FIFO" or "not permitted" in pacing["note"]
     # Real-time roundtrips: the emulated 0.4 s plus the real loopback stack.
     rtt = rt.link["rtt_s"].dropna()
     assert len(rtt) >= 195 and (rtt >= 0.4).all() and (rtt < 0.6).all()
