@@ -7,7 +7,7 @@ rendering is ``analysis.study_report``'s.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from analysis.decision import Level
 from analysis.report import ComparisonReport
@@ -39,6 +39,20 @@ class GroupStudy:
 
 
 @dataclass(frozen=True)
+class CompensationCell:
+    """One configuration against its criterion for one signal, run with one compensation."""
+
+    config: str
+    criterion: str
+    signal: str
+    compensation: str
+    deviation_sd: float
+    """Mean over the repeats of the deviation SD (Tables 10–13)."""
+    level: Level
+    run_ids: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class StudyReport:
     configs: tuple[str, ...]
     """Configurations asked for, in order."""
@@ -51,6 +65,11 @@ class StudyReport:
     skipped: tuple[Skipped, ...]
     roundtrip: tuple[RoundtripRow, ...]
     groups: tuple[GroupStudy, ...]
+    compensations: tuple[str, ...] = ("none",)
+    """The delay compensations asked for (``--compensation``, specs); the tables above are of
+    the first."""
+    compensation: tuple[CompensationCell, ...] = ()
+    """With more than one compensation: every delayed configuration's deviation under each."""
 
     def levels(self) -> dict[str, dict[str, Level]]:
         """Figure 18: signal → configuration → level, over all groups."""
@@ -165,3 +184,25 @@ def build_study(
         roundtrip=rt,
         groups=tuple(results),
     )
+
+
+def with_compensations(
+    studies: Mapping[str, StudyReport], compensated: Sequence[str]
+) -> StudyReport:
+    """The first study (its compensation's tables), with the deviation SD and level of every
+    ``compensated`` configuration under each compensation side by side (``studies``: one per
+    compensation, in the order asked for, on the same criterion runs)."""
+    cells = [
+        CompensationCell(
+            config, g.criterion, signal, kind, d.mean_repeat_sd, d.level, study.runs.get(config, ())
+        )
+        for config in compensated
+        for kind, study in studies.items()
+        for g in study.groups
+        if g.report is not None and config in g.configs
+        for signal, r in g.report.results.items()
+        for d in r.deviations
+        if d.config == config
+    ]
+    first = next(iter(studies.values()))
+    return replace(first, compensations=tuple(studies), compensation=tuple(cells))

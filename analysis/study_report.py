@@ -51,7 +51,12 @@ def _intro(study: StudyReport) -> list[str]:
     out.append(
         f"Configurations {', '.join(study.configs)}; each run {study.repeat}× "
         f"(accelerated, emulated links where a site is remote); cycle {study.cycle}, {dur}; "
-        f"alpha {study.alpha:g}."
+        f"alpha {study.alpha:g}"
+        + (
+            f"; delay compensation {study.compensations[0]} (configurations with a link delay)."
+            if study.compensations[0] != "none"
+            else "."
+        )
     )
     run_rows = [[c, str(len(ids)), ", ".join(ids) or "—"] for c, ids in study.runs.items()]
     out.append(grid(["Config", "Runs", "Run ids (Test 1, 2, …)"], run_rows, markdown=True))
@@ -246,6 +251,38 @@ def _figure18(study: StudyReport) -> list[str]:
     return out
 
 
+def _compensation(study: StudyReport) -> list[str]:
+    """The delayed configurations under each compensation, side by side, and the ratio of each
+    deviation SD to the first compensation's."""
+    if len(study.compensations) < 2:
+        return []
+    kinds = study.compensations
+    cell = {(c.config, c.signal, c.compensation): c for c in study.compensation}
+    keys = list(dict.fromkeys((c.config, c.signal) for c in study.compensation))
+    rows = []
+    for config, signal in keys:
+        got = [cell.get((config, signal, k)) for k in kinds]
+        first = got[0]
+        row = [config, signal]
+        row += [f"{c.deviation_sd:.4g} ({c.level})" if c else "—" for c in got]
+        row += [
+            fmt(c.deviation_sd / first.deviation_sd, 2)
+            if c and first and first.deviation_sd > 0
+            else "—"
+            for c in got[1:]
+        ]
+        rows.append(row)
+    head = ["Config", "Signal", *[f"{k}: SD (level)" for k in kinds]]
+    head += [f"{k} / {kinds[0]}" for k in kinds[1:]]
+    return [
+        "## Beyond the paper: delay compensation at the coupling point",
+        "Deviation SD against the criterion (as Tables 10–13, mean over the repeats) and the "
+        f"level, per compensation (`--compensation {','.join(kinds)}`); the tables above are of "
+        f"`{kinds[0]}`. Configurations without a link delay ran once, without compensation.",
+        grid(head, rows, markdown=True) if rows else "No delayed configuration was compared.",
+    ]
+
+
 def _beyond_the_paper(study: StudyReport) -> list[str]:
     """Time-aligned errors and the autocorrelation-aware test per signal."""
     out: list[str] = []
@@ -308,6 +345,7 @@ def render_study_markdown(study: StudyReport, images: Mapping[str, str] | None =
     out += _variance_tables(study)
     out += _pairwise_and_boxes(study, images or {})
     out += _figure18(study)
+    out += _compensation(study)
     out += _beyond_the_paper(study)
     out += _weaknesses(study)
     return "\n\n".join(out) + "\n"
@@ -325,6 +363,11 @@ def render_study_csv(study: StudyReport) -> str:
             continue
         for row in csv_rows(g.report):
             w.writerow((g.criterion, *[csv_cell(c) for c in row]))
+    for c in study.compensation:
+        u = unit_of(c.signal)
+        for metric, value in (("deviation_sd", csv_cell(c.deviation_sd)), ("level", c.level)):
+            w.writerow((c.criterion, "compensation", c.signal, u, c.config,
+                        f"{metric}:{c.compensation}", value))  # fmt: skip
     return buf.getvalue()
 
 

@@ -28,7 +28,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("configs", nargs="*", metavar="CONFIG", help="configurations (default: all)")
     p.add_argument("--repeat", type=int, default=3, metavar="N", help="runs per configuration")
-    add_run_options(p)
+    add_run_options(
+        p,
+        "delay compensation at the coupling point for the configurations with a link delay: "
+        "none, hold, predictor[:WINDOW_S], model; several, comma-separated, run each and "
+        "add their deviation SD and level side by side (the tables are of the first)",
+    )
     p.add_argument("--out", type=Path, default=Path("study"), metavar="DIR")
     p.add_argument("--runs-dir", type=Path, metavar="DIR", help="run folders (default DIR/runs)")
     p.add_argument("--configs-file", type=Path, help="a TOML file with more configurations")
@@ -64,8 +69,9 @@ class _Progress:
 
 
 def main(args: argparse.Namespace) -> int:
-    from analysis.study import Skipped, build_study
+    from analysis.study import Skipped, StudyReport, build_study, with_compensations
     from analysis.tolerances import load_tolerances, parse_override, project_tolerances
+    from link.compensation import parse_compensation
     from link.configs import load_configurations
     from link.run import FanOut, RunObserver, RunRequest, execute_run
     from link.runnable import runnable_reason
@@ -77,6 +83,7 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError(f"--duration must be positive, got {args.duration:g}")
     if not 0 < args.alpha < 0.5:
         raise ConfigError(f"--alpha {args.alpha}: must be between 0 and 0.5")
+    kinds = list(dict.fromkeys(parse_compensation(c).spec for c in args.compensation.split(",")))
     runs_dir = args.runs_dir or args.out / "runs"
     tol = load_tolerances(
         project_tolerances(runs_dir, args.tolerances),
@@ -97,8 +104,13 @@ def main(args: argparse.Namespace) -> int:
         if name not in names:
             names.append(name)
 
+    def delayed(name: str) -> bool:
+        """Has a link delay to compensate (a configuration without one runs once, plain)."""
+        return known[name].coupling == "network" and known[name].link != "none"
+
     skipped: list[Skipped] = []
-    runs: dict[str, list[StoredRun]] = {}
+    runs: dict[tuple[str, str], list[StoredRun]] = {}
+    """(configuration, compensation) → its runs."""
     for name in names:
         # Every configuration runs accelerated, B1-B3 with the software bench in lock step.
         reason = runnable_reason(known[name])
@@ -106,48 +118,53 @@ def main(args: argparse.Namespace) -> int:
             skipped.append(Skipped(name, reason))
             print(f"study: skipping {name}: {reason}", file=sys.stderr)
             continue
-        for k in range(args.repeat):
-            request = RunRequest(
-                config=name,
-                cycle=args.cycle,
-                duration_s=args.duration,
-                preset=args.preset,
-                runs_dir=runs_dir,
-                seed=args.seed + k,
-                config_file=args.configs_file,
-                compensation=args.compensation if known[name].coupling == "network" else "none",
-            )
-            observers: list[RunObserver] = [_Progress(f"{name} test {k + 1}/{args.repeat}")]
-            if not args.no_recording:
-                from console.recording import RerunRecorder
+        for kind in kinds if delayed(name) else ["none"]:
+            label = name if kinds == ["none"] else f"{name} ({kind})"
+            for k in range(args.repeat):
+                request = RunRequest(
+                    config=name,
+                    cycle=args.cycle,
+                    duration_s=args.duration,
+                    preset=args.preset,
+                    runs_dir=runs_dir,
+                    seed=args.seed + k,
+                    config_file=args.configs_file,
+                    compensation=kind,
+                )
+                observers: list[RunObserver] = [_Progress(f"{label} test {k + 1}/{args.repeat}")]
+                if not args.no_recording:
+                    from console.recording import RerunRecorder
 
-                observers.append(RerunRecorder(viewer_url=None, extra_rrd=None))
-            try:
-                path = execute_run(request, FanOut(*observers))
-            except RunAbortedError as err:
-                # Aborted runs are kept: the report names them as a weakness.
-                print(f"study: {err}", file=sys.stderr)
-                if err.run_dir is None:
-                    continue
-                path = Path(str(err.run_dir))
-            except XilbenchError as err:
-                skipped.append(Skipped(name, str(err)))
-                print(f"study: skipping {name}: {err}", file=sys.stderr)
-                break
-            runs.setdefault(name, []).append(load_run(path))
+                    observers.append(RerunRecorder(viewer_url=None, extra_rrd=None))
+                try:
+                    path = execute_run(request, FanOut(*observers))
+                except RunAbortedError as err:
+                    # Aborted runs are kept: the report names them as a weakness.
+                    print(f"study: {err}", file=sys.stderr)
+                    if err.run_dir is None:
+                        continue
+                    path = Path(str(err.run_dir))
+                except XilbenchError as err:
+                    skipped.append(Skipped(label, str(err)))
+                    print(f"study: skipping {label}: {err}", file=sys.stderr)
+                    break
+                runs.setdefault((name, kind), []).append(load_run(path))
 
-    study = build_study(
-        runs,
-        {n: known[n].criterion for n in names},
-        configs=names,
-        skipped=skipped,
-        repeat=args.repeat,
-        cycle=args.cycle,
-        duration_s=args.duration,
-        signals=[x for s in args.signals for x in s.split(",") if x] if args.signals else None,
-        alpha=args.alpha,
-        tolerances=tol,
-    )
+    def study_of(kind: str) -> StudyReport:
+        return build_study(
+            {n: runs.get((n, kind if delayed(n) else "none"), []) for n in names},
+            {n: known[n].criterion for n in names},
+            configs=names,
+            skipped=skipped,
+            repeat=args.repeat,
+            cycle=args.cycle,
+            duration_s=args.duration,
+            signals=[x for s in args.signals for x in s.split(",") if x] if args.signals else None,
+            alpha=args.alpha,
+            tolerances=tol,
+        )
+
+    study = with_compensations({k: study_of(k) for k in kinds}, [n for n in names if delayed(n)])
     report = write_study(study, args.out)
     print(report)
     return 0

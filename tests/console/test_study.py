@@ -171,3 +171,64 @@ def test_study_bad_input(
     err = capsys.readouterr().err
     assert rc == 2 and message in err and err.count("\n") == 1
     assert not (tmp_path / "s").exists()
+
+
+def test_compensations_side_by_side_from_synthetic_runs(runs: dict[str, list[StoredRun]]) -> None:
+    """Two studies on the same criterion runs, one per compensation: the first's tables, the
+    delayed configurations' deviation SD and level under each, in the order asked for."""
+    from analysis.study import with_compensations
+
+    criteria = {c: v[0] for c, v in PLAN.items()}
+    plain = build_study(runs, criteria, configs=list(PLAN), repeat=2)
+    # The second compensation's study: A2 with its second run only, a different deviation.
+    other = build_study({**runs, "A2": runs["A2"][1:]}, criteria, configs=list(PLAN), repeat=2)
+    study = with_compensations({"none": plain, "predictor:0.2": other}, ["A2", "B2"])
+    assert study.groups == plain.groups and study.compensations == ("none", "predictor:0.2")
+    cells = {(c.config, c.signal, c.compensation): c for c in study.compensation}
+    assert {c for c, _, _ in cells} == {"A2", "B2"} and len(cells) == 2 * 4 * 2
+    speed = "vehicle_speed_mps"
+    a2 = next(d for d in plain.signal_results(speed)[0][1].deviations if d.config == "A2")
+    assert cells[("A2", speed, "none")].deviation_sd == pytest.approx(a2.mean_repeat_sd)
+    assert cells[("A2", speed, "none")].level == a2.level
+    assert cells[("A2", speed, "predictor:0.2")].deviation_sd != a2.mean_repeat_sd
+    assert cells[("B2", speed, "predictor:0.2")].criterion == "B1"
+    assert cells[("A2", speed, "none")].run_ids == plain.runs["A2"]
+    assert cells[("A2", speed, "predictor:0.2")].run_ids == plain.runs["A2"][1:]
+    md = render_study_markdown(study)
+    assert "## Beyond the paper: delay compensation at the coupling point" in md
+    assert "| Config | Signal | none: SD (level) | predictor:0.2: SD (level) |" in md
+    rows = list(csv.DictReader(io.StringIO(render_study_csv(study))))
+    comp = [r for r in rows if r["section"] == "compensation"]
+    assert len(comp) == 2 * len(cells)
+    assert {r["metric"] for r in comp} >= {"deviation_sd:predictor:0.2", "level:none"}
+    # One compensation only: no side-by-side section.
+    assert "delay compensation at the coupling" not in render_study_markdown(plain)
+
+
+@pytest.mark.slow
+def test_study_of_bench_configurations_with_compensations(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """B2 with the software bench in lock step, plain and predicted; B1, its criterion with no
+    link delay, runs once without compensation."""
+    out = tmp_path / "study"
+    rc = main(["study", "B2", "--repeat", "1", "--duration", "20", "--no-recording",
+               "--compensation", "none,predictor", "--out", str(out)])  # fmt: skip
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    runs = [json.loads((p / "run.json").read_text()) for p in sorted((out / "runs").iterdir())]
+    plans = sorted((r["config"]["name"], r["plan"]["compensation"]) for r in runs)
+    assert plans == [("B1", "none"), ("B2", "none"), ("B2", "predictor:0.2")]
+    assert all(r["status"] == "complete" for r in runs)
+    assert all(r["bench"]["timing"] == "lockstep" for r in runs if r["config"]["name"] == "B2")
+    rows = list(csv.DictReader(io.StringIO((out / "report" / "study.csv").read_text())))
+    sd = {
+        r["metric"]: float(r["value"])
+        for r in rows
+        if r["section"] == "compensation" and r["subject"] == "B2"
+        and r["signal"] == "vehicle_speed_mps" and r["metric"].startswith("deviation_sd:")
+    }  # fmt: skip
+    assert set(sd) == {"deviation_sd:none", "deviation_sd:predictor:0.2"}
+    # The prediction over the 0.4 s roundtrip brings the speed closer to B1's.
+    assert 0 < sd["deviation_sd:predictor:0.2"] < sd["deviation_sd:none"]
+    assert "| B2 | vehicle_speed_mps |" in (out / "report" / "study.md").read_text()
