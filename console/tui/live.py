@@ -51,6 +51,9 @@ PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
 
 
 PLOTTED = tuple(name for _title, names, _scale, _unit in PLOTS.values() for name in names)
+COUPLING = ("demand_torque_received_nm", "demand_torque_used_nm")
+"""Module II's wheel-torque demand as received and as used after the delay compensation
+(``link.loops.COUPLING_COLUMNS``): kept for the torque plot in a compensated run."""
 
 
 @dataclass
@@ -128,6 +131,11 @@ class LiveModel:
     """The MiniHiL bench is Module II's drivetrain (B configurations)."""
     bench_fault: str | None = None
     """The first bench fault event of the run, if any."""
+    compensation: str = "none"
+    """The run's delay compensation (``--compensation``): other than none, the torque plot
+    shows the demand as received and as used beside the motor's torque."""
+    motors: int = 1
+    """In-wheel motors of the run's preset: the demand is the wheels' sum, the plot one motor's."""
     baseline: Baseline | None = None
     """The group's baseline, drawn beside the live traces (``console.overlay``)."""
     deviation: DeviationTracker | None = None
@@ -153,6 +161,8 @@ class LiveModel:
         networked: bool = False,
         bench: bool = False,
         baseline: Baseline | None = None,
+        compensation: str = "none",
+        motors: int = 1,
     ) -> None:
         clock = self.clock
         self.__init__(  # type: ignore[misc]
@@ -165,6 +175,8 @@ class LiveModel:
             has_bench=bench,
             baseline=baseline,
             deviation=DeviationTracker(baseline) if baseline is not None else None,
+            compensation=compensation,
+            motors=max(1, motors),
         )
         self.started_at = clock()
 
@@ -266,6 +278,20 @@ class LiveModel:
         bt, cols = self.baseline.window(float(t[0]), float(t[-1]))
         return (bt, cols[name]) if len(bt) else None
 
+    @property
+    def compensated(self) -> bool:
+        """A networked run with a delay compensation: what was received and what was used
+        differ, and the torque plot shows both."""
+        return self.networked and self.compensation.partition(":")[0] in ("predictor", "model")
+
+    def coupling_series(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """A compensated run: (time_s, demand as received, demand as used) in the plot window,
+        per motor like ``motor_torque_nm``; else ``None``."""
+        if not self.compensated or not all(n in self._window for n in COUPLING):
+            return None
+        t, n = self._window["time_s"], self.motors
+        return t, self._window[COUPLING[0]] / n, self._window[COUPLING[1]] / n
+
     def series(self, name: str) -> tuple[np.ndarray, np.ndarray] | None:
         """(time_s, values) of ``name`` in the plot window, or ``None`` if the run lacks it."""
         if name == "rtt_s" and self._rtt_window is not None:
@@ -308,7 +334,8 @@ class LiveModel:
         self.sim_time_s = float(t[-1])
         # Only the plotted signals are kept for the window: copying all of them each update
         # costs the run thread time for nothing.
-        self._append_window(t, {n: cols[n] for n in PLOTTED if n in cols})
+        kept = (*PLOTTED, *COUPLING) if self.compensated else PLOTTED
+        self._append_window(t, {n: cols[n] for n in kept if n in cols})
         if self.deviation is not None:
             self.deviation.add(t, cols)
         if "rtt_s" in cols:

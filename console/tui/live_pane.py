@@ -9,6 +9,7 @@ from textual.content import Content
 from textual.reactive import reactive
 from textual.widget import Widget
 from textual.widgets import ProgressBar, RichLog
+from textual_plotext import Plot as Plotext
 from textual_plotext import PlotextPlot
 
 from console.tui.live import PLOTS, LiveModel, LogLine
@@ -42,6 +43,8 @@ def _fmt_ms(seconds: float | None) -> str:
 
 
 BASELINE_COLOR = "orange"
+COUPLING_COLORS = ("gray", "magenta")
+"""A compensated run's torque demand at Module II as received, then as used (predicted)."""
 LEVEL_MARK = {"high": "H", "middle": "M", "low": "L"}
 
 
@@ -111,6 +114,37 @@ def nice_range(lo: float, hi: float) -> tuple[float, float, int]:
     return lo, hi, decimals
 
 
+COUPLING_TITLES = (
+    "Torque [N·m] · got grey · used magenta",
+    "Torque · got grey · used magenta",
+    "Torque got grey/used mag",
+)
+"""The torque plot's title in a compensated run, longest first (the one that fits is shown)."""
+
+
+def fitting(titles: tuple[str, ...], width: int) -> str:
+    """The first of ``titles`` that fits a plot ``width`` cells wide: plotext leaves out a
+    title of more than width − 2 characters altogether."""
+    return next((t for t in titles if len(t) <= width - 2), titles[-1])
+
+
+def _coupling(plt: Plotext, model: LiveModel, lo: float, hi: float) -> tuple[float, float]:
+    """A compensated run: the demand as Module II received it and as it used it (predicted),
+    one motor's share, beside the motor's torque; the y range ``lo``–``hi`` widened to them."""
+    series = model.coupling_series()
+    if series is None:
+        return lo, hi
+    t, *values = series
+    step = max(1, len(t) // MAX_POINTS)
+    for v, color in zip(values, COUPLING_COLORS, strict=True):
+        y = v[::step]
+        ok = np.isfinite(y)
+        if ok.any():
+            plt.plot(t[::step][ok].tolist(), y[ok].tolist(), color=color)
+            lo, hi = min(lo, float(y[ok].min())), max(hi, float(y[ok].max()))
+    return lo, hi
+
+
 class Plot(PlotextPlot):
     """A plotext plot that builds its picture only when its data or size changed.
 
@@ -122,10 +156,14 @@ class Plot(PlotextPlot):
     _cache: tuple[tuple[int, int, str, int], RenderResult] | None = None
     version = 0
     """Bumped by whoever changes the data (``LivePane._plot``)."""
+    titles: tuple[str, ...] = ()
+    """Titles to choose from, longest first: the first that fits the width is shown."""
 
     def render(self) -> RenderResult:
         key = (self.size.width, self.size.height, self.app.theme, self.version)
         if self._cache is None or self._cache[0] != key:
+            if self.titles:
+                self.plt.title(fitting(self.titles, self.size.width))
             self._cache = (key, super().render())
         return self._cache[1]
 
@@ -229,7 +267,10 @@ class LivePane(Vertical):
             missing = all(model.series(n) is None for n in names)
             note = " — not in this run" if missing and model.samples else ""
             refs = " · ref grey" if len(names) > 1 and model.baseline is None else ""
-            plt.title(f"{title} [{unit}]{refs}{_deviation(model, names[0], scale)}{note}")
+            tail = f"{_deviation(model, names[0], scale)}{note}"
+            plt.title(f"{title} [{unit}]{refs}{tail}")
+            coupled = key == "torque" and model.compensated
+            plot.titles = tuple(t + tail for t in COUPLING_TITLES) if coupled else ()
             lo, hi = np.inf, -np.inf
             for name, color in zip(names, LINE_COLORS, strict=False):
                 series = model.series(name)
@@ -242,6 +283,8 @@ class LivePane(Vertical):
                 if ok.any():
                     plt.plot(t[::step][ok].tolist(), y[ok].tolist(), color=color)
                     lo, hi = min(lo, float(y[ok].min())), max(hi, float(y[ok].max()))
+            if key == "torque":
+                lo, hi = _coupling(plt, model, lo, hi)
             base = model.baseline_series(names[0])
             if base is not None:  # the baseline beside the live trace, same sim_time
                 bt, bv = base

@@ -60,6 +60,17 @@ def plain_error(err: BaseException) -> str:
     return f"an internal error stopped it ({text}); the run folder keeps what was recorded"
 
 
+def _motors(preset: str) -> int:
+    """The preset's in-wheel motors (the torque plot shows one motor's share of the demand);
+    1 for a preset that does not load: the run itself then fails, saying why."""
+    from sim.presets import load_preset
+
+    try:
+        return load_preset(preset).motor.n_motors
+    except XilbenchError:
+        return 1
+
+
 class RunControl(ConsoleBase):
     """The run-control part of the console (a base of ``XilbenchApp``)."""
 
@@ -115,6 +126,8 @@ class RunControl(ConsoleBase):
             networked=cfg.coupling != "direct",
             bench=cfg.drivetrain == "bench",
             baseline=baseline,
+            compensation=request.compensation,
+            motors=_motors(request.preset),
         )
         self.live_pane.clear()
         self.observer = TuiObserver(self.post_message, self.update_interval_s, self.clock)

@@ -122,3 +122,42 @@ def test_live_screen_running_b2(
         await settle(pilot)
 
     assert snap_compare(XilbenchApp(runs_dir=Path("runs")), run_before=running, terminal_size=size)
+
+
+def fill_b2_predicted(app: Any) -> None:
+    """A B2 run with the predictor after 30 s: the torque plot shows the demand as Module II
+    received it (0.2 s old) and as it used it (predicted), one motor's share."""
+    import numpy as np
+
+    from link.run import SampleBatch
+
+    m = app.model
+    m.begin("B2", "realtime", {"I": "online", "II": "online"}, networked=True, bench=True,
+            compensation="predictor:0.2", motors=4)  # fmt: skip
+    m.clock = lambda: m.started_at or 0.0
+    m.started("20261213-080000-B2-bbbb", Path("runs/x"), 600.0)
+    t = np.arange(3000) * 0.01
+    cols = {
+        "vehicle_speed_mps": 5 + np.sin(t), "vehicle_speed_ref_mps": 5 + np.sin(t),
+        "fc_power_w": 2e4 + 0 * t, "battery_power_w": 1e3 * np.sin(t),
+        "battery_soc_pct": 60 - 1e-5 * t, "motor_torque_nm": 50 * np.sin(t - 0.05),
+        "demand_torque_received_nm": 200 * np.sin(t - 0.2),
+        "demand_torque_used_nm": 200 * np.sin(t),
+    }  # fmt: skip
+    m.ingest([SampleBatch(t, cols)], [])
+    m.ingest_link([SampleBatch(t, {"rtt_s": 0.4 + 0.001 * np.cos(t)})])
+    app.action_tab("live")
+    app.live_pane.page = 1  # a short terminal shows the torque on the second page
+    app.live_pane.show(m, [])
+
+
+@SIZES
+def test_live_screen_b2_with_predictor(
+    snap_compare: Callable[..., bool], in_tmp: Path, size: tuple[int, int]
+) -> None:
+    async def running(pilot: Pilot[Any]) -> None:
+        await pilot.pause()
+        fill_b2_predicted(pilot.app)
+        await settle(pilot)
+
+    assert snap_compare(XilbenchApp(runs_dir=Path("runs")), run_before=running, terminal_size=size)
