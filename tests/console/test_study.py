@@ -162,7 +162,11 @@ def test_study_end_to_end_on_real_short_runs(
 
 @pytest.mark.parametrize(
     ("args", "message"),
-    [(["Z9"], "unknown configuration 'Z9'"), (["A1", "--repeat", "0"], "--repeat must be")],
+    [
+        (["Z9"], "unknown configuration 'Z9'"),
+        (["A1", "--repeat", "0"], "--repeat must be"),
+        (["A2", "--compensation", "none,smith"], "--compensation 'smith': expected none"),
+    ],
 )
 def test_study_bad_input(
     args: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
