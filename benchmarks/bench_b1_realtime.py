@@ -7,7 +7,10 @@ started > 1 ms after due, p99 / worst lateness, overruns), the roundtrip, and th
 health from ``run.json`` (frame rates vs nominal, period p99, missed / rejected frames,
 late command cycles). Ratios are B1 vs N0. ``--load N`` keeps N other processes computing flat
 out for the whole benchmark (both cores of this machine loaded by another job, as when a second
-run shares it); ``--scheduling normal`` runs the loops without the real-time class.
+run shares it); ``--scheduling normal`` runs the loops without the real-time class. A witness
+process in the real-time class above the loops wakes every millisecond for the whole benchmark
+and reports every wake-up more than 10 ms late, with the machine's steal time (the hypervisor
+running another guest): a stall it sees too stalled the whole machine, not the loop.
 
     uv run python benchmarks/bench_b1_realtime.py [--seconds 60] [--cycle wltc-class1]
         [--load 2] [--scheduling realtime|normal]
@@ -17,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import subprocess
 import sys
 import tempfile
@@ -24,6 +28,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from link.run import RunRequest, execute_run
+from sim.errors import RunAbortedError
 from store import StoredRun, load_run
 
 N0 = """
@@ -48,6 +53,37 @@ def cpu_load(n: int) -> Iterator[None]:
         for p in burners:
             p.kill()
             p.wait()
+
+
+WITNESS = """
+import json, os, signal, sys, time
+from hw.realtime import claim
+claim(priority=30)
+stalls = []
+signal.signal(signal.SIGTERM, lambda *_: (print(json.dumps(stalls), flush=True), os._exit(0)))
+def steal():
+    with open("/proc/stat") as f:
+        return int(f.readline().split()[8]) / os.sysconf("SC_CLK_TCK")
+t0, s0 = time.monotonic(), steal()
+while True:
+    a = time.monotonic()
+    time.sleep(0.001)
+    late = time.monotonic() - a - 0.001
+    if late > 0.010:
+        stalls.append([round(a - t0, 3), round(late * 1e3, 1), round(steal() - s0, 2)])
+"""
+
+
+@contextlib.contextmanager
+def stall_witness(out: list[list[float]]) -> Iterator[None]:
+    """Machine stalls seen by an independent real-time process: [t_s, late_ms, steal_s]."""
+    proc = subprocess.Popen([sys.executable, "-c", WITNESS], stdout=subprocess.PIPE, text=True)
+    try:
+        yield
+    finally:
+        proc.terminate()
+        text, _ = proc.communicate(timeout=10)
+        out.extend(json.loads(text or "[]"))
 
 
 def run(config: str, seconds: float, cycle: str, tmp: Path, scheduling: str) -> StoredRun:
@@ -86,13 +122,24 @@ def main() -> None:
     ap.add_argument("--load", type=int, default=0, help="processes loading the CPU meanwhile")
     ap.add_argument("--scheduling", choices=("realtime", "normal"), default="realtime")
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp, cpu_load(args.load):
+    stalls: list[list[float]] = []
+    with tempfile.TemporaryDirectory() as tmp, cpu_load(args.load), stall_witness(stalls):
         # Tables load lazily: everything is read before the folder goes.
-        report(
-            run("N0", args.seconds, args.cycle, Path(tmp), args.scheduling),
-            run("B1", args.seconds, args.cycle, Path(tmp), args.scheduling),
-            args,
+        runs = []
+        for name in ("N0", "B1"):
+            try:
+                runs.append(run(name, args.seconds, args.cycle, Path(tmp), args.scheduling))
+            except RunAbortedError as err:
+                print(f"{name}: {err}")
+                runs.append(load_run(Path(str(err.run_dir))))
+        report(runs[0], runs[1], args)
+    longest = max((s[1] for s in stalls), default=0.0)
+    print(
+        f"machine stalls > 10 ms seen by the witness: {len(stalls)}, longest {longest:.1f} ms"
+        + "".join(
+            f"\n  at {t:.1f} s: {ms:.1f} ms (steal so far {st:.2f} s)" for t, ms, st in stalls
         )
+    )
 
 
 def report(base: StoredRun, b1: StoredRun, args: argparse.Namespace) -> None:
