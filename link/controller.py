@@ -53,6 +53,8 @@ from sim.errors import LinkError
 
 EventCallback = Callable[[Level, str], None]
 LOCAL_START_S = 30.0
+LOST_REASON_GRACE_S = 1.0
+"""After a node's token went: how long its ABORT (the reason it gave up) may still arrive."""
 
 
 @dataclass
@@ -197,6 +199,12 @@ class Controller:
                         ),
                         3.0,
                     )
+                    # A node that gave up says why and leaves; its token's drop can overtake
+                    # its ABORT (a loaded machine): give the reason a moment to arrive.
+                    lost = self.watch.lost_first
+                    if lost is not None:
+                        self._wait(lambda: lost in self.watch.aborted, LOST_REASON_GRACE_S)
+                    reason = self.watch.abort_reason
                 self._ctl(session, w.Kind.STOP, "end of run")
                 self.nodes.reap(
                     started=self.watch.running, aborted=self.watch.abort_reason is not None

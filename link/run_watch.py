@@ -34,7 +34,8 @@ class RunWatch:
         self.done: dict[str, dict[str, Any]] = {}
         self.aborted: dict[str, str] = {}
         self.abort_reason: str | None = None
-        self._lost_first: str | None = None
+        self.lost_first: str | None = None
+        """The node whose loss is the abort's reason (until its own ABORT says better)."""
         self.bad_messages = 0
         self.running = False
         """START was sent: from now on a node that leaves before DONE is lost."""
@@ -86,9 +87,12 @@ class RunWatch:
                 self.aborted[who] = msg.body
                 # A node that gives up says why, and then leaves: its reason is the better one
                 # even if its liveliness token was seen to go first.
-                if self.abort_reason is None or self._lost_first == who:
-                    self.abort_reason = f"node {who}: {msg.body}"
-                    self._lost_first = None
+                if self.abort_reason is None or self.lost_first == who:
+                    # A node that lost its peer says so as this watch would have (whichever
+                    # of the two saw the lease go first).
+                    lost_peer = str(msg.body).startswith("lost node ")
+                    self.abort_reason = str(msg.body) if lost_peer else f"node {who}: {msg.body}"
+                    self.lost_first = None
             else:
                 self.bad_messages += 1
                 self.bad.add("unexpected")
@@ -111,7 +115,7 @@ class RunWatch:
                     and not self.stop_event.is_set()
                 ):
                     self.abort_reason = f"lost node {who} (it stopped answering)"
-                    self._lost_first = who
+                    self.lost_first = who
             self.cond.notify_all()
 
     def settled(self) -> bool:

@@ -169,7 +169,7 @@ def test_lost_node_aborts_the_run_and_keeps_the_data(tmp_path: Path, how: str, r
     assert f"node {role}" in str(errors[0])
     stored = load_run(errors[0].run_dir)  # type: ignore[arg-type]
     assert stored.status == "aborted"
-    assert stored.meta["reason"].startswith(f"lost node {role} ")
+    assert stored.meta["reason"].startswith(f"lost node {role} "), stored.meta["reason"]
     assert 100 <= len(stored.signals) < 6001
     assert len(stored.link) > 0 and stored.meta["link"]["received"] > 0
 
