@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
-from console.recording import APP_ID, TIMELINE
+from console.recording_names import APP_ID, TIMELINE
 from console.rrd_check import verify_rrd
 from console.viewer import rerun_binary
 from sim.errors import RunStoreError

@@ -33,6 +33,7 @@ from console.overlay import (
     DeviationTracker,
     load_baseline,
 )
+from console.recording_names import APP_ID, TIMELINE
 from console.viewer import check_viewer_url
 from link.run import RunRequest, SampleBatch
 from sim.errors import RunStoreError, XilbenchError
@@ -42,8 +43,6 @@ from store.files import write_atomic
 if TYPE_CHECKING:
     import pandas as pd
 
-TIMELINE = "sim_time"
-APP_ID = "xilbench"
 LIVE_WINDOW_S = 60.0
 """Seconds of data the views show while following a live run."""
 FILE_CHUNK_SAMPLES = 6000
