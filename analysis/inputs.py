@@ -35,19 +35,27 @@ def load_signals(
     wanted = ["time_s", *signals]
     # Only the columns needed: a real run has two dozen.
     present = set(run.table_columns("signals"))
-    frame = run.table("signals", columns=[c for c in wanted if c in present])
-    if "time_s" not in frame.columns:
+    if "time_s" not in present:
         raise AnalysisError(f"run {run.run_id}: {SIGNALS} has no time_s column")
-    missing = [s for s in signals if s not in frame.columns]
+    missing = [s for s in signals if s not in present]
     if missing:
         raise AnalysisError(f"run {run.run_id} has no signal {missing[0]!r}")
+    columns = run.arrays("signals", list(dict.fromkeys(wanted)))
     arrays = {}
     for s in signals:
-        values = frame[s].to_numpy(dtype=np.float64)
+        values = _floats(run, s, columns[s])
         if not np.all(np.isfinite(values)):
             raise AnalysisError(f"run {run.run_id}: signal {s!r} has NaN or infinite values")
         arrays[s] = values
-    return frame["time_s"].to_numpy(dtype=np.float64), arrays
+    return _floats(run, "time_s", columns["time_s"]), arrays
+
+
+def _floats(run: StoredRun, name: str, values: np.ndarray) -> np.ndarray:
+    """A column as float64; one that holds no numbers (text, say) names the run."""
+    try:
+        return np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise AnalysisError(f"run {run.run_id}: {SIGNALS} column {name!r} is not numeric") from err
 
 
 def _column_sums(run: StoredRun, table: str, columns: Sequence[str]) -> dict[str, int]:
@@ -57,8 +65,8 @@ def _column_sums(run: StoredRun, table: str, columns: Sequence[str]) -> dict[str
     present = [c for c in columns if c in run.table_columns(table)]
     if not present:
         return {}
-    frame = run.table(table, columns=present)
-    return {c: int(frame[c].sum()) for c in present}
+    values = run.arrays(table, present)
+    return {c: int(np.sum(values[c])) for c in present}
 
 
 def run_weaknesses(run: StoredRun) -> list[str]:

@@ -38,14 +38,15 @@ def roundtrip_row(config: str, runs: Sequence[StoredRun]) -> RoundtripRow:
         if not r.has("link"):
             missing += 1
             continue
-        table = r.link
-        rtt = table["rtt_s"].to_numpy(dtype=np.float64)
+        flags = [c for c in ("lost", "late") if c in r.table_columns("link")]
+        table = r.arrays("link", ["rtt_s", *flags])  # no rtt_s: one line naming the run
+        rtt = np.asarray(table["rtt_s"], dtype=np.float64)
         lost_flags = (
-            table["lost"].to_numpy(dtype=bool) if "lost" in table else np.zeros(rtt.size, bool)
+            np.asarray(table["lost"], dtype=bool) if "lost" in table else np.zeros(rtt.size, bool)
         )
         packets += rtt.size
         lost += int(lost_flags.sum())
-        late += int(table["late"].sum()) if "late" in table else 0
+        late += int(np.sum(table["late"])) if "late" in table else 0
         rtts.append(rtt[~lost_flags & np.isfinite(rtt)])
     ok = np.concatenate(rtts) if rtts else np.empty(0)
     note = f"{missing} run(s) without link.parquet" if missing else ""

@@ -15,6 +15,7 @@ from store.schema import RunMeta
 from store.writer import is_being_written
 
 if TYPE_CHECKING:  # pandas loads when a table is read: listing runs stays quick
+    import numpy as np
     import pandas as pd
 
 
@@ -75,6 +76,36 @@ class StoredRun:
             self._tables[name] = frame
         return frame
 
+    def arrays(self, name: str, columns: Sequence[str]) -> dict[str, np.ndarray]:
+        """``columns`` of a table as numpy arrays, read with pyarrow alone: a command that only
+        computes on numbers (``compare``) need not import pandas (~0.2 s). A whole table
+        already in memory is used as it is; a missing column names the run."""
+        if name in self._tables:
+            frame = self._tables[name]
+            missing = [c for c in columns if c not in frame.columns]
+            if missing:
+                raise RunStoreError(f"run {self.run_id}: {TABLES[name]} has no {missing[0]!r}")
+            return {c: frame[c].to_numpy(copy=True) for c in columns}
+        path = self.path / TABLES[name]
+        if not path.exists():
+            raise RunStoreError(f"run {self.run_id}: {TABLES[name]} is missing")
+        try:
+            import pyarrow.parquet as pq
+
+            with pq.ParquetFile(path) as file:
+                present = set(file.schema_arrow.names)
+                missing = [c for c in columns if c not in present]
+                if missing:
+                    raise RunStoreError(f"run {self.run_id}: {TABLES[name]} has no {missing[0]!r}")
+                table = file.read(columns=list(columns))
+            return {c: _numpy(table.column(c)) for c in columns}
+        except RunStoreError:
+            raise
+        except Exception as err:  # pyarrow raises several unrelated types
+            raise RunStoreError(
+                f"run {self.run_id}: {TABLES[name]} is corrupt: {_first_line(err)}"
+            ) from err
+
     def table_columns(self, name: str) -> list[str]:
         """Column names of a table, from the file's schema (no data read)."""
         if name in self._tables:
@@ -102,6 +133,25 @@ class StoredRun:
     @property
     def health(self) -> pd.DataFrame:
         return self.table("health")
+
+
+def _numpy(column: Any) -> np.ndarray:
+    """A pyarrow column as a (writable) numpy array without importing pandas, which pyarrow's
+    own ``to_numpy`` does: numbers through DLPack, booleans from Arrow's bit-packed layout
+    (least significant bit first); anything else, or a column with nulls, through
+    ``to_numpy`` (nulls become NaN or None, as in a pandas frame)."""
+    import numpy as np
+    import pyarrow.types as pt
+
+    array = column.combine_chunks()
+    if array.null_count == 0:
+        if pt.is_boolean(array.type):
+            bits = np.frombuffer(array.buffers()[1], dtype=np.uint8)
+            unpacked = np.unpackbits(bits, bitorder="little")
+            return unpacked[array.offset : array.offset + len(array)].astype(bool)
+        if pt.is_integer(array.type) or pt.is_floating(array.type):
+            return np.array(np.from_dlpack(array))
+    return np.asarray(array.to_numpy(zero_copy_only=False))
 
 
 def _first_line(err: Exception) -> str:

@@ -122,3 +122,21 @@ def test_a_projects_tolerances_file_in_the_runs_folder(
                str(runs_dir), "--no-rrd"])  # fmt: skip
     err = capsys.readouterr().err
     assert rc == 2 and "tolerances.toml: rule.middle_factor is no longer used" in err
+
+
+def test_compare_imports_only_what_it_uses(runs_dir: Path) -> None:
+    """The computation reads runs with pyarrow alone (no pandas, ~0.2 s), and writing the
+    comparison's recording does not load the run machinery (numba, the models: ~0.15 s)."""
+    code = (
+        "import sys\n"
+        "from pathlib import Path\n"
+        "from analysis.transparency import compare_paths\n"
+        f"r = compare_paths(['20261213-081'], '20261213-080', Path({str(runs_dir)!r}))\n"
+        "assert 'pandas' not in sys.modules, 'pandas'\n"
+        "import console.comparison_artefact\n"
+        "assert 'numba' not in sys.modules and 'link.run' not in sys.modules, 'numba'\n"
+        "print(r.levels()['vehicle_speed_mps']['A2'])\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() in ("high", "middle", "low")

@@ -6,6 +6,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -135,6 +136,24 @@ def test_table_with_columns_from_memory_and_a_missing_column(tmp_path: Path) -> 
         fresh.table("signals", columns=["rtt_s"])
 
 
+def test_arrays_read_columns_without_pandas_and_equal_the_table(tmp_path: Path) -> None:
+    links = pd.DataFrame({"rtt_s": [0.4, 0.41, 0.39], "lost": [False, True, False]})
+    w = RunWriter(tmp_path, "r-1")
+    w.write_table("signals", SIGNAL_FRAME)
+    w.write_table("link", pd.concat([links] * 5, ignore_index=True).iloc[2:])  # bits off 0
+    w.write_meta(meta("r-1"))
+    run = load_run(w.commit())
+    got = run.arrays("link", ["lost", "rtt_s"])  # from the file
+    assert got["lost"].dtype == bool and got["rtt_s"].dtype == np.float64
+    assert got["lost"].tolist() == run.link["lost"].tolist()
+    assert got["rtt_s"].tolist() == run.link["rtt_s"].tolist()
+    again = run.arrays("link", ["rtt_s"])  # from the table now in memory
+    again["rtt_s"][0] = got["rtt_s"][0] = -1.0  # writable copies
+    assert run.link["rtt_s"].iloc[0] == 0.39
+    with pytest.raises(RunStoreError, match=r"^run r-1: signals\.parquet has no 'rtt_s'$"):
+        load_run(tmp_path / "r-1").arrays("signals", ["time_s", "rtt_s"])
+
+
 def test_a_missing_table_names_the_run(tmp_path: Path) -> None:
     run = load_run(committed(tmp_path, "r-1", signals=None))
     assert not run.has("signals")
@@ -163,6 +182,7 @@ def test_a_corrupt_parquet_is_one_line_naming_the_run(
         lambda run: run.signals,
         lambda run: run.table("signals", columns=["time_s"]),
         lambda run: run.table_columns("signals"),
+        lambda run: run.arrays("signals", ["time_s"]),
     ):
         with pytest.raises(RunStoreError) as err:
             read(load_run(folder))
