@@ -7,7 +7,11 @@ and RMS σ_d = √(2 / (1 − φ²)). Scenarios, each on the same seeded pairs:
 
 * ``null`` — the tolerance τ set to σ_d, the boundary: ``high`` (shown within τ) and ``low``
   (shown above τ) are both errors there, each must stay ≤ α; the mean test's rejections of
-  mean = 0 are errors too, and so are the SD interval's misses of σ_d on either side.
+  mean = 0 are errors too, and so are the SD interval's misses of σ_d on either side. Beside
+  the mean test, the *exact* test on the same pairs: the z test with the true variance of an
+  AR(1) mean, what a test that knew Ω would reject. The difference is the estimator's own
+  error; the exact test's share is the pairs' luck (at 1000 pairs a 5 % rate has a Monte Carlo
+  SD of 0.7 points, so per seed the rates scatter; ``pooled`` adds seeds up).
 * ``shift`` — x + 0.5 σ_d: the mean test should reject, and with τ = σ_d (RMS = 1.12 τ) the
   level should be LOW.
 * ``delay`` — x = b delayed by ``DELAY_SAMPLES`` (0.4 s at 100 Hz; the mean barely moves): the
@@ -20,7 +24,8 @@ smaller seeded version.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
+from typing import TypeVar
 
 import numpy as np
 
@@ -43,6 +48,13 @@ def ar1(rng: np.random.Generator, rows: int, n: int, phi: float) -> np.ndarray:
     return np.asarray(y)
 
 
+def mean_variance(phi: float, n: int) -> float:
+    """Var of the mean of n samples of a stationary AR(1) with unit innovations:
+    γ₀ [(1 + φ)/(1 − φ) − 2φ (1 − φⁿ) / (n (1 − φ)²)] / n, γ₀ = 1 / (1 − φ²)."""
+    g0 = 1.0 / (1.0 - phi * phi)
+    return g0 * ((1.0 + phi) / (1.0 - phi) - 2.0 * phi * (1.0 - phi**n) / (n * (1 - phi) ** 2)) / n
+
+
 @dataclass(frozen=True)
 class Rates:
     """Share of pairs with each outcome (0..1) for one φ."""
@@ -53,6 +65,8 @@ class Rates:
     alpha: float
     df_median: float
     null_mean_reject: float
+    null_mean_exact: float
+    """The exact test's rejections on the same pairs (true variance of the mean, normal)."""
     null_high: float
     """HIGH although RMS = τ (error, ≤ α)."""
     null_low: float
@@ -83,8 +97,11 @@ def calibrate(
 ) -> Rates:  # fmt: skip
     """All rates for one φ over ``pairs`` seeded pairs (in chunks, to bound memory); without
     ``shift`` its two rates are NaN (the test suite's shorter version)."""
+    from scipy.special import ndtri
+
     rng = np.random.default_rng([seed, round(phi * 1e6)])
     sigma = float(np.sqrt(2.0 / (1.0 - phi * phi)))
+    exact_cv = float(ndtri(1.0 - alpha / 2.0)) * np.sqrt(2.0 * mean_variance(phi, n))  # x − b
     delay_rms = float(np.sqrt(2.0 * (1.0 - phi**DELAY_SAMPLES) / (1.0 - phi * phi)))
     counts: dict[str, float] = {}
     dfs: list[np.ndarray] = []
@@ -100,6 +117,7 @@ def calibrate(
         null = deviation_intervals(x[:, :n] - b[:, :n], alpha)
         dfs.append(null.df)
         add("null_mean_reject", null.mean_p < alpha)
+        add("null_mean_exact", np.abs(null.mean) > exact_cv)
         add("null_high", null.rms_high < sigma)
         add("null_low", null.rms_low > sigma)
         add("null_sd_below", null.sd_high < sigma)
@@ -129,14 +147,32 @@ def calibrate(
     )
 
 
+R = TypeVar("R", "Rates", "FloorRates")
+
+
+def pooled(runs: list[R]) -> R:
+    """Rates of several seeds' runs for one φ as one run over all their pairs (weighted by
+    pairs; ν: the median of the runs' medians)."""
+    total = sum(r.pairs for r in runs)
+    shares: dict[str, float] = {
+        f.name: sum(getattr(r, f.name) * r.pairs for r in runs) / total
+        for f in fields(runs[0])
+        if f.name.startswith(("null_", "shift_", "delay_", "boundary_", "twin_"))
+    }
+    medians = [r.df_median for r in runs if isinstance(r, Rates)]
+    if medians:
+        shares["df_median"] = float(np.median(medians))
+    return replace(runs[0], **shares, pairs=total)  # type: ignore[arg-type]
+
+
 def calibration_table(rates: list[Rates]) -> str:
     """The README's Markdown table."""
     head = (
-        "| φ | ν (median) | mean test, null | HIGH at RMS = τ | LOW at RMS = τ | SD CI below σ | "
-        "SD CI above σ | shift 0.5σ: mean test | shift: LOW | delay: mean test | "
-        "delay: LOW (τ = RMS/1.25) | delay: HIGH (τ = 1.25 RMS) |"
+        "| φ | ν (median) | mean test, null | exact test, null | HIGH at RMS = τ | "
+        "LOW at RMS = τ | SD CI below σ | SD CI above σ | shift 0.5σ: mean test | shift: LOW | "
+        "delay: mean test | delay: LOW (τ = RMS/1.25) | delay: HIGH (τ = 1.25 RMS) |"
     )
-    rows = [head, "|" + "---|" * 12]
+    rows = [head, "|" + "---|" * 13]
     for r in rates:
         cells = [
             f"{r.phi:g}",
@@ -145,6 +181,7 @@ def calibration_table(rates: list[Rates]) -> str:
                 f"{100 * v:.1f} %"
                 for v in (
                     r.null_mean_reject,
+                    r.null_mean_exact,
                     r.null_high,
                     r.null_low,
                     r.null_sd_below,

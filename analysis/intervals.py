@@ -12,10 +12,12 @@ under which √n (ȳ − μ) / √Ω̂ is Student t with ν degrees of freedom (
 bandwidth ν is data-driven, an AR(1) plug-in in the spirit of Andrews (1991): an AR(1) fitted
 to d gives the spectrum's curvature at zero, and ν is the largest number of cosines whose
 bias on Ω stays within ``BIAS_MAX`` (few cosines for a slow trace, up to 0.4 n^⅔ for a fast
-one). The mean square (RMS²) is a positive, right-skewed average; its interval is the
-score-type one (the standard error in units of the hypothesised value), and its variance the
-larger of the EWC estimate on d² and Bartlett's Gaussian form (2/n) Σ_h γ_h² from the whole
-periodogram of d: with few cosines the EWC estimate shrinks together with RMS² in a quiet
+one). For the mean, that bias is then removed rather than tolerated: Ω̂ is divided by its
+expectation relative to Ω under the same AR(1) (``plugin_bias``, at most ``BIAS_MAX``).
+The mean square (RMS²) is a positive, right-skewed average; its interval is the score-type
+one (the standard error in units of the hypothesised value), and its variance the larger of
+the EWC estimate on d² and Bartlett's Gaussian form (2/n) Σ_h γ_h² from the whole periodogram
+of d: with few cosines the EWC estimate shrinks together with RMS² in a quiet
 stretch, which alone makes "shown within τ" too easy (8 % instead of 5 % at φ = 0.999). The
 deviation SD's interval is the projection of the RMS and mean intervals (each at α/2):
 σ² = RMS² − mean². The error rates are measured in ``analysis.calibration``.
@@ -64,6 +66,30 @@ def plugin_df(rho: np.ndarray, n: int) -> np.ndarray:
     with np.errstate(divide="ignore"):
         nu = np.where(c > 0, np.sqrt(BIAS_MAX / np.where(c > 0, c, 1.0)), np.inf)
     return np.clip(np.floor(nu), 2.0, float(nu_max(n)))
+
+
+def plugin_bias(rho: np.ndarray, nu: np.ndarray, n: int) -> np.ndarray:
+    """E[Ω̂] / Ω of the EWC estimate from ν cosines under the plug-in's AR(1) ρ,
+    (1/ν) Σ_{j≤ν} f(ω_j) / f(0) with ω_j = π j / n and f(ω) ∝ 1 / (1 − 2ρ cos ω + ρ²),
+    but never below 1 − ``BIAS_MAX``.
+
+    A positively autocorrelated trace's spectrum has already fallen at the cosines' frequencies,
+    so Ω̂ is low by about the ``BIAS_MAX`` the bandwidth rule accepts (2 % wherever ν is chosen
+    freely); the mean test divides Ω̂ by this ratio instead of tolerating the bias (a t test on
+    a variance 2 % low rejects ~0.25 points too often). Where ν is forced to its minimum the
+    ratio would fall further, but there the AR(1) is no longer trusted: as ρ̂ → 1 the ratio
+    goes to 0 (a smooth deviation, such as a delayed vehicle speed, fits ρ̂ ≈ 1 without being
+    a random walk), so only the bias the rule accepts is removed.
+    """
+    rho = np.asarray(rho, dtype=np.float64)
+    nu = np.asarray(nu, dtype=np.float64)
+    j = np.arange(1, max(2, int(np.max(nu))) + 1)
+    r = rho[..., None]
+    # 1 − 2ρ cos ω + ρ² = (1 − ρ)² + 4ρ sin²(ω/2), without cancellation at small ω
+    ratio = (1.0 - r) ** 2 / ((1.0 - r) ** 2 + 4.0 * r * np.sin(0.5 * np.pi * j / n) ** 2)
+    used = j <= nu[..., None]
+    mean_ratio = np.einsum("...i,...i->...", ratio, used) / nu
+    return np.asarray(np.maximum(mean_ratio, 1.0 - BIAS_MAX))
 
 
 def ewc_variance(lam: np.ndarray, nu: np.ndarray) -> np.ndarray:
@@ -127,7 +153,7 @@ def deviation_intervals(d: np.ndarray, alpha: float) -> DeviationIntervals:
     # Rounding in the transforms is ~1e-16 of the trace: below 1e-9 of it, a standard error
     # is zero (a constant offset is known exactly).
     scale = np.sqrt(ms)
-    mean_se = np.sqrt(ewc_variance(lam_d, nu) / n)
+    mean_se = np.sqrt(ewc_variance(lam_d, nu) / plugin_bias(rho, nu, n) / n)
     mean_se = np.where(mean_se <= 1e-9 * scale, 0.0, mean_se)
     # Var(RMS²) two ways, the larger kept: EWC on d² (no model, but its ν cosines of d² shrink
     # with the level of d² in a quiet stretch: too small exactly when RMS² is) and the

@@ -7,12 +7,14 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from analysis.calibration import ar1, calibrate, calibrate_floor
+from analysis.calibration import ar1, calibrate, calibrate_floor, mean_variance
 from analysis.intervals import (
+    BIAS_MAX,
     DeviationIntervals,
     deviation_intervals,
     excess_interval,
     mean_test,
+    plugin_bias,
     plugin_df,
 )
 
@@ -81,6 +83,9 @@ def test_calibration_on_ar1_pairs(phi: float) -> None:
     r = calibrate(phi, pairs=200, seed=0, shift=False)
     for name, rate in r.errors().items():
         assert rate <= 1.5 * ALPHA, (phi, name, rate)
+    # The mean test's own error beyond the pairs' luck: within 2 points (4 of 200 pairs) of
+    # the exact test (true variance) on the same pairs.
+    assert abs(r.null_mean_reject - r.null_mean_exact) <= 0.02, r
     # A delay hardly moves the mean (the mean test cannot see it), but the RMS level does.
     assert r.delay_low >= 0.9 and r.delay_mean_reject <= 1.5 * ALPHA
 
@@ -93,3 +98,22 @@ def test_noise_floor_rule_on_ar1_quintuples() -> None:
     for name, rate in r.errors().items():
         assert rate <= 1.5 * ALPHA, (name, rate)
     assert r.twin_high >= 0.9 and r.twin_high_without_floor <= 1.5 * ALPHA
+
+
+def test_the_mean_tests_bias_correction_is_the_plugins_and_bounded() -> None:
+    """Ω̂ from ν cosines is low by the spectrum's fall over them: ≈ BIAS_MAX where ν is chosen
+    freely (the rule's own bound), none for white noise, and never more than BIAS_MAX is
+    removed (a smooth trace fits ρ̂ ≈ 1, where the AR(1) ratio would go to 0)."""
+    n = 30_001
+    rho = np.array([0.0, 0.9, 0.99, 1.0 - 1e-9])
+    b = plugin_bias(rho, plugin_df(rho, n), n)
+    assert b[0] == 1.0
+    assert b[1] == pytest.approx(1.0 - BIAS_MAX, abs=0.002) and b[1] >= 1.0 - BIAS_MAX
+    assert b[2] == pytest.approx(1.0 - BIAS_MAX, abs=0.002)
+    assert b[3] == 1.0 - BIAS_MAX
+    # An AR(1) of φ = 0.9: the corrected variance of the mean is the true one within 1 %
+    # (without the correction it comes out 1.3 % low on these series).
+    rng = np.random.default_rng(11)
+    d = ar1(rng, 200, n, 0.9)
+    se = deviation_intervals(d, ALPHA).mean_se
+    assert float(np.mean(se * se)) == pytest.approx(mean_variance(0.9, n), rel=0.01)
