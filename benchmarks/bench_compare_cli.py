@@ -1,14 +1,13 @@
 """Benchmark: the whole ``xilbench compare`` command, 4 runs × 30,001 samples × 4 signals.
 
 Goal (issue 13): ≤ 1.5 s wall. Timed, interleaved, medians of ``--repeat``: this tree's command
-(which also writes the verdict into each compared run's ``recording.rrd``), the same with
-``--no-rrd``, the command of revision ``--against`` (exported with ``git archive``), and as the
-floor a bare interpreter importing numpy, pandas and pyarrow.parquet (what reading a run costs
-at all). Beside each wall time the child's CPU time (user + system): on the shared 2-core
-machine other jobs stretch the wall time, the CPU time is what an idle core would take (the
-command is single-threaded). The synthetic runs have no recording yet, so each compare writes
-a new one (the merge into an existing recording is a ``rerun rrd merge`` per run, in parallel,
-on top).
+(which saves the comparison as its own artefact, ``comparisons/…/comparison.rrd`` with one
+recording per compared run, merged and verified, beside ``.json`` and ``.md``), the same with
+``--no-rrd`` (nothing saved), the command of revision ``--against`` (exported with
+``git archive``), and as the floor a bare interpreter importing what the command cannot do
+without: numpy, scipy.special (the distributions), pyarrow.parquet and rerun. Beside each wall time the child's CPU time (user + system, the ``rerun``
+subprocesses included): on the shared 2-core machine other jobs stretch the wall time, the CPU
+time is closer to what an idle core would take.
 Run: ``uv run python benchmarks/bench_compare_cli.py [--repeat 3] [--against a4752ae]``.
 """
 
@@ -55,9 +54,9 @@ def main() -> None:
             "this tree": (ROOT, compare),
             "this tree --no-rrd": (ROOT, [*compare, "--no-rrd"]),
             args.against: (export(args.against, tmp / "against"), compare),
-            "floor: import numpy, pandas, pyarrow.parquet": (
+            "floor: import numpy, scipy.special, pyarrow.parquet, rerun": (
                 ROOT,
-                [sys.executable, "-c", "import numpy, pandas, pyarrow.parquet"],
+                [sys.executable, "-c", "import numpy, scipy.special, pyarrow.parquet, rerun"],
             ),
         }
         walls: dict[str, list[float]] = {k: [] for k in variants}

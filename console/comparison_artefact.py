@@ -23,6 +23,7 @@ import numpy as np
 import rerun as rr
 
 from console.recording_names import APP_ID, TIMELINE
+from console.rerun_cells import bar_chart, f64, utf8
 from console.rrd_check import verify_rrd
 from console.viewer import rerun_binary
 from sim.errors import RunStoreError
@@ -45,16 +46,19 @@ def _write_recording(path: Path, run_id: str, end_s: float, report: Any) -> None
     rec.save(str(path))
     rec.send_recording_name(f"{run_id} vs baseline {report.baseline.run_id}")
     rec.set_time(TIMELINE, duration=end_s)
-    rec.log("/comparison/summary", rr.TextDocument(report.summary_text()))
-    rec.log("/events", rr.TextLog(report.verdict, level="INFO"))
+    # Values as Arrow arrays (console.rerun_cells): Rerun's own conversion would import pandas.
+    rec.log("/comparison/summary", rr.TextDocument(utf8(report.summary_text())))
+    rec.log("/events", rr.TextLog(utf8(report.verdict), level=utf8("INFO")))
     for name, value in report.scalars().items():
         if value is not None and np.isfinite(value):
-            rec.log(f"/comparison/{name}", rr.Scalars(float(value)))
+            rec.log(f"/comparison/{name}", rr.Scalars(f64(value)))
     for name, per_config in report.bars().items():
         values = np.array([v if v is not None else np.nan for v in per_config.values()], float)
-        rec.log(f"/comparison/bars/{name}", rr.BarChart(values), static=True)
+        rec.log(f"/comparison/bars/{name}", bar_chart(values), static=True)
         rec.log(
-            f"/comparison/bars/{name}/configs", rr.TextDocument(", ".join(per_config)), static=True
+            f"/comparison/bars/{name}/configs",
+            rr.TextDocument(utf8(", ".join(per_config))),
+            static=True,
         )
     rec.flush()
     rec.disconnect()

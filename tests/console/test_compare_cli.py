@@ -124,17 +124,21 @@ def test_a_projects_tolerances_file_in_the_runs_folder(
     assert rc == 2 and "tolerances.toml: rule.middle_factor is no longer used" in err
 
 
-def test_compare_imports_only_what_it_uses(runs_dir: Path) -> None:
-    """The computation reads runs with pyarrow alone (no pandas, ~0.2 s), and writing the
-    comparison's recording does not load the run machinery (numba, the models: ~0.15 s)."""
+def test_compare_imports_only_what_it_uses(runs_dir: Path, tmp_path: Path) -> None:
+    """The computation reads runs with pyarrow alone (no pandas, ~0.3 s), and writing the
+    comparison's recording loads neither pandas (Rerun's value conversion would) nor the run
+    machinery (numba, the models: ~0.15 s)."""
     code = (
         "import sys\n"
         "from pathlib import Path\n"
         "from analysis.transparency import compare_paths\n"
         f"r = compare_paths(['20261213-081'], '20261213-080', Path({str(runs_dir)!r}))\n"
         "assert 'pandas' not in sys.modules, 'pandas'\n"
-        "import console.comparison_artefact\n"
+        "from console.comparison_artefact import save_comparison\n"
+        f"out = save_comparison(r, Path({str(tmp_path)!r}))\n"
+        "assert 'pandas' not in sys.modules, 'pandas while saving'\n"
         "assert 'numba' not in sys.modules and 'link.run' not in sys.modules, 'numba'\n"
+        "assert (out / 'comparison.rrd').stat().st_size > 0\n"
         "print(r.levels()['vehicle_speed_mps']['A2'])\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
