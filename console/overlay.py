@@ -33,6 +33,7 @@ OVERLAY_SIGNALS = (
     "motor_torque_nm",
 )
 """Signals drawn beside the live ones (the live plots' signals)."""
+LEVELS = ("high", "middle", "low")
 DEVIATION_SIGNALS = ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torque_nm")
 """The paper's four: their deviation and running RMSE are shown live."""
 
@@ -59,12 +60,16 @@ class Baseline:
         return k * EXCHANGE_DT, {n: v[k0:k1] for n, v in self.columns.items()}
 
     def level(self, signal: str, rmse: float | None) -> str | None:
+        codes = None if rmse is None else self.level_codes(signal, np.array([rmse]))
+        return None if codes is None else LEVELS[codes[0]]
+
+    def level_codes(self, signal: str, rmse: np.ndarray) -> np.ndarray | None:
+        """The level of each RMSE as an index into ``LEVELS`` (HIGH while RMSE ≤ τ, MIDDLE up
+        to ``middle_factor`` · τ, LOW beyond), or ``None`` without a τ for ``signal``."""
         tol = self.tolerances.get(signal)
-        if rmse is None or tol is None:
+        if tol is None:
             return None
-        if rmse <= tol:
-            return "high"
-        return "middle" if rmse <= self.middle_factor * tol else "low"
+        return (rmse > tol).astype(np.int8) + (rmse > self.middle_factor * tol)
 
 
 class DeviationTracker:
@@ -77,6 +82,31 @@ class DeviationTracker:
 
     def add(self, time_s: np.ndarray, columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The deviations of one batch (NaN where the baseline has no sample)."""
+        out = self._deviations(time_s, columns)
+        for name, dev in out.items():
+            ok = dev[np.isfinite(dev)]
+            self._sumsq[name] += float(ok @ ok)
+            self._n[name] += len(ok)
+        return out
+
+    def running(
+        self, time_s: np.ndarray, columns: dict[str, np.ndarray]
+    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Per signal the deviations of these samples and the running RMSE after each of them
+        (NaN until one could be compared), in one pass over the whole block."""
+        out = {}
+        for name, dev in self._deviations(time_s, columns).items():
+            ok = np.isfinite(dev)
+            sumsq = self._sumsq[name] + np.cumsum(np.where(ok, dev, 0.0) ** 2)
+            n = self._n[name] + np.cumsum(ok)
+            if len(n):
+                self._sumsq[name], self._n[name] = float(sumsq[-1]), int(n[-1])
+            out[name] = (dev, np.where(n > 0, np.sqrt(sumsq / np.maximum(n, 1)), np.nan))
+        return out
+
+    def _deviations(
+        self, time_s: np.ndarray, columns: dict[str, np.ndarray]
+    ) -> dict[str, np.ndarray]:
         k = np.rint(np.asarray(time_s) / EXCHANGE_DT).astype(np.int64)
         inside = (k >= 0) & (k < len(self.baseline))
         out = {}
@@ -88,9 +118,6 @@ class DeviationTracker:
                 np.asarray(columns[name], dtype=float)[inside]
                 - self.baseline.columns[name][k[inside]]
             )
-            ok = dev[np.isfinite(dev)]
-            self._sumsq[name] += float(ok @ ok)
-            self._n[name] += len(ok)
             out[name] = dev
         return out
 

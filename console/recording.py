@@ -28,6 +28,7 @@ import rerun.blueprint as rrb
 
 from console.overlay import (
     DEVIATION_SIGNALS,
+    LEVELS,
     OVERLAY_SIGNALS,
     Baseline,
     DeviationTracker,
@@ -36,6 +37,7 @@ from console.overlay import (
 from console.viewer import check_viewer_url
 from link.run import RunRequest, SampleBatch
 from sim.errors import RunStoreError, XilbenchError
+from sim.units import EXCHANGE_DT
 from store import RECORDING, StoredRun
 from store.files import write_atomic
 
@@ -49,14 +51,20 @@ LIVE_WINDOW_S = 60.0
 FILE_CHUNK_SAMPLES = 6000
 """Samples per entity sent at once into the run's files (60 s of a run's signals)."""
 LIVE_SEND_S = 0.1
+"""With a viewer: held samples go out to it this often (wall time) — an accelerated run makes
+a batch every millisecond, and a send per batch made streaming cost four fifths of the run's
+speed."""
 LIVE_MAX_SAMPLES = 200
 """Per entity and send to a live viewer at most this many samples (2,000 per second of wall
 time): a real-time run's 100 Hz go whole; an accelerated run at 1,000× makes 100,000 a second,
 more than a screen shows, and decoding them cost the viewer — on the same cores — most of the
 run's speed. The run's files always get every sample."""
-"""With a viewer: held samples go out to it at least this often (wall time), or once a file
-chunk is full — an accelerated run makes a batch every millisecond, and a send per batch made
-streaming cost four fifths of the run's speed."""
+OVERLAY_EVERY = 10
+"""The baseline overlay goes into the run's file at every 10th exchange (10 Hz of simulated
+time): the baseline's trace, the running RMSE (computed over every exchange) and the deviation
+of the exchange farthest off in each 0.1 s. At every exchange it cost the run a quarter of its
+speed (nine more full-rate entities beside some thirty signals); the baseline has every
+exchange in its own run, and ``compare`` uses all of them."""
 _VIEWS = (
     ("Speed [m/s]", ("vehicle_speed_mps", "vehicle_speed_ref_mps")),
     ("Powers [W]", ("fc_power_w", "battery_power_w", "motor_power_w")),
@@ -205,6 +213,24 @@ def blueprint(
     )
 
 
+def every_nth(n: int, at_most: int | None) -> np.ndarray | slice:
+    """Which of ``n`` consecutive samples to send so that at most ``at_most`` go: every k-th,
+    the newest always (all of them without a limit)."""
+    if at_most is None or n <= at_most:
+        return slice(None)
+    return np.arange(n - 1, -1, -math.ceil(n / at_most))[::-1]
+
+
+def worst_of_bins(values: np.ndarray, step: int) -> np.ndarray:
+    """For each bin of ``step`` consecutive samples, ending with the newest, the index of the
+    one farthest from zero (the first, if all are NaN): a decimated deviation keeps its peaks."""
+    n = len(values)
+    pad = -n % step
+    a = np.abs(np.concatenate([np.full(pad, np.nan), values])).reshape(-1, step)
+    j = np.argmax(np.where(np.isnan(a), -1.0, a), axis=1)
+    return np.maximum(np.arange(len(a)) * step + j - pad, 0)
+
+
 class _Held:
     """Batches of one kind (the same columns) held until they are sent as one."""
 
@@ -216,23 +242,119 @@ class _Held:
         self.batches.append(batch)
         self.samples += len(batch.time_s)
 
-    def send(self, rec: rr.RecordingStream, at_most: int | None = None) -> None:
-        """Send what is held as one chunk; ``at_most``: every n-th sample only, so that no more
-        than that many go (the newest always)."""
+    def take(self) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+        """What is held as one block (and nothing held any more)."""
         held, self.batches, self.samples = self.batches, [], 0
         if not held:
-            return
+            return None
         if len(held) == 1:
-            t, columns = held[0].time_s, held[0].columns
-        else:
-            t = np.concatenate([b.time_s for b in held])
-            columns = {
-                name: np.concatenate([b.columns[name] for b in held]) for name in held[0].columns
-            }
-        if at_most is not None and len(t) > at_most:
-            keep = np.arange(len(t) - 1, -1, -math.ceil(len(t) / at_most))[::-1]
-            t, columns = t[keep], {name: v[keep] for name, v in columns.items()}
-        send_batch(rec, t, columns)
+            return held[0].time_s, held[0].columns
+        t = np.concatenate([b.time_s for b in held])
+        names = held[0].columns
+        return t, {name: np.concatenate([b.columns[name] for b in held]) for name in names}
+
+
+class _Stream:
+    """One destination of a run's recording — its files, or a live viewer — and what is held
+    for it, per kind (the signals, each kind of link batch, each derived entity).
+
+    The Table 9 line and the baseline overlay are derived from the signals when these go out,
+    in one vectorized pass per chunk, and are held like any other kind: each ``send_columns``
+    costs the run's thread about 0.2 ms however few its rows, and the overlay derived and sent
+    per batch cost the run a quarter of its speed. Each stream keeps its own
+    ``DeviationTracker`` and so its own level events."""
+
+    def __init__(
+        self,
+        rec: rr.RecordingStream,
+        *,
+        at_most: int | None,
+        overlay_every: int,
+        reference: float | None,
+        baseline: Baseline | None,
+    ) -> None:
+        self.rec = rec
+        self.at_most = at_most
+        self.overlay_every = overlay_every
+        self.reference = reference
+        self.baseline = baseline
+        self.tracker = DeviationTracker(baseline) if baseline is not None else None
+        self.levels: dict[str, str] = {}
+        self.signals = _Held()
+        self.other: dict[tuple[str, ...], _Held] = {}
+
+    def hold(self, batch: SampleBatch) -> _Held:
+        """Hold a batch of any kind but the signals (``signals.add``)."""
+        held = self.other.get(key := tuple(batch.columns))
+        if held is None:
+            held = self.other[key] = _Held()
+        held.add(batch)
+        return held
+
+    def send_full(self, chunk: int) -> None:
+        """Send each kind that holds ``chunk`` samples or more."""
+        if self.signals.samples >= chunk:
+            self.send_signals()
+        for held in self.other.values():
+            if held.samples >= chunk:
+                self.send_held(held)
+
+    def send_all(self) -> None:
+        self.send_signals()
+        for held in self.other.values():
+            self.send_held(held)
+
+    def send_held(self, held: _Held) -> None:
+        block = held.take()
+        if block is not None:
+            t, columns = block
+            keep = every_nth(len(t), self.at_most)
+            send_batch(self.rec, t[keep], {n: v[keep] for n, v in columns.items()})
+
+    def send_signals(self) -> None:
+        """Send the held signals, and hold what is derived from them."""
+        block = self.signals.take()
+        if block is None:
+            return
+        t, columns = block
+        keep = every_nth(len(t), self.at_most)
+        send_batch(self.rec, t[keep], {n: v[keep] for n, v in columns.items()})
+        if self.reference is not None:  # with the samples, never ahead of them
+            ends = np.array([t[0], t[-1]])
+            self.hold(SampleBatch(ends, {"link_table9_mean_s": np.full(2, self.reference)}))
+        if self.tracker is not None:
+            self._hold_overlay(t, columns)
+
+    def _hold_overlay(self, t: np.ndarray, columns: dict[str, np.ndarray]) -> None:
+        """Every ``overlay_every``-th exchange (the newest always; fewer for a viewer) the
+        baseline and the running RMSE (of every exchange), the deviation of the exchange
+        farthest off in each bin; and an event where a signal's level so far changes."""
+        assert self.tracker is not None and self.baseline is not None
+        step = max(self.overlay_every, math.ceil(len(t) / (self.at_most or len(t))))
+        at = np.arange(len(t) - 1, -1, -step)[::-1]
+        k = np.rint(t[at] / EXCHANGE_DT).astype(np.int64)
+        inside = (k >= 0) & (k < len(self.baseline))
+        if inside.any():
+            base = {f"baseline_{n}": v[k[inside]] for n, v in self.baseline.columns.items()}
+            self.hold(SampleBatch(t[at][inside], base))
+        for name, (dev, rmse) in self.tracker.running(t, columns).items():
+            worst = worst_of_bins(dev, step)
+            self.hold(SampleBatch(t[worst], {f"deviation_{name}/value": dev[worst]}))
+            t_r, r = t[at], rmse[at]
+            ok = np.isfinite(r)
+            if not ok.any():
+                continue
+            t_r, r = t_r[ok], r[ok]
+            self.hold(SampleBatch(t_r, {f"deviation_{name}/rmse": r}))
+            code = self.baseline.level_codes(name, r)
+            if code is None:
+                continue
+            before = LEVELS.index(self.levels[name]) if name in self.levels else -1
+            changes = np.flatnonzero(code != np.concatenate([[before], code[:-1]]))
+            for i in changes.tolist():  # an event where the level so far changes
+                level = self.levels[name] = LEVELS[code[i]]
+                text = f"level so far {name}: {level.upper()} (RMSE {r[i]:.4g} vs baseline)"
+                send_events(self.rec, [float(t_r[i])], [text], ["info"])
 
 
 class RerunRecorder:
@@ -244,7 +366,7 @@ class RerunRecorder:
     and loop health — are held per kind and written to the files ``FILE_CHUNK_SAMPLES`` at a
     time: one ``send_columns`` per signal costs about the same for 200 samples as for 6,000,
     and a few large chunks load fast. A viewer gets its own stream, every ``LIVE_SEND_S`` of
-    wall time (``clock``).
+    wall time (``clock``), at most ``LIVE_MAX_SAMPLES`` per entity and send.
     """
 
     def __init__(
@@ -272,15 +394,12 @@ class RerunRecorder:
         self._chunk = FILE_CHUNK_SAMPLES
         self._clock = clock
         self._sent_at = -math.inf
-        self._file: dict[tuple[str, ...], _Held] = {}
-        self._to_viewer: dict[tuple[str, ...], _Held] = {}
+        self._file: _Stream | None = None
+        self._viewer: _Stream | None = None
         self.config = config
         """The run's ``TestConfiguration``: bench views and the Table 9 reference."""
-        self._reference: float | None = None
         self.baseline = baseline
         self._baseline_note = baseline_note
-        self._tracker = DeviationTracker(baseline) if baseline is not None else None
-        self._levels: dict[str, str] = {}
 
     def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
         rec = rr.RecordingStream(APP_ID, recording_id=run_id)
@@ -293,15 +412,29 @@ class RerunRecorder:
         )
         rec.set_sinks(*sinks, default_blueprint=views)
         rec.send_recording_name(run_id)
+        reference = reference_rtt_s(self.config)
+        self._file = _Stream(
+            rec,
+            at_most=None,
+            overlay_every=OVERLAY_EVERY,
+            reference=reference,
+            baseline=self.baseline,
+        )
         if self.viewer_url:
             live = rr.RecordingStream(APP_ID, recording_id=run_id)
             live.set_sinks(rr.GrpcSink(self.viewer_url), default_blueprint=views)
             live.send_recording_name(run_id)
             self.live = live
+            self._viewer = _Stream(
+                live,
+                at_most=LIVE_MAX_SAMPLES,
+                overlay_every=OVERLAY_EVERY,
+                reference=reference,
+                baseline=self.baseline,
+            )
         self.rec = rec
-        self._reference = reference_rtt_s(self.config)
         for stream in (rec, self.live):
-            if stream is not None and self._reference is not None:
+            if stream is not None and reference is not None:
                 style_reference(stream)
             if stream is not None and self.baseline is not None:
                 style_baseline(stream)
@@ -310,68 +443,34 @@ class RerunRecorder:
             self.on_event("info", self._baseline_note)
 
     def on_samples(self, batch: SampleBatch) -> None:
-        if self.rec is None or len(batch.time_s) == 0:
+        if self._file is None or len(batch.time_s) == 0:
             return
         self._last_time = float(batch.time_s[-1])
-        self._hold(batch)
-        t = batch.time_s
-        if self._reference is not None:  # with the samples, never ahead of them
-            line = {"link_table9_mean_s": np.full(2, self._reference)}
-            self._hold(SampleBatch(time_s=np.array([t[0], t[-1]]), columns=line))
-        if self._tracker is not None:
-            self._hold_overlay(batch)
+        self._file.signals.add(batch)
+        if self._file.signals.samples >= self._chunk:
+            self._file.send_full(self._chunk)
+        if self._viewer is not None:
+            self._viewer.signals.add(batch)
+            self._feed_viewer()
 
     def on_link(self, batch: SampleBatch) -> None:
         """Roundtrips (``/link/rtt_s``, ``/link/late``) and loop health (``/health/...``):
         held like the signals, per kind."""
-        if self.rec is not None and len(batch.time_s):
-            self._hold(batch)
+        if self._file is None or not len(batch.time_s):
+            return
+        held = self._file.hold(batch)
+        if held.samples >= self._chunk:
+            self._file.send_held(held)
+        if self._viewer is not None:
+            self._viewer.hold(batch)
+            self._feed_viewer()
 
-    def _hold(self, batch: SampleBatch) -> None:
-        key = tuple(batch.columns)
-        held = self._file.setdefault(key, _Held())
-        held.add(batch)
-        if held.samples >= self._chunk and self.rec is not None:
-            held.send(self.rec)
-        if self.live is not None:
-            self._to_viewer.setdefault(key, _Held()).add(batch)
-            if self._clock() - self._sent_at >= LIVE_SEND_S:
-                self._sent_at = self._clock()
-                for waiting in self._to_viewer.values():
-                    waiting.send(self.live, LIVE_MAX_SAMPLES)
-
-    def _send_held(self) -> None:
-        for held in self._file.values():
-            if self.rec is not None:
-                held.send(self.rec)
-        for held in self._to_viewer.values():
-            if self.live is not None:
-                held.send(self.live, LIVE_MAX_SAMPLES)
-
-    def _hold_overlay(self, batch: SampleBatch) -> None:
-        """The baseline over the batch's span, the deviation per exchange, the RMSE so far (held
-        like the signals), and an event when a signal's level so far changes."""
-        assert self._tracker is not None and self.baseline is not None
-        t = batch.time_s
-        bt, base = self.baseline.window(float(t[0]), float(t[-1]))
-        if len(bt):
-            self._hold(
-                SampleBatch(time_s=bt, columns={f"baseline_{n}": v for n, v in base.items()})
-            )
-        for name, dev in self._tracker.add(t, batch.columns).items():
-            self._hold(SampleBatch(time_s=t, columns={f"deviation_{name}/value": dev}))
-            rmse = self._tracker.rmse(name)
-            if rmse is not None:
-                rms = {f"deviation_{name}/rmse": np.array([rmse])}
-                self._hold(SampleBatch(time_s=t[-1:], columns=rms))
-            level = self._tracker.level(name)
-            if level is not None and self._levels.get(name) != level:
-                self._levels[name] = level
-                self.mark(
-                    "info",
-                    f"level so far {name}: {level.upper()} (RMSE {rmse:.4g} vs baseline)",
-                    float(t[-1]),
-                )
+    def _feed_viewer(self) -> None:
+        assert self._viewer is not None
+        now = self._clock()
+        if now - self._sent_at >= LIVE_SEND_S:
+            self._sent_at = now
+            self._viewer.send_all()
 
     def on_event(self, level: Literal["info", "warning", "error"], text: str) -> None:
         self.mark(level, text, self._last_time)
@@ -385,13 +484,16 @@ class RerunRecorder:
     def on_finish(self, status: str, reason: str | None) -> None:
         if self.rec is None:
             return
-        self._send_held()
+        for stream in (self._file, self._viewer):
+            if stream is not None:
+                stream.send_all()
         self.on_event("info", f"run {status}" + (f": {reason}" if reason else ""))
         for rec in (self.rec, self.live):
             if rec is not None:
                 rec.flush()
                 rec.disconnect()
         self.rec = self.live = None
+        self._file = self._viewer = None
 
 
 def send_batch(rec: rr.RecordingStream, time_s: np.ndarray, columns: dict[str, np.ndarray]) -> None:

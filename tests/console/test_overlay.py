@@ -12,6 +12,7 @@ from textual.widgets import Input
 
 from console.baselines import set_baseline
 from console.overlay import Baseline, DeviationTracker, load_baseline
+from console.recording import OVERLAY_EVERY
 from console.tui.app import XilbenchApp
 from link.configs import load_configurations
 from store import RECORDING, iter_runs, load_run
@@ -60,13 +61,20 @@ def test_recording_holds_baseline_and_deviation(baseline_run: Path) -> None:
     live = load_run(run_folder(xilbench(*args)))
     base = load_run(baseline_run)
     rrd = live.path / RECORDING
+    # At 10 Hz (OVERLAY_EVERY): every 10th exchange of the baseline, and of the deviation the
+    # exchange farthest off in each 0.1 s (its peaks are kept).
     t_b, v_b = read_scalars(rrd, "/baseline/vehicle_speed_mps")
-    np.testing.assert_allclose(t_b, base.signals["time_s"].to_numpy(), atol=1e-9)
-    np.testing.assert_allclose(v_b, base.signals["vehicle_speed_mps"].to_numpy())
+    k_b = np.rint(t_b / 0.01).astype(int)
+    np.testing.assert_array_equal(k_b, np.arange(0, len(base.signals), OVERLAY_EVERY))
+    np.testing.assert_allclose(v_b, base.signals["vehicle_speed_mps"].to_numpy()[k_b])
     t_d, dev = read_scalars(rrd, "/deviation/fc_power_w/value")
     expected = live.signals["fc_power_w"].to_numpy() - base.signals["fc_power_w"].to_numpy()
-    np.testing.assert_allclose(t_d, live.signals["time_s"].to_numpy(), atol=1e-9)
-    np.testing.assert_allclose(dev, expected)
+    k_d = np.rint(t_d / 0.01).astype(int)
+    np.testing.assert_allclose(dev, expected[k_d])
+    assert len(k_d) == len(k_b) and (np.diff(k_d) > 0).all()
+    bins = np.maximum(0, np.searchsorted(k_b, np.arange(len(expected))))  # bin = next k_b
+    for b in (1, len(k_b) // 2, len(k_b) - 1):
+        assert abs(dev[b]) == np.abs(expected[bins == b]).max()
     _, rmse = read_scalars(rrd, "/deviation/fc_power_w/rmse")
     assert rmse[-1] == pytest.approx(np.sqrt(np.mean(expected**2)))
     log = read_text_log(rrd)
