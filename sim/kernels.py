@@ -4,7 +4,9 @@ From Python each numba call costs microseconds, the models run 180,001 exchanges
 the modules hand a kernel flat arrays (state, accumulators, the sample row, the packed
 parameters, ``sim.params.pack``) and the kernel does a whole exchange — or a whole batch of the
 direct coupling — in one call, with the same operations in the same order as the per-exchange
-path (results identical to the last bit, ``tests/sim/test_direct_batch.py``).
+path (results identical to the last bit, ``tests/sim/test_direct_batch.py``). The batch
+kernels release the GIL (``nogil``): they touch only their arrays, and a console drawing the
+run, or a node's receiving threads, then use the other core instead of waiting for the batch.
 """
 
 from __future__ import annotations
@@ -118,7 +120,7 @@ def module_i_exchange(
     return drive, brake
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def direct_exchanges(
     y1: np.ndarray,
     ctrl: np.ndarray,
@@ -158,7 +160,7 @@ def direct_exchanges(
             data[k, 1 + n1 + j] = row2[j]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def module_i_exchanges(
     y: np.ndarray,
     ctrl: np.ndarray,
@@ -184,7 +186,7 @@ def module_i_exchanges(
         rows[j, :] = row
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def module_ii_model_exchanges(
     y: np.ndarray,
     acc: np.ndarray,
