@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from console.overlay import Baseline, DeviationTracker
+from console.overlay import DEVIATION_SIGNALS, Baseline, DeviationTracker
 from sim.units import KMH_PER_MPS
 
 if TYPE_CHECKING:
@@ -51,6 +51,8 @@ PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
 
 
 PLOTTED = tuple(name for _title, names, _scale, _unit in PLOTS.values() for name in names)
+INGESTED = tuple(dict.fromkeys((*PLOTTED, *DEVIATION_SIGNALS, "rtt_s", "link_lost")))
+"""The signals whose every sample the Live view uses (plots, deviation, roundtrip)."""
 
 
 @dataclass
@@ -299,21 +301,20 @@ class LiveModel:
         batches = [b for b in batches if len(b.time_s)]
         if not batches:
             return lines
+        # Only what the view uses is joined (a second of an accelerated run is hundreds of
+        # batches of some 40 signals); of the readouts only the newest value counts.
+        last = batches[-1].columns
+        names = [n for n in INGESTED if n in last and all(n in b.columns for b in batches)]
         t = np.concatenate([b.time_s for b in batches])
-        names = set(batches[0].columns)
-        for b in batches[1:]:
-            names &= set(b.columns)
-        cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in sorted(names)}
+        cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in names}
         self.samples += len(t)
         self.sim_time_s = float(t[-1])
-        # Only the plotted signals are kept for the window: copying all of them each update
-        # costs the run thread time for nothing.
         self._append_window(t, {n: cols[n] for n in PLOTTED if n in cols})
         if self.deviation is not None:
             self.deviation.add(t, cols)
         if "rtt_s" in cols:
             lines += self._ingest_rtt(t, cols["rtt_s"], cols.get("link_lost"))
-        for name, v in cols.items():
+        for name, v in last.items():
             if name.startswith(("health_", "loop_")):
                 self.health[name] = float(v[-1])
             elif name.startswith("bench_"):
