@@ -4,7 +4,12 @@ recording), against the same run headless without either (goal: at most 20 % les
 factor), and in real time how far the screen trails the newest sample (goal: at most 0.5 s).
 Both measured in this script.
 
-    uv run python benchmarks/bench_tui.py [--duration 300] [--realtime 20]
+    uv run python benchmarks/bench_tui.py [--duration 300] [--realtime 20] [--repeat 3]
+                                          [--profile N]
+
+``--profile N`` first runs the TUI + viewer once with the UI thread under cProfile (enabled from
+the run's start to its end) and prints its N costliest functions; every run also reports the
+UI thread's CPU seconds while the run went (``time.thread_time``).
 
 The TUI runs in Textual's headless test driver (all widgets update and render; no terminal
 output). The real-time source is A1 paced to the wall clock sample by sample (0.1 s chunks):
@@ -15,6 +20,9 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import cProfile
+import gc
+import pstats
 import statistics
 import tempfile
 import threading
@@ -32,13 +40,45 @@ from store import load_run
 
 
 def headless(duration: float, runs: Path) -> float:
-    """Real-time factor of a headless run that writes its recording (as `xilbench run`)."""
-    path = execute_run(RunRequest("A1", duration_s=duration, runs_dir=runs), RerunRecorder())
+    """Real-time factor of a headless run that writes its recording (as `xilbench run`, which
+    also freezes the collector's view of the loaded modules)."""
+    gc.freeze()
+    try:
+        path = execute_run(RunRequest("A1", duration_s=duration, runs_dir=runs), RerunRecorder())
+    finally:
+        gc.unfreeze()
     return float(load_run(path).meta["realtime_factor"])
 
 
-async def with_tui(duration: float, runs: Path, viewer: ViewerServer | None) -> float:
-    app = XilbenchApp(runs_dir=runs)
+class TimedApp(XilbenchApp):
+    """Measures the UI thread's CPU time while the run goes; optionally profiles it."""
+
+    def __init__(self, runs: Path, profile: cProfile.Profile | None = None) -> None:
+        super().__init__(runs_dir=runs)
+        self.profile = profile
+        self.ui_cpu_s = 0.0
+
+    def on_run_started(self, message):  # type: ignore[no-untyped-def]
+        self.ui_cpu_s -= time.thread_time()
+        if self.profile is not None:
+            self.profile.enable()
+        super().on_run_started(message)
+
+    def on_run_finished(self, message):  # type: ignore[no-untyped-def]
+        if self.profile is not None:
+            self.profile.disable()
+        self.ui_cpu_s += time.thread_time()
+        super().on_run_finished(message)
+
+
+async def with_tui(
+    duration: float,
+    runs: Path,
+    viewer: ViewerServer | None,
+    profile: cProfile.Profile | None = None,
+) -> tuple[float, float]:
+    """The run's real-time factor, and the UI thread's CPU seconds while it went."""
+    app = TimedApp(runs, profile)
     async with app.run_test(size=(100, 30)) as pilot:
         app.query_one("#duration").value = f"{duration:g}"  # type: ignore[attr-defined]
         app.query_one("#viewer").value = viewer.grpc_url if viewer else ""  # type: ignore[attr-defined]
@@ -46,7 +86,8 @@ async def with_tui(duration: float, runs: Path, viewer: ViewerServer | None) -> 
         await app.workers.wait_for_complete()
         await pilot.pause()
         assert app.model.state == "complete", app.model.reason
-        return float(load_run(app.model.run_dir.parent / app.model.run_id).meta["realtime_factor"])  # type: ignore[union-attr]
+        meta = load_run(app.model.run_dir.parent / app.model.run_id).meta  # type: ignore[union-attr]
+        return float(meta["realtime_factor"]), app.ui_cpu_s
 
 
 class Paced:
@@ -118,6 +159,10 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=300.0, help="accelerated run, sim s")
     ap.add_argument("--realtime", type=float, default=20.0, help="real-time run, s")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument(
+        "--profile", type=int, metavar="N", default=0,
+        help="first profile the UI thread during one TUI + viewer run; print its top N functions",
+    )  # fmt: skip
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         runs = Path(tmp)
@@ -125,14 +170,24 @@ def main() -> None:
         # The group's baseline: the TUI runs overlay it (the headless ones do not).
         base = execute_run(RunRequest("A1", duration_s=args.duration, runs_dir=runs))
         set_baseline(runs, "A1", base.name)
-        rtf_h, rtf_u, rtf_t = [], [], []
+        if args.profile:
+            prof = cProfile.Profile()
+            with ViewerServer() as viewer:
+                rtf, ui = asyncio.run(with_tui(args.duration, runs, viewer, prof))
+            print(f"profiled TUI + viewer run: RTF {rtf:.0f}x, UI thread {ui:.3f} CPU s")
+            pstats.Stats(prof).sort_stats("tottime").print_stats(args.profile)
+        rtf_h, rtf_u, rtf_t, ui_u, ui_t = [], [], [], [], []
         for _ in range(args.repeat):  # interleaved, so drift in machine load hits all
             rtf_h.append(headless(args.duration, runs))
-            rtf_u.append(asyncio.run(with_tui(args.duration, runs, None)))
+            rtf, ui = asyncio.run(with_tui(args.duration, runs, None))
+            rtf_u.append(rtf)
+            ui_u.append(ui)
             # A fresh viewer each time, as after opening the console: a viewer that holds
             # earlier runs costs more CPU to feed (it is a process on the same 2 cores).
             with ViewerServer() as viewer:
-                rtf_t.append(asyncio.run(with_tui(args.duration, runs, viewer)))
+                rtf, ui = asyncio.run(with_tui(args.duration, runs, viewer))
+            rtf_t.append(rtf)
+            ui_t.append(ui)
         h, u, t = (statistics.median(x) for x in (rtf_h, rtf_u, rtf_t))
         print(f"accelerated A1, {args.duration:g} s of cycle, median of {args.repeat}:")
         print(f"  headless (recording.rrd)             RTF {h:7.1f}x  {[round(x) for x in rtf_h]}")
@@ -144,6 +199,10 @@ def main() -> None:
         # to the load of other processes than the ratio of the medians.
         pair = statistics.median(1 - b / a for a, b in zip(rtf_h, rtf_t, strict=True))
         print(f"  same, median of per-repeat losses    {100 * pair:5.1f} %")
+        print(
+            f"  UI thread CPU while the run went     median {statistics.median(ui_u):.3f} s "
+            f"(file only), {statistics.median(ui_t):.3f} s (with viewer)"
+        )
         with ViewerServer() as viewer:
             lags, ages = asyncio.run(realtime_lag(args.realtime, runs, viewer))
         lag, age = np.array(lags), np.array(ages)

@@ -84,9 +84,14 @@ class DeviationTracker:
         """The deviations of one batch (NaN where the baseline has no sample)."""
         out = self._deviations(time_s, columns)
         for name, dev in out.items():
-            ok = dev[np.isfinite(dev)]
-            self._sumsq[name] += float(ok @ ok)
-            self._n[name] += len(ok)
+            sumsq = float(dev @ dev)
+            if np.isfinite(sumsq):  # as a rule: every sample has its baseline
+                self._sumsq[name] += sumsq
+                self._n[name] += len(dev)
+            else:
+                ok = dev[np.isfinite(dev)]
+                self._sumsq[name] += float(ok @ ok)
+                self._n[name] += len(ok)
         return out
 
     def running(
@@ -107,17 +112,29 @@ class DeviationTracker:
     def _deviations(
         self, time_s: np.ndarray, columns: dict[str, np.ndarray]
     ) -> dict[str, np.ndarray]:
-        k = np.rint(np.asarray(time_s) / EXCHANGE_DT).astype(np.int64)
-        inside = (k >= 0) & (k < len(self.baseline))
+        t = np.asarray(time_s)
+        names = [n for n in DEVIATION_SIGNALS if n in columns and n in self.baseline.columns]
+        if not len(t) or not names:
+            return {}
+        n_base = len(self.baseline)
+        k0, k1 = round(float(t[0]) / EXCHANGE_DT), round(float(t[-1]) / EXCHANGE_DT)
         out = {}
-        for name in DEVIATION_SIGNALS:
-            if name not in columns or name not in self.baseline.columns:
-                continue
+        if k1 - k0 == len(t) - 1:  # consecutive exchanges (a run's samples): slices
+            lo, hi = min(max(k0, 0), n_base), min(max(k1 + 1, 0), n_base)
+            for name in names:
+                dev = np.full(len(t), np.nan)
+                live = np.asarray(columns[name], dtype=float)
+                dev[lo - k0 : hi - k0] = (
+                    live[lo - k0 : hi - k0] - self.baseline.columns[name][lo:hi]
+                )
+                out[name] = dev
+            return out
+        k = np.rint(t / EXCHANGE_DT).astype(np.int64)
+        inside = (k >= 0) & (k < n_base)
+        for name in names:
             dev = np.full(len(k), np.nan)
-            dev[inside] = (
-                np.asarray(columns[name], dtype=float)[inside]
-                - self.baseline.columns[name][k[inside]]
-            )
+            live = np.asarray(columns[name], dtype=float)
+            dev[inside] = live[inside] - self.baseline.columns[name][k[inside]]
             out[name] = dev
         return out
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import time
+from typing import ClassVar
+
 import numpy as np
 from textual.app import ComposeResult, RenderResult
 from textual.containers import Grid, Horizontal, Vertical
@@ -122,11 +125,15 @@ class Plot(PlotextPlot):
     _cache: tuple[tuple[int, int, str, int], RenderResult] | None = None
     version = 0
     """Bumped by whoever changes the data (``LivePane._plot``)."""
+    build_s: ClassVar[float] = 0.0
+    """CPU seconds all plots have spent building pictures (the console paces plots by it)."""
 
     def render(self) -> RenderResult:
         key = (self.size.width, self.size.height, self.app.theme, self.version)
         if self._cache is None or self._cache[0] != key:
+            start = time.thread_time()
             self._cache = (key, super().render())
+            Plot.build_s += time.thread_time() - start
         return self._cache[1]
 
 

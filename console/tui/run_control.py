@@ -9,6 +9,7 @@ bench (zero torque, enable off), the run is committed as stopped — and quits w
 
 from __future__ import annotations
 
+import gc
 import threading
 from collections.abc import Callable
 from dataclasses import replace
@@ -21,6 +22,7 @@ from textual.notifications import SeverityLevel
 from console.tui.base import ConsoleBase
 from console.tui.dialogs import ConfirmScreen, MarkerScreen
 from console.tui.live import LogLine
+from console.tui.live_pane import Plot
 from console.tui.messages import RunFinished, RunStarted, RunUpdated
 from console.tui.observer import TuiObserver
 from sim.errors import RunAbortedError, XilbenchError
@@ -35,6 +37,11 @@ RecorderFactory = Callable[["RunRequest"], "RunObserver | None"]
 SERVE = "serve"
 """The viewer option that serves a web viewer on 127.0.0.1 for the console's lifetime."""
 QUIT_REASON = "stopped by operator (console closed)"
+ACCELERATED_UPDATE_S = 0.5
+"""Accelerated runs: readouts at most twice a second (in real time ``update_interval_s``)."""
+ACCELERATED_PLOT_SHARE = 0.05
+"""An accelerated run's plots are redrawn no more often than keeps their drawing to this share
+of the wall time: a redraw of six plots takes ~0.1 s of the interpreter the run needs."""
 STOP_WAIT_S = 60.0
 """How long closing the console waits for a run's orderly stop before it gives up on it."""
 
@@ -80,6 +87,9 @@ class RunControl(ConsoleBase):
         self.quit_after_run = False
         self._run_thread: threading.Thread | None = None
         self._last_plot = -float("inf")
+        self._plot_mark = Plot.build_s
+        self._plot_cost = 0.0
+        """CPU seconds the last redraw of the plots took (``Plot.build_s``)."""
         self._markers = 0
 
     # -- start ----------------------------------------------------------------------------
@@ -117,7 +127,12 @@ class RunControl(ConsoleBase):
             baseline=baseline,
         )
         self.live_pane.clear()
-        self.observer = TuiObserver(self.post_message, self.update_interval_s, self.clock)
+        # In real time the screen follows within a quarter second; an accelerated run's
+        # numbers change faster than anyone reads them, and each update costs the run.
+        interval = self.update_interval_s
+        if request.mode != "realtime":
+            interval = max(interval, ACCELERATED_UPDATE_S)
+        self.observer = TuiObserver(self.post_message, interval, self.clock)
         self.recorder = recorder
         from link.run import FanOut, StopRequest
 
@@ -154,6 +169,10 @@ class RunControl(ConsoleBase):
     def _run(self, request: RunRequest, observer: RunObserver, stop: threading.Event) -> None:
         """The worker thread: one ``execute_run``; every outcome becomes a ``RunFinished``."""
         self._run_thread = threading.current_thread()
+        # The console's objects (Textual's, and numba's, pandas', rerun's modules) stay while
+        # the run goes; a full collection walking them took 0.1-0.2 s of the interpreter the
+        # run needs. They are frozen for the run and handed back to the collector after it.
+        gc.freeze()
         try:
             path = self.run_fn(request, observer, stop)
         except RunAbortedError as err:
@@ -168,6 +187,8 @@ class RunControl(ConsoleBase):
             text = plain_error(err)
             self.post_message(RunFinished("failed", text, error=text))
             return
+        finally:
+            gc.unfreeze()
         try:
             from store import load_run
 
@@ -276,12 +297,16 @@ class RunControl(ConsoleBase):
         lines = extra + self.model.ingest(drained.batches, drained.events)  # type: ignore[arg-type]
         lines += self.model.ingest_link(drained.link)
         now = self.clock()
-        # Plots cost the most to draw: twice a second in real time, once when accelerated
-        # (where every redraw takes the interpreter from the run thread).
+        # Plots cost the most to draw: twice a second in real time; when accelerated (where
+        # every redraw takes the interpreter from the run) at most once a second, and no more
+        # often than keeps their drawing to ACCELERATED_PLOT_SHARE of the time.
         every = self.plot_interval_s or (0.5 if self.model.mode == "realtime" else 1.0)
+        if self.model.mode != "realtime" and self.plot_interval_s is None:
+            every = max(every, self._plot_cost / ACCELERATED_PLOT_SHARE)
         plots = now - self._last_plot >= every or not self.model.active
         if plots:
             self._last_plot = now
+            self._plot_cost, self._plot_mark = Plot.build_s - self._plot_mark, Plot.build_s
         self.live_pane.show(self.model, lines, plots=plots)
         if drained.newest_arrival is not None:
             self.display_lags.append(self.clock() - drained.newest_arrival)
