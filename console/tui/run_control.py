@@ -90,6 +90,7 @@ class RunControl(ConsoleBase):
         self._plot_mark = Plot.build_s
         self._plot_cost = 0.0
         """CPU seconds the last redraw of the plots took (``Plot.build_s``)."""
+        self._held_lines: list[LogLine] = []
         self._markers = 0
 
     # -- start ----------------------------------------------------------------------------
@@ -140,6 +141,7 @@ class RunControl(ConsoleBase):
         # No plot before the first interval: at the start there is nothing to draw yet, and
         # drawing six plots takes the interpreter from a run that may last a second.
         self._last_plot = self.clock()
+        self._held_lines = []
         self._markers = 0
         self.action_tab("live")
         lines = [
@@ -280,7 +282,8 @@ class RunControl(ConsoleBase):
         mark = getattr(self.recorder, "mark", None)
         if mark is not None:
             mark(level, text, t)
-        self.live_pane.show(self.model, [LogLine(level, text, t)], plots=False)
+        lines, self._held_lines = [*self._held_lines, LogLine(level, text, t)], []
+        self.live_pane.show(self.model, lines, plots=False)
 
     # -- messages from the run thread -----------------------------------------------------
     def on_run_started(self, message: RunStarted) -> None:
@@ -307,6 +310,11 @@ class RunControl(ConsoleBase):
         if plots:
             self._last_plot = now
             self._plot_cost, self._plot_mark = Plot.build_s - self._plot_mark, Plot.build_s
+        # A new log line lays the whole screen out again (~25 ms): an accelerated run's info
+        # lines wait for the next redraw of the plots, which lays it out anyway.
+        lines, self._held_lines = self._held_lines + lines, []
+        if not plots and self.model.mode != "realtime" and all(ln.level == "info" for ln in lines):
+            lines, self._held_lines = [], lines
         self.live_pane.show(self.model, lines, plots=plots)
         if drained.newest_arrival is not None:
             self.display_lags.append(self.clock() - drained.newest_arrival)
@@ -316,9 +324,9 @@ class RunControl(ConsoleBase):
         self.model.finished(message.status, message.reason)
         self.model.link_summary(message.meta.get("link"))
         self.model.health_summary(message.meta.get("health"))
-        lines = []  # the run itself logs how it ended
+        lines, self._held_lines = self._held_lines, []  # the run itself logs how it ended
         if message.error:
-            lines = [LogLine("error", message.error, self.model.sim_time_s)]
+            lines.append(LogLine("error", message.error, self.model.sim_time_s))
             self.notify(message.error, title="Run failed", severity="error", timeout=10)
         else:
             self.last_run = self.model.run_id
