@@ -7,7 +7,10 @@ from pathlib import Path
 from typing import Any
 
 from console.baselines import load_baselines
-from store import StoredRun, iter_runs
+from store import PartialRun, StoredRun, iter_partials, iter_runs
+
+PARTIAL_RUNNING = "partial: running"
+PARTIAL_CRASHED = "partial: crashed (runs recover)"
 
 
 @dataclass(frozen=True)
@@ -27,6 +30,10 @@ class RunSummary:
     simulated_s: float | None = None
     """Simulated seconds the run covered (less than asked for when it stopped early)."""
     reason: str | None = None
+    planned_s: float | None = None
+    """Partial runs: the duration asked for (what a crash's remains can say)."""
+    partial: bool = False
+    """A hidden ``.partial`` folder: a run still being written, or a crash's remains."""
 
     @property
     def status_text(self) -> str:
@@ -38,7 +45,7 @@ class RunSummary:
     @property
     def duration_text(self) -> str:
         if self.simulated_s is None:
-            return "?"
+            return "?" if self.planned_s is None else f"{self.planned_s:g} s"
         m, s = divmod(round(self.simulated_s), 60)
         return f"{m}:{s:02d}" if m else f"{self.simulated_s:.1f} s"
 
@@ -82,7 +89,34 @@ def _from_samples(samples: object) -> float | None:
     return None
 
 
-def list_runs(runs_dir: Path) -> list[RunSummary]:
-    """Stored runs, newest first."""
+def summarize_partial(partial: PartialRun) -> RunSummary:
+    """A partial run from the run.json it began with: ``partial: running`` while a process
+    writes it, else ``partial: crashed (runs recover)``."""
+    meta = partial.meta or {}
+    cfg = meta.get("config")
+    config = str(cfg.get("name", "?")) if isinstance(cfg, dict) else "?"
+    started = str(meta.get("started_at") or "?")
+    duration = meta.get("duration_s")
+    return RunSummary(
+        run_id=partial.run_id,
+        config=config,
+        group=str(cfg.get("criterion", config)) if isinstance(cfg, dict) else config,
+        cycle=_name(meta.get("cycle")),
+        status=PARTIAL_RUNNING if partial.writing else PARTIAL_CRASHED,
+        date=started[:16].replace("T", " ") if started != "?" else "?",
+        baseline=False,
+        path=partial.path,
+        mode=str(meta.get("mode") or "?"),
+        planned_s=float(duration) if isinstance(duration, int | float) else None,
+        partial=True,
+    )
+
+
+def list_runs(runs_dir: Path, partials: bool = False) -> list[RunSummary]:
+    """Stored runs, newest first; with ``partials`` the partial folders before them (newest
+    first: they are the latest runs)."""
     baselines = load_baselines(runs_dir)
-    return [summarize(r, baselines) for r in reversed(list(iter_runs(runs_dir)))]
+    runs = [summarize(r, baselines) for r in reversed(list(iter_runs(runs_dir)))]
+    if not partials:
+        return runs
+    return [summarize_partial(p) for p in reversed(list(iter_partials(runs_dir)))] + runs

@@ -78,15 +78,12 @@ def _recover(runs_dir: Path, ref: str | None) -> int:
 
 
 def _list(runs_dir: Path) -> int:
-    runs = list_runs(runs_dir)
-    partials = list(iter_partials(runs_dir))
-    if not runs and not partials:
+    runs = list_runs(runs_dir, partials=True)  # partials first: the newest runs
+    if not runs:
         print(f"no runs in {runs_dir}")
         return 0
     head = ("run", "config", "cycle", "status", "mode", "duration", "date (UTC)", "baseline")
-    # Partials first (the newest runs): one still being written, or a crash's remains.
-    rows = [(p.run_id, *_partial_cells(p.meta, p.writing), "") for p in reversed(partials)]
-    rows += [
+    rows = [
         (r.run_id, r.config, r.cycle, r.status_text, r.mode, r.duration_text, r.date,
          f"* {r.group}" if r.baseline else "")
         for r in runs
@@ -119,21 +116,3 @@ def _show(run: object, runs_dir: Path) -> int:
     if rest:
         print(json.dumps(rest, indent=2, default=str))
     return 0
-
-
-def _partial_cells(meta: dict[str, object] | None, writing: bool) -> tuple[str, ...]:
-    """Config, cycle, status, mode, duration and date of a partial run, from the run.json it
-    began with."""
-    status = "partial: running" if writing else "partial: crashed (runs recover)"
-    meta = meta or {}
-    cfg, cycle = meta.get("config"), meta.get("cycle")
-    started = str(meta.get("started_at") or "?")
-    duration = meta.get("duration_s")
-    return (
-        str(cfg.get("name", "?")) if isinstance(cfg, dict) else "?",
-        str(cycle.get("name", "?")) if isinstance(cycle, dict) else "?",
-        status,
-        str(meta.get("mode", "?")),
-        f"{duration:g} s" if isinstance(duration, int | float) else "?",
-        started[:16].replace("T", " ") if started != "?" else "?",
-    )

@@ -7,8 +7,15 @@ from pathlib import Path
 from textual import work
 
 from console.baselines import set_baseline
+from console.run_summary import PARTIAL_RUNNING, RunSummary
 from console.tui.base import ConsoleBase
 from sim.errors import XilbenchError
+
+
+def _partial_note(run: RunSummary) -> str:
+    if run.status == PARTIAL_RUNNING:
+        return f"{run.run_id} is still being written: wait until it is committed"
+    return f"{run.run_id} crashed before it was committed: xilbench runs recover {run.run_id}"
 
 
 class RunsActions(ConsoleBase):
@@ -23,6 +30,9 @@ class RunsActions(ConsoleBase):
         run = self.runs_pane.selected
         if run is None:
             self.notify("no run selected (Runs tab, 3)", severity="warning")
+            return
+        if run.partial:
+            self.notify(_partial_note(run), severity="warning")
             return
         if run.status != "complete":
             self.notify(
@@ -55,6 +65,9 @@ class RunsActions(ConsoleBase):
                 severity="warning",
             )
             return
+        if run.partial:
+            self.notify(_partial_note(run), severity="warning")
+            return
         if base.run_id == run.run_id:
             self.notify(f"{run.run_id} is the baseline itself", severity="warning")
             return
@@ -66,6 +79,9 @@ class RunsActions(ConsoleBase):
         run = self.runs_pane.selected
         if run is None:
             self.notify("no run selected (Runs tab, 3)", severity="warning")
+            return
+        if run.partial:
+            self.notify(_partial_note(run), severity="warning")
             return
         self._export(run.run_id, self.runs_dir / "exports" / f"{run.run_id}.rrd")
 

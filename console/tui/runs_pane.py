@@ -12,7 +12,13 @@ from textual.widgets import DataTable, Static
 if TYPE_CHECKING:
     from console.run_summary import RunSummary
 
-STATUS_STYLE = {"complete": "green", "stopped": "cyan", "aborted": "yellow"}
+STATUS_STYLE = {
+    "complete": "green",
+    "stopped": "cyan",
+    "aborted": "yellow",
+    "partial: running": "yellow",
+}
+"""Anything else in red: failed, suspect, a crashed run's partial folder."""
 MODE_TEXT = {"accelerated": "accel.", "realtime": "real time"}
 
 
@@ -38,12 +44,12 @@ class RunsPane(Vertical):
 
     def reload(self, select: str | None = None) -> None:
         """Re-read the runs folder; keep the cursor on ``select`` (or the current run)."""
-        from console.run_summary import list_runs
+        from console.run_summary import PARTIAL_CRASHED, list_runs
 
         table: DataTable[str] = self.query_one("#runs-table", DataTable)
         keep = select or (self.selected.run_id if self.selected else None)
         table.clear()
-        self.runs = list_runs(self.runs_dir)
+        self.runs = list_runs(self.runs_dir, partials=True)  # as `xilbench runs list`
         for run in self.runs:
             status = run.status_text
             style = STATUS_STYLE.get(status, "red")
@@ -66,6 +72,9 @@ class RunsPane(Vertical):
             if self.runs
             else f"no runs yet in {self.runs_dir}"
         )
+        crashed = sum(r.status == PARTIAL_CRASHED for r in self.runs)
+        if crashed:
+            hint += f"  ·  {crashed} crashed: xilbench runs recover --all"
         self.query_one("#runs-hint", Static).update(hint)
 
     @property
