@@ -4,9 +4,11 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
+import threading
 import time
 import warnings
 from collections.abc import Iterator
@@ -140,3 +142,88 @@ def test_viewer_server_binds_loopback_only() -> None:
     with ViewerServer() as server:
         assert listening_addresses(server.grpc_port) == {"0100007F"}
         assert listening_addresses(server.web_port) == {"0100007F"}
+
+
+class _Finished:
+    """Notes when the run tells its observers it has ended."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+
+    def on_start(self, *args: object) -> None: ...
+    def on_samples(self, batch: object) -> None: ...
+    def on_link(self, batch: object) -> None: ...
+    def on_event(self, *args: object) -> None: ...
+
+    def on_finish(self, status: str, reason: str | None) -> None:
+        self.event.set()
+
+
+def _saved_rows(saved: Path, entities: tuple[str, ...]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """What the viewer has written so far, per entity (a snapshot of the growing file; a
+    message still being written at its end may make it unreadable for a moment)."""
+    snap = saved.with_suffix(".snap.rrd")
+    try:
+        shutil.copyfile(saved, snap)
+        return {e: read_saved(snap, e) for e in entities}
+    except (OSError, ValueError, KeyError, RuntimeError):
+        return {}
+
+
+@pytest.mark.slow
+def test_link_and_health_reach_a_viewer_while_a_networked_run_goes(
+    tmp_path: Path, saving_viewer: SavingViewer
+) -> None:
+    """A real-time A2 (two node processes) streams to the stand-in viewer (``rerun --save``, a
+    gRPC server on 127.0.0.1): its roundtrips and both nodes' loop health are read back from
+    what the viewer received before the run has ended, and they are the run's own values."""
+    from console.recording import RerunRecorder
+    from link.run import FanOut, RunRequest, execute_run
+    from store import load_run
+
+    request = RunRequest(
+        config="A2",
+        duration_s=3.0,
+        mode="realtime",
+        runs_dir=tmp_path / "runs",
+        options={"model": "toy"},
+    )
+    finished = _Finished()
+    recorder = RerunRecorder(viewer_url=saving_viewer.url)
+    result: list[Path | BaseException] = []
+
+    def go() -> None:
+        try:
+            result.append(execute_run(request, FanOut(recorder, finished)))
+        except BaseException as err:  # reported below
+            result.append(err)
+
+    thread = threading.Thread(target=go)
+    thread.start()
+    entities = ("/link/rtt_s", "/health/I_lateness_s", "/health/II_lateness_s")
+    seen: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    ended = True
+    try:
+        while thread.is_alive() and not finished.event.is_set():
+            rows = _saved_rows(saving_viewer.out, entities)
+            if rows and all(len(rows[e][0]) for e in entities):
+                seen, ended = rows, finished.event.is_set()
+                break
+            time.sleep(0.2)
+    finally:
+        thread.join(120)
+    assert seen, f"no roundtrip and health in the viewer before the run ended: {result}"
+    assert not ended  # read while the run was still going
+    (path,) = result
+    assert isinstance(path, Path), path
+    run = load_run(path)
+    assert run.status == "complete"
+    # Before the end, and the run's own numbers: each roundtrip the viewer got is the stored
+    # one of the packet sent at that time, each lateness a stored row of that node.
+    t_rtt, rtt = seen["/link/rtt_s"]
+    link = run.link.set_index("sent_s")["rtt_s"]
+    np.testing.assert_allclose(rtt, link.reindex(t_rtt, method="nearest").to_numpy())
+    for node in ("I", "II"):
+        _, lateness = seen[f"/health/{node}_lateness_s"]
+        stored = run.health[run.health["node"] == node]["lateness_s"].to_numpy()
+        assert np.isin(lateness, stored).all(), node
