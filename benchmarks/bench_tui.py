@@ -135,6 +135,9 @@ class LagApp(XilbenchApp):
         self.pacer = pacer
         self.sample_age: list[float] = []
 
+    def paced(self, mode: str) -> bool:
+        return True  # A1 paced to the wall clock stands for a real-time run
+
     def _refresh_live(self, extra):  # type: ignore[no-untyped-def]
         super()._refresh_live(extra)
         if self.pacer and self.model.samples and self.model.state == "running":

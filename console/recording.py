@@ -50,12 +50,13 @@ LIVE_WINDOW_S = 60.0
 """Seconds of data the views show while following a live run."""
 FILE_CHUNK_SAMPLES = 6000
 """Samples per entity sent at once into the run's files (60 s of a run's signals)."""
-LIVE_SEND_S = 0.1
-"""With a viewer: held samples go out to it this often (wall time) — an accelerated run makes
-a batch every millisecond, and a send per batch made streaming cost four fifths of the run's
-speed."""
+LIVE_SEND_S = 0.25
+"""With a viewer: held samples go out to it this often (wall time). An accelerated run makes a
+batch every millisecond, and a send per batch made streaming cost four fifths of the run's
+speed; each send is some forty ``send_columns`` (~0.5 ms each on the run's thread), and the
+web viewer trails the stream by over a second anyway."""
 LIVE_MAX_SAMPLES = 200
-"""Per entity and send to a live viewer at most this many samples (2,000 per second of wall
+"""Per entity and send to a live viewer at most this many samples (800 per second of wall
 time): a real-time run's 100 Hz go whole; an accelerated run at 1,000× makes 100,000 a second,
 more than a screen shows, and decoding them cost the viewer — on the same cores — most of the
 run's speed. The run's files always get every sample."""

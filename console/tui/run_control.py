@@ -131,7 +131,7 @@ class RunControl(ConsoleBase):
         # In real time the screen follows within a quarter second; an accelerated run's
         # numbers change faster than anyone reads them, and each update costs the run.
         interval = self.update_interval_s
-        if request.mode != "realtime":
+        if not self.paced(request.mode):
             interval = max(interval, ACCELERATED_UPDATE_S)
         self.observer = TuiObserver(self.post_message, interval, self.clock)
         self.recorder = recorder
@@ -285,6 +285,11 @@ class RunControl(ConsoleBase):
         lines, self._held_lines = [*self._held_lines, LogLine(level, text, t)], []
         self.live_pane.show(self.model, lines, plots=False)
 
+    def paced(self, mode: str) -> bool:
+        """Whether a run in ``mode`` goes at the wall clock's pace (its screen then follows
+        within ``update_interval_s``), or as fast as it can (accelerated)."""
+        return mode == "realtime"
+
     # -- messages from the run thread -----------------------------------------------------
     def on_run_started(self, message: RunStarted) -> None:
         self.model.started(message.run_id, message.run_dir, message.duration_s)
@@ -303,8 +308,9 @@ class RunControl(ConsoleBase):
         # Plots cost the most to draw: twice a second in real time; when accelerated (where
         # every redraw takes the interpreter from the run) at most once a second, and no more
         # often than keeps their drawing to ACCELERATED_PLOT_SHARE of the time.
-        every = self.plot_interval_s or (0.5 if self.model.mode == "realtime" else 1.0)
-        if self.model.mode != "realtime" and self.plot_interval_s is None:
+        paced = self.paced(self.model.mode)
+        every = self.plot_interval_s or (0.5 if paced else 1.0)
+        if not paced and self.plot_interval_s is None:
             every = max(every, self._plot_cost / ACCELERATED_PLOT_SHARE)
         plots = now - self._last_plot >= every or not self.model.active
         if plots:
@@ -313,7 +319,7 @@ class RunControl(ConsoleBase):
         # A new log line lays the whole screen out again (~25 ms): an accelerated run's info
         # lines wait for the next redraw of the plots, which lays it out anyway.
         lines, self._held_lines = self._held_lines + lines, []
-        if not plots and self.model.mode != "realtime" and all(ln.level == "info" for ln in lines):
+        if not plots and not paced and all(ln.level == "info" for ln in lines):
             lines, self._held_lines = [], lines
         self.live_pane.show(self.model, lines, plots=plots)
         if drained.newest_arrival is not None:
