@@ -84,13 +84,15 @@ class DeviationTracker:
         """The deviations of one batch (NaN where the baseline has no sample)."""
         out = self._deviations(time_s, columns)
         for name, dev in out.items():
-            sumsq = float(dev @ dev)
+            # einsum, not a BLAS dot: OpenBLAS wakes its threads for it, which on two busy
+            # cores stalled a call for milliseconds now and then
+            sumsq = float(np.einsum("i,i->", dev, dev))
             if np.isfinite(sumsq):  # as a rule: every sample has its baseline
                 self._sumsq[name] += sumsq
                 self._n[name] += len(dev)
             else:
                 ok = dev[np.isfinite(dev)]
-                self._sumsq[name] += float(ok @ ok)
+                self._sumsq[name] += float(np.einsum("i,i->", ok, ok))
                 self._n[name] += len(ok)
         return out
 

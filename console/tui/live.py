@@ -51,8 +51,10 @@ PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
 
 
 PLOTTED = tuple(name for _title, names, _scale, _unit in PLOTS.values() for name in names)
-INGESTED = tuple(dict.fromkeys((*PLOTTED, *DEVIATION_SIGNALS, "rtt_s", "link_lost")))
-"""The signals whose every sample the Live view uses (plots, deviation, roundtrip)."""
+EVERY = (*DEVIATION_SIGNALS, "rtt_s", "link_lost")
+"""The signals whose every sample the Live view uses (the deviation, roundtrip statistics)."""
+INGESTED = tuple(dict.fromkeys((*PLOTTED, *EVERY)))
+"""... and with those the plotted ones, of which the plot window keeps the last ``WINDOW_S``."""
 
 
 @dataclass
@@ -89,7 +91,8 @@ class RttHistogram:
         self.counts = np.zeros(len(self.EDGES) + 1, dtype=np.int64)
 
     def add(self, values: np.ndarray) -> None:
-        np.add.at(self.counts, np.searchsorted(self.EDGES, values, side="right"), 1)
+        bins = np.searchsorted(self.EDGES, values, side="right")
+        self.counts += np.bincount(bins, minlength=len(self.counts))
 
     def quantile(self, q: float) -> float | None:
         n = int(self.counts.sum())
@@ -306,10 +309,18 @@ class LiveModel:
         last = batches[-1].columns
         names = [n for n in INGESTED if n in last and all(n in b.columns for b in batches)]
         t = np.concatenate([b.time_s for b in batches])
-        cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in names}
         self.samples += len(t)
         self.sim_time_s = float(t[-1])
-        self._append_window(t, {n: cols[n] for n in PLOTTED if n in cols})
+        # The plots keep the last WINDOW_S: only the batches that reach into it are joined.
+        first = len(batches) - 1
+        while first > 0 and batches[first - 1].time_s[-1] >= t[-1] - WINDOW_S:
+            first -= 1
+        recent = batches[first:]
+        self._append_window(
+            np.concatenate([b.time_s for b in recent]),
+            {n: np.concatenate([b.columns[n] for b in recent]) for n in PLOTTED if n in names},
+        )
+        cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in names if n in EVERY}
         if self.deviation is not None:
             self.deviation.add(t, cols)
         if "rtt_s" in cols:
@@ -351,8 +362,9 @@ class LiveModel:
 
     def _append_window(self, t: np.ndarray, cols: dict[str, np.ndarray]) -> None:
         new = {"time_s": t, **cols}
-        if self._window and set(self._window) == set(new):
-            new = {k: np.concatenate([self._window[k], v]) for k, v in new.items()}
+        old = self._window
+        if old and set(old) == set(new) and old["time_s"][-1] >= t[-1] - WINDOW_S:
+            new = {k: np.concatenate([old[k], v]) for k, v in new.items()}
         keep = new["time_s"] >= new["time_s"][-1] - WINDOW_S
         self._window = {k: v[keep] for k, v in new.items()}
 
