@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from console.overlay import Baseline, DeviationTracker
+from console.overlay import DEVIATION_SIGNALS, Baseline, DeviationTracker
 from sim.units import KMH_PER_MPS
 
 if TYPE_CHECKING:
@@ -54,6 +54,10 @@ PLOTTED = tuple(name for _title, names, _scale, _unit in PLOTS.values() for name
 COUPLING = ("demand_torque_received_nm", "demand_torque_used_nm")
 """Module II's wheel-torque demand as received and as used after the delay compensation
 (``link.loops.COUPLING_COLUMNS``): kept for the torque plot in a compensated run."""
+EVERY = (*DEVIATION_SIGNALS, "rtt_s", "link_lost")
+"""The signals whose every sample the Live view uses (the deviation, roundtrip statistics)."""
+INGESTED = tuple(dict.fromkeys((*PLOTTED, *COUPLING, *EVERY)))
+"""... and with those the plotted ones, of which the plot window keeps the last ``WINDOW_S``."""
 
 
 @dataclass
@@ -90,7 +94,8 @@ class RttHistogram:
         self.counts = np.zeros(len(self.EDGES) + 1, dtype=np.int64)
 
     def add(self, values: np.ndarray) -> None:
-        np.add.at(self.counts, np.searchsorted(self.EDGES, values, side="right"), 1)
+        bins = np.searchsorted(self.EDGES, values, side="right")
+        self.counts += np.bincount(bins, minlength=len(self.counts))
 
     def quantile(self, q: float) -> float | None:
         n = int(self.counts.sum())
@@ -325,22 +330,29 @@ class LiveModel:
         batches = [b for b in batches if len(b.time_s)]
         if not batches:
             return lines
+        # Only what the view uses is joined (a second of an accelerated run is hundreds of
+        # batches of some 40 signals); of the readouts only the newest value counts.
+        last = batches[-1].columns
+        names = [n for n in INGESTED if n in last and all(n in b.columns for b in batches)]
         t = np.concatenate([b.time_s for b in batches])
-        names = set(batches[0].columns)
-        for b in batches[1:]:
-            names &= set(b.columns)
-        cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in sorted(names)}
         self.samples += len(t)
         self.sim_time_s = float(t[-1])
-        # Only the plotted signals are kept for the window: copying all of them each update
-        # costs the run thread time for nothing.
+        # The plots keep the last WINDOW_S: only the batches that reach into it are joined.
+        first = len(batches) - 1
+        while first > 0 and batches[first - 1].time_s[-1] >= t[-1] - WINDOW_S:
+            first -= 1
+        recent = batches[first:]
         kept = (*PLOTTED, *COUPLING) if self.compensated else PLOTTED
-        self._append_window(t, {n: cols[n] for n in kept if n in cols})
+        self._append_window(
+            np.concatenate([b.time_s for b in recent]),
+            {n: np.concatenate([b.columns[n] for b in recent]) for n in kept if n in names},
+        )
+        cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in names if n in EVERY}
         if self.deviation is not None:
             self.deviation.add(t, cols)
         if "rtt_s" in cols:
             lines += self._ingest_rtt(t, cols["rtt_s"], cols.get("link_lost"))
-        for name, v in cols.items():
+        for name, v in last.items():
             if name.startswith(("health_", "loop_")):
                 self.health[name] = float(v[-1])
             elif name.startswith("bench_"):
@@ -377,8 +389,9 @@ class LiveModel:
 
     def _append_window(self, t: np.ndarray, cols: dict[str, np.ndarray]) -> None:
         new = {"time_s": t, **cols}
-        if self._window and set(self._window) == set(new):
-            new = {k: np.concatenate([self._window[k], v]) for k, v in new.items()}
+        old = self._window
+        if old and set(old) == set(new) and old["time_s"][-1] >= t[-1] - WINDOW_S:
+            new = {k: np.concatenate([old[k], v]) for k, v in new.items()}
         keep = new["time_s"] >= new["time_s"][-1] - WINDOW_S
         self._window = {k: v[keep] for k, v in new.items()}
 
