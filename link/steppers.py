@@ -142,7 +142,8 @@ def build_stepper(
     warmup: bool = False,
     log: Callable[[str], None] = lambda text: None,
 ) -> Stepper:
-    """The module of ``role``; ``warmup``: a throwaway one (never the bench, only the models)."""
+    """The module of ``role``; ``warmup``: a throwaway one (never the bench, only the models,
+    driven as the run will drive them)."""
     if plan.model == "toy":
         from link.toy import ToyI, ToyII
 
@@ -165,4 +166,12 @@ def build_stepper(
         )
     from sim.modules import ModelDrivetrain
 
+    if warmup and plan.drivetrain == "bench":
+        # A bench's exchanges take ModuleII's path for a drivetrain that is not the model,
+        # through other compiled kernels: the warm-up drives the model that way, or the run's
+        # first exchange loads them (it held node II 0.4 s, 40 exchanges late, in real time).
+        class ExternalModel(ModelDrivetrain):
+            """The motor model, seen by ``ModuleII`` as an external drivetrain."""
+
+        return ModuleIIStepper(plan, ExternalModel(plan.preset))
     return ModuleIIStepper(plan, ModelDrivetrain(plan.preset))

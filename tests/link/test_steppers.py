@@ -103,3 +103,19 @@ def test_a_node_with_its_own_can_adapter_refuses_an_accelerated_plan() -> None:
     site = BenchOptions(bus=BusSpec(interface="pcan", channel="PCAN_USBBUS1"))
     with pytest.raises(ConfigError, match=r"PCAN_USBBUS1.*real time only"):
         build_stepper(Role.II, plan, bench=site)
+
+
+def test_a_bench_plans_warm_up_loads_the_kernels_a_bench_exchange_calls() -> None:
+    """A bench run's Module II goes through the kernels for a drivetrain that is not the model
+    (road load, vehicle step), not the model's one compiled exchange: the node's warm-up before
+    READY must drive those, or the first real-time exchange loads them and runs 0.4 s late."""
+    from sim import kernels
+
+    plan = resolve(RunRequest(config="B1", duration_s=2.0), lambda n: f"x-{n}").plan
+    assert plan.drivetrain == "bench"
+    warm = build_stepper(Role.II, plan, warmup=True)
+    assert isinstance(warm, ModuleIIStepper) and not warm.module.has_model_drivetrain
+    warm.step(INITIAL_INCOMING[Role.II])
+    assert kernels.road_load.signatures and kernels.vehicle_advance.signatures
+    model = build_stepper(Role.II, _plan(), warmup=True)
+    assert isinstance(model, ModuleIIStepper) and model.module.has_model_drivetrain
