@@ -27,6 +27,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+from machine import Steal
+
 from link.run import RunRequest, execute_run
 from sim.errors import RunAbortedError
 from store import StoredRun, load_run
@@ -125,14 +127,16 @@ def main() -> None:
     stalls: list[list[float]] = []
     with tempfile.TemporaryDirectory() as tmp, cpu_load(args.load), stall_witness(stalls):
         # Tables load lazily: everything is read before the folder goes.
-        runs = []
+        runs, steal = [], {}
         for name in ("N0", "B1"):
+            meter = Steal()
             try:
                 runs.append(run(name, args.seconds, args.cycle, Path(tmp), args.scheduling))
             except RunAbortedError as err:
                 print(f"{name}: {err}")
                 runs.append(load_run(Path(str(err.run_dir))))
-        report(runs[0], runs[1], args)
+            steal[name] = meter.share()
+        report(runs[0], runs[1], args, steal)
     longest = max((s[1] for s in stalls), default=0.0)
     print(
         f"machine stalls > 10 ms seen by the witness: {len(stalls)}, longest {longest:.1f} ms"
@@ -142,7 +146,9 @@ def main() -> None:
     )
 
 
-def report(base: StoredRun, b1: StoredRun, args: argparse.Namespace) -> None:
+def report(
+    base: StoredRun, b1: StoredRun, args: argparse.Namespace, steal: dict[str, float]
+) -> None:
     figs = {"N0": loop_figures(base), "B1": loop_figures(b1)}
     print(
         f"real time, {args.seconds:g} s of {args.cycle}, {b1.meta['samples']} exchanges, "
@@ -152,7 +158,8 @@ def report(base: StoredRun, b1: StoredRun, args: argparse.Namespace) -> None:
         rtt = r.link["rtt_s"].dropna()
         print(
             f"{name}: status {r.meta['status']}, roundtrip p50 {1e3 * rtt.median():.2f} ms "
-            f"p99 {1e3 * rtt.quantile(0.99):.2f} ms"
+            f"p99 {1e3 * rtt.quantile(0.99):.2f} ms; steal {steal[name]:.1%} of the CPUs "
+            "(the host running other guests)"
         )
         for site in r.meta.get("sites", []):
             got = site.get("pacing", {})

@@ -5,9 +5,10 @@ Goal (issue 13): ≤ 1.5 s wall. Timed, interleaved, medians of ``--repeat``: th
 recording per compared run, merged and verified, beside ``.json`` and ``.md``), the same with
 ``--no-rrd`` (nothing saved), the command of revision ``--against`` (exported with
 ``git archive``), and as the floor a bare interpreter importing what the command cannot do
-without: numpy, scipy.special (the distributions), pyarrow.parquet and rerun. Beside each wall time the child's CPU time (user + system, the ``rerun``
-subprocesses included): on the shared 2-core machine other jobs stretch the wall time, the CPU
-time is closer to what an idle core would take.
+without: numpy, scipy.special (the distributions), pyarrow.parquet and rerun. Beside each wall
+time the child's CPU time (user + system, the ``rerun`` subprocesses included): on the shared
+2-core machine other jobs stretch the wall time, the CPU time is closer to what an idle core
+would take.
 Run: ``uv run python benchmarks/bench_compare_cli.py [--repeat 3] [--against a4752ae]``.
 """
 

@@ -4,7 +4,9 @@ paced by the wall clock, with A2's 0.4 s roundtrip emulated in wall time.
 Prints each node's loop health — fraction of late exchanges (started > 1 ms after due), p99
 and worst lateness, overruns, mean loop period, and the scheduling class its loop got — and the
 roundtrip statistics. Baseline in the same run: the pacing alone (sleep to each 10 ms deadline,
-no module, no link) in this process, with the same scheduling claim (``hw.realtime``).
+no module, no link) in this process, with the same scheduling claim (``hw.realtime``). Beside
+both, the hypervisor's steal time (``machine.Steal``): on a shared host it, not the loop, is
+often what is late.
 ``--scheduling normal`` runs the loops (and the baseline) without the real-time class.
 
     uv run python benchmarks/bench_link_realtime.py [--seconds 300] [--config A2|B1]
@@ -19,6 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from machine import Steal
 
 from hw.realtime import paced
 from link.run import RunRequest, execute_run
@@ -50,7 +53,9 @@ def main() -> None:
     ap.add_argument("--config", default="A2")
     ap.add_argument("--scheduling", choices=("realtime", "normal"), default="realtime")
     args = ap.parse_args()
+    steal = Steal()
     base = bare_pacing(min(args.seconds, 30.0), args.scheduling == "realtime")
+    base_steal = steal.share()
     with tempfile.TemporaryDirectory() as tmp:
         req = RunRequest(
             config=args.config,
@@ -59,13 +64,17 @@ def main() -> None:
             runs_dir=Path(tmp),
             options={"scheduling": args.scheduling},
         )
+        steal.start()
         run = load_run(execute_run(req))
+        run_steal = steal.share()
         health, meta = run.health, run.meta
     print(f"{args.config} real time, {meta['simulated_s']:.0f} s, {meta['samples']} exchanges")
     print(
         f"pacing alone: late {np.mean(base > 1e-3):.4%}, "
-        f"p99 {np.quantile(base, 0.99) * 1e3:.3f} ms, worst {base.max() * 1e3:.3f} ms"
+        f"p99 {np.quantile(base, 0.99) * 1e3:.3f} ms, worst {base.max() * 1e3:.3f} ms "
+        f"(steal {base_steal:.1%})"
     )
+    print(f"steal during the run (the host running other guests): {run_steal:.1%} of the CPUs")
     pacing = {site["module"]: site.get("pacing", {}) for site in meta.get("sites", [])}
     for node, h in meta["health"].items():
         got = pacing.get(node, {})
@@ -79,7 +88,7 @@ def main() -> None:
         lat = health[health["node"] == node]["lateness_s"].to_numpy()
         p99_ratio = np.quantile(lat, 0.99) / max(np.quantile(base, 0.99), 1e-9)
         print(f"        p99 lateness / pacing-alone p99: {p99_ratio:.2f}")
-    if "bench" in meta:
+    if meta.get("bench"):  # None without a bench
         cmd = meta["bench"].get("command", {})
         print(
             f"bench commands: {cmd.get('rate_hz', 0):.2f} Hz, period p99 "

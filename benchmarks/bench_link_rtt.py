@@ -11,7 +11,7 @@ the stack's echo roundtrip with the real tag against the same stack whose tag is
 framing kept), runs alternating so both see the same load. Beside it, for reference, every
 other ping of the bare ping-pong is a sealed demand, checked and answered sealed.
 
-    uv run python benchmarks/bench_link_rtt.py [--packets 3000] [--pairs 2]
+    uv run python benchmarks/bench_link_rtt.py [--packets 3000] [--pairs 3] [--scheduling normal]
 """
 
 from __future__ import annotations
@@ -136,7 +136,7 @@ _w.WireKey.verify = _verify
 """
 
 
-def stack(packets: int, null_tag: bool = False) -> np.ndarray:
+def stack(packets: int, null_tag: bool = False, scheduling: str = "realtime") -> np.ndarray:
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "configs.toml"
         cfg.write_text(CONFIG)
@@ -151,7 +151,7 @@ def stack(packets: int, null_tag: bool = False) -> np.ndarray:
             mode="realtime",
             runs_dir=Path(tmp),
             config_file=cfg,
-            options={"model": "toy"},
+            options={"model": "toy", "scheduling": scheduling},
         )
         try:
             link = load_run(execute_run(req)).link
@@ -169,12 +169,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--packets", type=int, default=3000)
     ap.add_argument("--pairs", type=int, default=3, help="stack runs with/without the tag")
+    ap.add_argument("--scheduling", choices=("realtime", "normal"), default="realtime",
+                    help="the nodes' paced loops (the run's scheduling option)")  # fmt: skip
     args = ap.parse_args()
     b, bm = bare(args.packets, 0.01)
     sealed_runs, null_runs = [], []
     for _ in range(args.pairs):
-        sealed_runs.append(stack(args.packets))
-        null_runs.append(stack(args.packets, null_tag=True))
+        sealed_runs.append(stack(args.packets, scheduling=args.scheduling))
+        null_runs.append(stack(args.packets, null_tag=True, scheduling=args.scheduling))
     st = np.concatenate(sealed_runs)
     for name, r in (
         ("bare zenoh ping-pong", b),
