@@ -118,6 +118,7 @@ def test_live_screen_running_b2(
     snap_compare: Callable[..., bool], in_tmp: Path, size: tuple[int, int]
 ) -> None:
     async def running(pilot: Pilot[Any]) -> None:
+        await pilot.pause()  # mounted first: filled before, the switch to Live did not happen
         fill_b2(pilot.app)
         await settle(pilot)
 
