@@ -43,6 +43,10 @@ class SavingViewer:
 def saving_viewer(tmp_path: Path) -> Iterator[SavingViewer]:
     port = free_port()
     out = tmp_path / "viewer.rrd"
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        # Started as a background job of a shell without job control, this process ignores
+        # Ctrl-C and a child would inherit that; with a handler here, exec resets it.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     proc = subprocess.Popen(
         [str(rerun_binary()), "--save", str(out), "--bind", "127.0.0.1", "--port", str(port)],
         env=os.environ | {"RERUN_ANALYTICS": "0"},
@@ -58,8 +62,13 @@ def saving_viewer(tmp_path: Path) -> Iterator[SavingViewer]:
             assert time.monotonic() < deadline and proc.poll() is None, "rerun --save died"
             time.sleep(0.05)
     viewer = SavingViewer(proc, f"rerun+http://127.0.0.1:{port}/proxy", out)
-    yield viewer
-    viewer.stop()
+    try:
+        yield viewer
+        viewer.stop()
+    finally:
+        if proc.poll() is None:  # a failed stop must not leave it running for later tests
+            proc.kill()
+            proc.wait()
 
 
 def read_saved(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
