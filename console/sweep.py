@@ -160,6 +160,25 @@ def _run_once(job: Job) -> tuple[str, str | None]:
         return "", str(err)
 
 
+def _probe(scheduler: str) -> None:
+    """A refused or unresolvable scheduler address, said at once: Dask would retry it for its
+    whole connect timeout."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(scheduler)
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        return  # Dask's own error names it
+    if host and port:
+        try:
+            socket.create_connection((host, port), timeout=10).close()
+        except OSError as err:
+            why = err.strerror or str(err) or type(err).__name__
+            raise ConfigError(f"--scheduler {scheduler}: cannot reach it ({why})") from None
+
+
 def run_jobs(
     jobs: Sequence[Job],
     *,
@@ -175,6 +194,7 @@ def run_jobs(
     cluster = None
     try:
         if scheduler:
+            _probe(scheduler)
             try:
                 client = Client(scheduler, timeout="10s")
             except (OSError, TimeoutError) as err:
