@@ -35,6 +35,7 @@ from store import load_run
 
 sys.path.insert(0, str(Path(__file__).parent))
 from mac_cost import seal_and_check_s
+from machine import Steal
 
 PONG = """
 import sys, time, zenoh
@@ -172,6 +173,7 @@ def main() -> None:
     ap.add_argument("--scheduling", choices=("realtime", "normal"), default="realtime",
                     help="the nodes' paced loops (the run's scheduling option)")  # fmt: skip
     args = ap.parse_args()
+    steal = Steal()
     b, bm = bare(args.packets, 0.01)
     sealed_runs, null_runs = [], []
     for _ in range(args.pairs):
@@ -216,6 +218,7 @@ def main() -> None:
         f"{np.median(np.concatenate(null_runs)) * 1e6:.1f} us: the MAC is {share * 100:+.1f} % "
         f"of the stack's roundtrip (goal <= 10 %: {'met' if share <= 0.10 else 'NOT met'})"
     )
+    print(f"steal during the benchmark (the host running other guests): {steal.share():.1%}")
     print(
         f"seal + check CPU per roundtrip (2 messages, in process): {mac_s * 1e6:.2f} us = "
         f"{mac_s / np.median(st) * 100:.2f} % of the stack's median roundtrip"
