@@ -25,7 +25,7 @@ import can
 import pytest
 
 from hw.bus import open_bus
-from hw.emulator import DEFAULT_WATCHDOG_S
+from hw.emulator import DEFAULT_WATCHDOG_S, PHYSICS_DT_S
 from hw.launch import EmbeddedBench, embedded_bench
 from hw.protocol import (
     CMD,
@@ -82,14 +82,15 @@ class Host:
         encoder, slot, start = FrameEncoder(), 0, time.monotonic()
         while not self.stop.is_set():
             if self.sending:
-                frame = encoder.encode(CMD, self.signals)
+                signals = self.signals  # one dict per frame: the test swaps it whole
+                frame = encoder.encode(CMD, signals)
+                now = time.monotonic()  # before the send: the bench may act before it returns
                 self.bus.send(frame)
-                now = time.monotonic()
                 if self.last_sent_s:
                     self.max_gap_s = max(self.max_gap_s, now - self.last_sent_s)
                 self.last_sent_s = now
-                if self.signals.get("CmdEStop") and self.estop_sent_s is None:
-                    self.estop_sent_s = self.last_sent_s
+                if signals.get("CmdEStop") and self.estop_sent_s is None:
+                    self.estop_sent_s = now
             slot += 1
             self.stop.wait(max(0.0, start + slot * 0.01 - time.monotonic()))
 
@@ -174,7 +175,9 @@ def test_estop_and_watchdog_under_a_junk_flood(bench: EmbeddedBench, tmp_path: P
         assert tripped_at is not None, "the emulator did not report the e-stop"
         effect = tripped_at - host.estop_sent_s  # both time.monotonic: one clock per machine
         print(f"e-stop in effect {1e3 * effect:.1f} ms, seen {1e3 * seen:.1f} ms after sending")
-        assert 0 <= effect < ESTOP_WITHIN_S
+        # The emulator dates a trip at the start of its 1 ms physics step, which can begin
+        # just before the frame arrived.
+        assert -PHYSICS_DT_S <= effect < ESTOP_WITHIN_S
         print(f"host: longest gap between two commands {1e3 * host.max_gap_s:.1f} ms")
         if host.max_gap_s < 0.8 * DEFAULT_WATCHDOG_S:  # else the host itself went silent
             assert stopped[1][STATUS_ELEC]["FaultWatchdog"] == 0, "spurious watchdog trip"
