@@ -131,6 +131,20 @@ def fitting(titles: tuple[str, ...], width: int) -> str:
     return next((t for t in titles if len(t) <= width - 2), titles[-1])
 
 
+def _line(
+    plt: Plotext, t: np.ndarray, v: np.ndarray, color: str, lo: float, hi: float, scale: float = 1.0
+) -> tuple[float, float]:
+    """One trace, at most ``MAX_POINTS`` of its finite samples; the y range ``lo``–``hi``
+    widened to it."""
+    step = max(1, len(t) // MAX_POINTS)
+    y = v[::step] * scale
+    ok = np.isfinite(y)
+    if ok.any():
+        plt.plot(t[::step][ok].tolist(), y[ok].tolist(), color=color)
+        lo, hi = min(lo, float(y[ok].min())), max(hi, float(y[ok].max()))
+    return lo, hi
+
+
 def _coupling(plt: Plotext, model: LiveModel, lo: float, hi: float) -> tuple[float, float]:
     """A compensated run: the demand as Module II received it and as it used it (predicted),
     one motor's share, beside the motor's torque; the y range ``lo``–``hi`` widened to them."""
@@ -138,13 +152,8 @@ def _coupling(plt: Plotext, model: LiveModel, lo: float, hi: float) -> tuple[flo
     if series is None:
         return lo, hi
     t, *values = series
-    step = max(1, len(t) // MAX_POINTS)
     for v, color in zip(values, COUPLING_COLORS, strict=True):
-        y = v[::step]
-        ok = np.isfinite(y)
-        if ok.any():
-            plt.plot(t[::step][ok].tolist(), y[ok].tolist(), color=color)
-            lo, hi = min(lo, float(y[ok].min())), max(hi, float(y[ok].max()))
+        lo, hi = _line(plt, t, v, color, lo, hi)
     return lo, hi
 
 
@@ -283,24 +292,12 @@ class LivePane(Vertical):
                 series = model.series(name)
                 if series is None:
                     continue
-                t, v = series
-                step = max(1, len(t) // MAX_POINTS)
-                y = v[::step] * scale
-                ok = np.isfinite(y)
-                if ok.any():
-                    plt.plot(t[::step][ok].tolist(), y[ok].tolist(), color=color)
-                    lo, hi = min(lo, float(y[ok].min())), max(hi, float(y[ok].max()))
+                lo, hi = _line(plt, *series, color, lo, hi, scale)
             if key == "torque":
                 lo, hi = _coupling(plt, model, lo, hi)
             base = model.baseline_series(names[0])
             if base is not None:  # the baseline beside the live trace, same sim_time
-                bt, bv = base
-                step = max(1, len(bt) // MAX_POINTS)
-                y = bv[::step] * scale
-                ok = np.isfinite(y)
-                if ok.any():
-                    plt.plot(bt[::step][ok].tolist(), y[ok].tolist(), color=BASELINE_COLOR)
-                    lo, hi = min(lo, float(y[ok].min())), max(hi, float(y[ok].max()))
+                lo, hi = _line(plt, *base, BASELINE_COLOR, lo, hi, scale)
             if np.isfinite(lo):
                 y0, y1, decimals = nice_range(lo, hi)
                 ticks = [y0, (y0 + y1) / 2, y1]
