@@ -42,6 +42,9 @@ ACCELERATED_UPDATE_S = 0.5
 ACCELERATED_PLOT_SHARE = 0.05
 """An accelerated run's plots are redrawn no more often than keeps their drawing to this share
 of the wall time: a redraw of six plots takes ~0.1 s of the interpreter the run needs."""
+FIRST_PLOT_COST_S = 0.1
+"""What a redraw of the plots is taken to cost until one has been measured: the console's
+first accelerated run (often over in about a second) then redraws no sooner than 2 s in."""
 STOP_WAIT_S = 60.0
 """How long closing the console waits for a run's orderly stop before it gives up on it."""
 
@@ -99,7 +102,7 @@ class RunControl(ConsoleBase):
         self._run_thread: threading.Thread | None = None
         self._last_plot = -float("inf")
         self._plot_mark = Plot.build_s
-        self._plot_cost = 0.0
+        self._plot_cost = FIRST_PLOT_COST_S
         """CPU seconds the last redraw of the plots took (``Plot.build_s``)."""
         self._held_lines: list[LogLine] = []
         self._markers = 0
