@@ -11,9 +11,12 @@ run shares it); ``--scheduling normal`` runs the loops without the real-time cla
 process in the real-time class above the loops wakes every millisecond for the whole benchmark
 and reports every wake-up more than 10 ms late, with the machine's steal time (the hypervisor
 running another guest): a stall it sees too stalled the whole machine, not the loop.
+``--steal SHARE`` emulates that host (``machine.emulated_steal``): per CPU, a process above
+everything else takes the share in random bursts (of mean ``--steal-burst`` ms), so the loops
+can be measured under steal at will.
 
     uv run python benchmarks/bench_b1_realtime.py [--seconds 60] [--cycle wltc-class1]
-        [--load 2] [--scheduling realtime|normal]
+        [--load 2] [--scheduling realtime|normal] [--steal 0.15 [--steal-burst 10]]
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from machine import Steal
+from machine import Steal, emulated_steal
 
 from link.run import RunRequest, execute_run
 from sim.errors import RunAbortedError
@@ -123,9 +126,20 @@ def main() -> None:
     ap.add_argument("--cycle", default="wltc-class1")
     ap.add_argument("--load", type=int, default=0, help="processes loading the CPU meanwhile")
     ap.add_argument("--scheduling", choices=("realtime", "normal"), default="realtime")
+    ap.add_argument(
+        "--steal", type=float, default=0.0, metavar="SHARE",
+        help="emulate a host taking this share of each CPU (0.15: 15 %%) in random bursts",
+    )  # fmt: skip
+    ap.add_argument("--steal-burst", type=float, default=10.0, metavar="MS",
+                    help="the emulated steal's mean burst")  # fmt: skip
     args = ap.parse_args()
     stalls: list[list[float]] = []
-    with tempfile.TemporaryDirectory() as tmp, cpu_load(args.load), stall_witness(stalls):
+    with (
+        tempfile.TemporaryDirectory() as tmp,
+        cpu_load(args.load),
+        emulated_steal(args.steal, args.steal_burst / 1e3),
+        stall_witness(stalls),
+    ):
         # Tables load lazily: everything is read before the folder goes.
         runs, steal = [], {}
         for name in ("N0", "B1"):
@@ -152,7 +166,8 @@ def report(
     figs = {"N0": loop_figures(base), "B1": loop_figures(b1)}
     print(
         f"real time, {args.seconds:g} s of {args.cycle}, {b1.meta['samples']} exchanges, "
-        f"{args.load} CPU-bound processes meanwhile, scheduling {args.scheduling}"
+        f"{args.load} CPU-bound processes meanwhile, scheduling {args.scheduling}, "
+        f"emulated steal {args.steal:.0%} (bursts of {args.steal_burst:g} ms)"
     )
     for name, r in (("N0", base), ("B1", b1)):
         rtt = r.link["rtt_s"].dropna()

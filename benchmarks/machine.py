@@ -7,8 +7,12 @@ scheduled inside. A lateness figure means little without the steal beside it.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import subprocess
+import sys
 import time
+from collections.abc import Iterator
 
 
 def steal_s() -> float:
@@ -29,3 +33,42 @@ class Steal:
     def share(self) -> float:
         wall = time.monotonic() - self._t0
         return (steal_s() - self._s0) / (wall * (os.cpu_count() or 1)) if wall > 0 else 0.0
+
+
+HOG = """
+import os, random, sys, time
+cpu, share, burst = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+os.sched_setaffinity(0, {cpu})
+os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(90))
+rng = random.Random(cpu)
+gap = burst * (1 - share) / share
+while True:
+    end = time.monotonic() + rng.expovariate(1 / burst)
+    while time.monotonic() < end:
+        pass
+    time.sleep(rng.expovariate(1 / gap))
+"""
+
+
+@contextlib.contextmanager
+def emulated_steal(share: float, burst_s: float = 0.010) -> Iterator[None]:
+    """Take ``share`` of every CPU from everything else, as a host running other guests does:
+    per CPU, a process pinned to it in ``SCHED_FIFO`` 90 (above the loops, the bench and the
+    kernel's IRQ threads) spins for bursts of mean ``burst_s`` at random times. Repeatable
+    where the host's own steal is not; needs the permission the loops' real-time class needs."""
+    if share <= 0:
+        yield
+        return
+    hogs = [
+        subprocess.Popen([sys.executable, "-c", HOG, str(cpu), str(share), str(burst_s)])
+        for cpu in sorted(os.sched_getaffinity(0))
+    ]
+    try:
+        time.sleep(0.2)
+        if any(h.poll() is not None for h in hogs):
+            raise SystemExit("emulated steal: SCHED_FIFO not permitted here")
+        yield
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
