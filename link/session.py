@@ -9,8 +9,9 @@ on both sides.
 Authentication is Zenoh's own: on one machine, user-password (``transport/auth/usrpwd``, a
 fresh credential per run, ``link.runsecret``) — a session without the password never forms;
 between sites, mutual TLS (every side shows a certificate of the sites' CA) and an
-access-control list (``access_control``) under which no peer may publish on this side's keys
-(``link.keys.own_keys``).
+access-control list (``access_control``, ``link.keys.site_acl``) under which a peer may publish
+only on the keys of the participants its certificate's common name speaks for, never on this
+side's (``link.keys.own_keys``).
 """
 
 from __future__ import annotations
@@ -60,6 +61,10 @@ class TlsOptions:
     verify_name: bool = True
     """Check that the server's certificate names the host of the endpoint."""
 
+    def is_mutual(self) -> bool:
+        """Both sides show a certificate of the CA (so each peer has a name for the ACL)."""
+        return self.mutual and self.root_ca is not None and self.certificate is not None
+
     def check(self) -> None:
         for name in ("root_ca", "certificate", "private_key"):
             path = getattr(self, name)
@@ -94,7 +99,7 @@ class SessionOptions:
     tls: TlsOptions | None = None
     auth: UsrPwd | None = None
     acl: dict[str, Any] | None = None
-    """Zenoh ``access_control`` (``link.keys.ingress_acl``), or None."""
+    """Zenoh ``access_control`` (``link.keys.site_acl`` or ``ingress_acl``), or None."""
     extra: dict[str, Any] = field(default_factory=dict)
     """More configuration keys (``insert_json5`` path → JSON value)."""
     client_wait_s: float = 15.0
@@ -176,8 +181,7 @@ def check_trust(what: str, opts: SessionOptions, *, insecure: bool) -> None:
     t = opts.tls
     if t is not None:
         t.check()
-    mutual = t is not None and t.mutual and t.root_ca is not None and t.certificate is not None
-    if mutual:
+    if t is not None and t.is_mutual():
         return
     wildcard = [e for e in opts.listen if any(h in e for h in ("/0.0.0.0:", "/[::]:"))]
     if wildcard:
