@@ -153,7 +153,10 @@ class Controller:
             e0 = self._endpoint()
             connect = (pl.remote_endpoint,) if pl.remote_endpoint else ()
             opts = SessionOptions(listen=(e0,), connect=connect, tls=pl.tls)
-        if self.two_sites:
+        if self.two_sites and pl.tls is not None and pl.tls.is_mutual():
+            # Each site's keys only from its certificate's name (checked in the placement).
+            opts = replace(opts, acl=keys.site_acl("ctl", via_router=pl.router is not None))
+        elif self.two_sites:
             opts = replace(opts, acl=keys.ingress_acl("ctl"))
         else:
             opts = replace(opts, auth=self.secret.usrpwd("ctl"))

@@ -9,8 +9,11 @@ Whom a node trusts: a node the controller started has the run's secret from an i
 (``--secret-fd``): its session uses the run's Zenoh credential and it takes only a HELLO sealed
 with the run's key. A node at another site has no secret: it listens with mutual TLS (only a
 holder of a certificate of the sites' CA gets a session) and takes the run's key from the
-HELLO. Without either it refuses to start unless told ``--insecure``. A file path is never
-taken from the wire: the plan's ``can_log`` is replaced by the node's own ``--can-log``.
+HELLO; its session takes each participant's keys only from a certificate named for that
+participant (``link.keys.site_acl``), and its own certificate must be named for its role
+(``link.certs``). Without either it refuses to start unless told ``--insecure``. A file path
+is never taken from the wire: the plan's ``can_log`` is replaced by the node's own
+``--can-log``.
 
 Entry point: ``python -m link.node {I,II} --listen ... --connect ...`` (what the controller
 starts and a remote site runs as ``xilbench node``); the options are defined in
@@ -31,11 +34,12 @@ import zenoh
 
 from link import keys
 from link import wire as w
+from link.certs import check_site_certificate
 from link.guard import Guard, safe_callback
 from link.node_args import add_node_arguments, session_options
 from link.noderun import NodeRun
 from link.plan import RunPlan
-from link.runsecret import read_secret_fd
+from link.runsecret import RunSecret, read_secret_fd
 from link.session import SessionOptions, check_trust, open_session
 from sim.errors import ConfigError, LinkError, RunAbortedError, XilbenchError
 
@@ -217,18 +221,34 @@ class Node:
             return self._plan, self._plan_key
 
 
-def run_node(args: argparse.Namespace) -> int:
-    """Serve ``args.runs`` runs; 0 if all completed, 3 if one was aborted."""
-    if not args.listen and not args.connect:
-        raise ConfigError("node: give --listen and/or --connect endpoints")
+def node_session(args: argparse.Namespace, secret: RunSecret | None) -> SessionOptions:
+    """The node's session and whom it trusts: with the run's credential (a node the controller
+    started on its machine) user-password authentication; between sites, mutual TLS and the
+    access control by certificate name (``keys.site_acl``), this side's certificate checked
+    to be named for its role; without mutual TLS (``--insecure``) no peer's puts on its own
+    keys (``keys.ingress_acl``)."""
     opts = session_options(args)
-    secret = read_secret_fd(args.secret_fd) if args.secret_fd is not None else None
     if secret is not None and secret.passwords:
         opts = replace(opts, auth=secret.usrpwd(args.role))
     elif secret is None:
         check_trust(f"node {args.role}", opts, insecure=args.insecure)
-    if secret is None or opts.tls is not None:
+    one_machine = opts.auth is not None  # the run's credential: local links, no certificates
+    if not one_machine and opts.tls is not None and opts.tls.is_mutual():
+        # Between sites: each peer's keys only from its certificate's name.
+        assert opts.tls.certificate is not None
+        check_site_certificate(opts.tls.certificate, [args.role], f"node {args.role}")
+        opts = replace(opts, acl=keys.site_acl(args.role, via_router=opts.mode == "client"))
+    elif secret is None or opts.tls is not None:
         opts = replace(opts, acl=keys.ingress_acl(args.role))
+    return opts
+
+
+def run_node(args: argparse.Namespace) -> int:
+    """Serve ``args.runs`` runs; 0 if all completed, 3 if one was aborted."""
+    if not args.listen and not args.connect:
+        raise ConfigError("node: give --listen and/or --connect endpoints")
+    secret = read_secret_fd(args.secret_fd) if args.secret_fd is not None else None
+    opts = node_session(args, secret)
     bench = None
     if args.can_interface or args.can_channel or args.can_bitrate or args.can_log:
         from hw.bus import spec_from_options

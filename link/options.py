@@ -6,7 +6,9 @@
                   with ``remote`` the remote node is expected there too
 ``remote``        which module sits at the remote site, ``I`` or ``II`` (default ``II``)
 ``tls_root_ca``   CA certificate to trust for ``tls/`` endpoints; with ``tls_cert`` and
-                  ``tls_key`` (this site's certificate): mutual TLS, required between sites
+                  ``tls_key`` (this site's certificate): mutual TLS, required between sites;
+                  the certificate's common name names the participants this site runs
+                  (``link.keys.cert_name``: ``ctl I``, or ``ctl II`` with ``remote=I``)
 ``insecure``      ``1``: run between sites without mutual TLS (warned; not recommended)
 ``appear_timeout_s``  how long to wait for a node to appear (default 20, remote 120)
 ``peer_timeout_s``    give up when a peer shows no progress for this long (default 10)
@@ -24,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from link.certs import check_site_certificate
 from link.configs import TestConfiguration
 from link.session import TlsOptions, check_endpoint
 from link.wire import Role
@@ -158,6 +161,11 @@ def placement_from_options(opts: dict[str, str]) -> NodePlacement:
         for ep in (endpoint, router):
             if ep is not None and not ep.startswith("tls/"):
                 raise ConfigError(f"endpoint {ep}: with mutual TLS it must be a tls/ endpoint")
+        if tls.certificate is not None:
+            # The controller and its local node(s) show this site's certificate.
+            remote = remote_role.name if remote_role is not None else None
+            here = ["ctl", *(r for r in ("I", "II") if r != remote)]
+            check_site_certificate(tls.certificate, here, "this site")
     default_appear = 120.0 if remote_role else 20.0
     return NodePlacement(
         remote_role=remote_role,

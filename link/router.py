@@ -1,5 +1,7 @@
 """A Zenoh router (a session in router mode) for sites that cannot reach each other directly;
 nodes and controllers ``--connect`` to it. Runs until interrupted (or ``--seconds``).
+With mutual TLS its certificate is named ``router`` and it passes on a participant's keys only
+from a site certificate named for that participant (``link.keys.site_acl``).
 
 Entry point: ``python -m link.router --listen ...`` (``xilbench router`` takes the same options).
 """
@@ -10,9 +12,14 @@ import argparse
 import signal
 import sys
 import threading
+from dataclasses import replace
+from typing import TYPE_CHECKING
 
 from link.node_args import add_session_options, session_options
 from sim.errors import ConfigError, XilbenchError
+
+if TYPE_CHECKING:
+    from link.session import SessionOptions
 
 
 def add_router_arguments(p: argparse.ArgumentParser) -> None:
@@ -20,13 +27,29 @@ def add_router_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seconds", type=float, default=None, help="stop after S seconds")
 
 
-def run_router(args: argparse.Namespace) -> int:
-    from link.session import check_trust, open_session
+def router_session(args: argparse.Namespace) -> SessionOptions:
+    """The router's session: mutual TLS (unless ``--insecure``, warned) with a certificate
+    named ``router``, and the access control that passes on each site's keys only from that
+    site's certificate (``keys.site_acl(None)``)."""
+    from link import keys
+    from link.certs import check_site_certificate
+    from link.session import check_trust
 
     if not args.listen:
         raise ConfigError("router: give at least one --listen endpoint")
     opts = session_options(args, mode="router")
     check_trust("router", opts, insecure=args.insecure)
+    if opts.tls is not None and opts.tls.is_mutual():
+        assert opts.tls.certificate is not None
+        check_site_certificate(opts.tls.certificate, [], "router")
+        opts = replace(opts, acl=keys.site_acl(None))
+    return opts
+
+
+def run_router(args: argparse.Namespace) -> int:
+    from link.session import open_session
+
+    opts = router_session(args)
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())

@@ -1,13 +1,17 @@
-"""Helpers for the link tests: an observer that keeps events, a configurations file."""
+"""Helpers for the link tests: an observer that keeps events, a configurations file, a test
+CA with site certificates."""
 
 from __future__ import annotations
 
 import re
+import subprocess
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from link.run import SampleBatch
+from link.session import TlsOptions
 
 EXTRA_CONFIGS = """
 [N0]
@@ -77,3 +81,70 @@ class Recorder:
 
     def endpoints(self) -> list[str]:
         return [m.group(1) for _, t in self.events if (m := re.search(r" on (tcp/\S+)", t))]
+
+
+SITE_CERTS = {"sitea": "ctl I", "siteb": "II", "router": "router", "stranger": "localhost"}
+"""Test certificates (file stem → common name): site A runs the controller and Module I, site
+B Module II (``link.keys.cert_name``), a router; ``stranger`` is a valid certificate of the
+same CA whose name speaks for no participant."""
+
+
+@dataclass(frozen=True)
+class SiteCA:
+    """A CA and one certificate per ``SITE_CERTS`` entry, all for localhost / 127.0.0.1."""
+
+    dir: Path
+
+    def tls(self, site: str) -> TlsOptions:
+        """``site``'s mutual-TLS options as a session takes them."""
+        return TlsOptions(
+            root_ca=self.dir / "ca.pem",
+            certificate=self.dir / f"{site}.pem",
+            private_key=self.dir / f"{site}.key",
+            mutual=True,
+        )
+
+    def args(self, site: str) -> list[str]:
+        """``site``'s ``--tls-*`` options (a node's or a router's command line)."""
+        return [
+            "--tls-root-ca",
+            str(self.dir / "ca.pem"),
+            "--tls-cert",
+            str(self.dir / f"{site}.pem"),
+            "--tls-key",
+            str(self.dir / f"{site}.key"),
+        ]
+
+    def options(self, site: str) -> dict[str, str]:
+        """``site``'s ``--option tls_*`` of ``xilbench run``."""
+        return {
+            "tls_root_ca": str(self.dir / "ca.pem"),
+            "tls_cert": str(self.dir / f"{site}.pem"),
+            "tls_key": str(self.dir / f"{site}.key"),
+        }
+
+
+def make_test_ca(d: Path, names: dict[str, str] = SITE_CERTS) -> SiteCA:
+    """The README's openssl commands: a CA, then per file stem a key and a certificate signed
+    by the CA with that common name, for localhost and 127.0.0.1."""
+
+    def openssl(*args: str) -> None:
+        subprocess.run(["openssl", *args], cwd=d, check=True, capture_output=True)
+
+    openssl(
+        "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2",
+        "-keyout", "ca.key", "-out", "ca.pem", "-subj", "/CN=xilbench test CA",
+    )  # fmt: skip
+    (d / "ext.cnf").write_text(
+        "subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\n"
+    )
+    for stem, name in names.items():
+        openssl(
+            "req", "-newkey", "rsa:2048", "-nodes", "-keyout", f"{stem}.key",
+            "-out", f"{stem}.csr", "-subj", f"/CN={name}",
+        )  # fmt: skip
+        openssl(
+            "x509", "-req", "-in", f"{stem}.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+            "-CAcreateserial", "-days", "2", "-out", f"{stem}.pem", "-extfile", "ext.cnf",
+        )  # fmt: skip
+    return SiteCA(d)

@@ -1,86 +1,25 @@
-"""Two sites on loopback: a node started by hand (the remote site's command), TLS with a test
-CA made on the fly by openssl, a router between the sites, and the CLI's one-line errors."""
+"""Two sites on loopback: a node started by hand (the remote site's command), mutual TLS with
+a test CA made on the fly by openssl (site certificates named for the participants they run),
+a router between the sites, and the CLI's one-line errors."""
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
+from link import keys
 from link.run import RunRequest, execute_run
-from link.session import free_port
-from sim.errors import LinkError
+from link.session import SessionOptions, free_port
+from sim.errors import ConfigError, LinkError
 from store import load_run
-from tests.linkhelp import configs_file
+from tests.linkhelp import SiteCA, configs_file
 
 pytestmark = pytest.mark.slow
-
-
-def _openssl(*args: str, cwd: Path) -> None:
-    subprocess.run(["openssl", *args], cwd=cwd, check=True, capture_output=True)
-
-
-@pytest.fixture(scope="module")
-def test_ca(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A CA and a leaf certificate for localhost / 127.0.0.1 (the commands in the README)."""
-    if shutil.which("openssl") is None:
-        pytest.skip("openssl is not installed")
-    d = tmp_path_factory.mktemp("ca")
-    _openssl(
-        "req",
-        "-x509",
-        "-newkey",
-        "rsa:2048",
-        "-nodes",
-        "-days",
-        "2",
-        "-keyout",
-        "ca.key",
-        "-out",
-        "ca.pem",
-        "-subj",
-        "/CN=xilbench test CA",
-        cwd=d,
-    )
-    _openssl(
-        "req",
-        "-newkey",
-        "rsa:2048",
-        "-nodes",
-        "-keyout",
-        "node.key",
-        "-out",
-        "node.csr",
-        "-subj",
-        "/CN=localhost",
-        cwd=d,
-    )
-    (d / "ext.cnf").write_text(
-        "subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\n"
-    )
-    _openssl(
-        "x509",
-        "-req",
-        "-in",
-        "node.csr",
-        "-CA",
-        "ca.pem",
-        "-CAkey",
-        "ca.key",
-        "-CAcreateserial",
-        "-days",
-        "2",
-        "-out",
-        "node.pem",
-        "-extfile",
-        "ext.cnf",
-        cwd=d,
-    )
-    return d
 
 
 def _cmd(*args: str) -> list[str]:
@@ -107,41 +46,146 @@ def procs() -> Iterator[list[subprocess.Popen[bytes]]]:
         p.wait(10)
 
 
-def _mtls(ca: Path) -> list[str]:
-    """A site's certificate options (mutual TLS is the default with a certificate)."""
-    return [
-        "--tls-root-ca",
-        str(ca / "ca.pem"),
-        "--tls-cert",
-        str(ca / "node.pem"),
-        "--tls-key",
-        str(ca / "node.key"),
-    ]
+@pytest.fixture
+def controller_acls(monkeypatch: pytest.MonkeyPatch) -> list[object]:
+    """The access control of every session the controller opens (the sessions stay real)."""
+    import link.controller
+
+    seen: list[object] = []
+    real = link.controller.open_session
+
+    def spy(opts: SessionOptions) -> object:
+        seen.append(opts.acl)
+        return real(opts)
+
+    monkeypatch.setattr(link.controller, "open_session", spy)
+    return seen
 
 
-def _site_options(ca: Path) -> dict[str, str]:
-    return {
-        "tls_root_ca": str(ca / "ca.pem"),
-        "tls_cert": str(ca / "node.pem"),
-        "tls_key": str(ca / "node.key"),
-    }
-
-
-def test_remote_node_over_mutual_tls(tmp_path: Path, test_ca: Path, procs: list) -> None:
+def test_remote_node_over_mutual_tls(
+    tmp_path: Path, test_ca: SiteCA, procs: list, controller_acls: list[object]
+) -> None:
+    """Site A (controller and node I, certificate ``ctl I``) against site B's node II
+    (``II``): every session goes by certificate name, and the run is whole."""
     ep = f"tls/localhost:{free_port()}"
-    procs.append(_start("node", "II", "--listen", ep, *_mtls(test_ca), "--wait", "60"))
+    procs.append(_start("node", "II", "--listen", ep, *test_ca.args("siteb"), "--wait", "60"))
     req = RunRequest(
         config="A4",
         duration_s=5.0,
         runs_dir=tmp_path / "runs",
-        options={"model": "toy", "endpoint": ep, **_site_options(test_ca)},
+        options={"model": "toy", "endpoint": ep, **test_ca.options("sitea")},
     )
     run = load_run(execute_run(req))
     assert run.status == "complete" and len(run.signals) == 501
     sites = {s["module"]: s for s in run.meta["sites"]}
     assert sites["II"]["site"] == "remote" and sites["II"]["endpoint"] == ep
     assert run.meta["link"]["received"] == 501
+    assert sum(run.meta["bad_input"].values()) == 0
     assert procs[0].wait(15) == 0  # the remote node ran its one run and left
+    assert controller_acls == [keys.site_acl("ctl")]
+
+
+def test_run_through_a_router_over_mutual_tls(
+    tmp_path: Path, test_ca: SiteCA, procs: list, controller_acls: list[object]
+) -> None:
+    """The router (certificate ``router``) passes on each site's keys from that site's
+    certificate; the clients take the others' keys from the router's."""
+    ep = f"tls/localhost:{free_port()}"
+    procs.append(_start("router", "--listen", ep, *test_ca.args("router")))
+    node = ["node", "II", "--mode", "client", "--connect", ep, "--wait", "60"]
+    procs.append(_start(*node, *test_ca.args("siteb")))
+    req = RunRequest(
+        config="N0",
+        duration_s=3.0,
+        runs_dir=tmp_path / "runs",
+        config_file=configs_file(tmp_path),
+        options={"model": "toy", "router": ep, "remote": "II", **test_ca.options("sitea")},
+    )
+    run = load_run(execute_run(req))
+    assert run.status == "complete" and len(run.signals) == 301
+    assert run.meta["link"]["received"] == 301
+    assert controller_acls == [keys.site_acl("ctl", via_router=True)]
+
+
+def test_a_site_certificate_names_the_participants_it_speaks_for(test_ca: SiteCA) -> None:
+    """The common name as Zenoh's access control reads it (``link.certs``), and the names
+    that speak for participants: exactly ``keys.cert_name``'s form."""
+    from link.certs import common_name
+    from tests.linkhelp import SITE_CERTS
+
+    for stem, name in SITE_CERTS.items():
+        assert common_name(test_ca.dir / f"{stem}.pem") == name
+    assert common_name(test_ca.dir / "ca.pem") == "xilbench test CA"
+    assert keys.cert_name(["I", "ctl"]) == "ctl I"
+    assert keys.cert_roles("ctl I") == ("ctl", "I") and keys.cert_roles("II") == ("II",)
+    for other in ("I ctl", "ctl  I", "ctl,I", "router", "localhost", "", "ctl ctl"):
+        assert keys.cert_roles(other) == (), other
+    assert len(keys.site_cert_names()) == 7
+    with pytest.raises(ConfigError, match="no PEM certificate"):
+        common_name(test_ca.dir / "ca.key")
+
+
+def test_each_side_goes_by_certificate_name_between_sites(test_ca: SiteCA) -> None:
+    """What a node's or a router's command line makes of its trust: with mutual TLS the
+    access control by certificate name (as a client of a router, by the router's name);
+    with ``--insecure`` the old rule (no one's puts on its own keys); a node the controller
+    started on its machine (the run's credential) keeps user-password authentication."""
+    import argparse
+
+    from link.node import node_session
+    from link.node_args import add_node_arguments
+    from link.router import add_router_arguments, router_session
+    from link.runsecret import RunSecret
+
+    def node(*args: str, secret: RunSecret | None = None) -> object:
+        p = argparse.ArgumentParser()
+        add_node_arguments(p)
+        return node_session(p.parse_args(list(args)), secret).acl
+
+    def router(*args: str) -> object:
+        p = argparse.ArgumentParser()
+        add_router_arguments(p)
+        return router_session(p.parse_args(list(args))).acl
+
+    ep = f"tls/localhost:{free_port()}"
+    local = RunSecret.fresh()
+    assert node("II", "--listen", ep, *test_ca.args("siteb")) == keys.site_acl("II")
+    assert node("II", "--mode", "client", "--connect", ep, *test_ca.args("siteb")) == keys.site_acl(
+        "II", via_router=True
+    )
+    between = RunSecret(local.key, {})  # a node the controller started, two sites
+    assert node("I", "--listen", ep, *test_ca.args("sitea"), secret=between) == keys.site_acl("I")
+    assert node("II", "--listen", "tcp/127.0.0.1:1", "--insecure") == keys.ingress_acl("II")
+    assert node("I", "--listen", "tcp/127.0.0.1:1", secret=local) is None
+    assert router("--listen", ep, *test_ca.args("router")) == keys.site_acl(None)
+    assert router("--listen", "tcp/127.0.0.1:1", "--insecure") is None
+
+
+def test_a_certificate_named_for_another_site_is_refused_in_one_line(
+    tmp_path: Path, test_ca: SiteCA
+) -> None:
+    """A certificate of the CA whose common name does not speak for what the site runs would
+    get a session and then nothing through: each side refuses it at once, naming the file and
+    the name it needs."""
+    ep = f"tls/localhost:{free_port()}"
+    req = RunRequest(
+        config="A4",
+        duration_s=1.0,
+        runs_dir=tmp_path / "runs",
+        options={"model": "toy", "endpoint": ep, **test_ca.options("siteb")},
+    )
+    with pytest.raises(ConfigError, match=r"common name 'II'.* must be 'ctl I'"):
+        execute_run(req)
+    remote_i = {**req.options, "remote": "I"}  # the controller with node II here
+    with pytest.raises(ConfigError, match="must be 'ctl II'"):
+        execute_run(replace(req, options=remote_i))
+    for args, needle in (
+        (["node", "II", "--listen", ep, *test_ca.args("sitea")], "name 'ctl I'; between"),
+        (["router", "--listen", ep, *test_ca.args("stranger")], "must be named 'router'"),
+    ):
+        out = subprocess.run(_cmd(*args), capture_output=True, text=True, timeout=60, check=False)
+        assert out.returncode == 2 and needle in out.stderr, out.stderr
+        assert len(out.stderr.strip().splitlines()) == 1
 
 
 def test_remote_node_in_real_time_uses_the_real_network(tmp_path: Path, procs: list) -> None:
@@ -162,12 +206,12 @@ def test_remote_node_in_real_time_uses_the_real_network(tmp_path: Path, procs: l
 
 
 def test_a_controller_without_a_client_certificate_is_refused(
-    tmp_path: Path, test_ca: Path, procs: list
+    tmp_path: Path, test_ca: SiteCA, procs: list
 ) -> None:
     """The node wants mutual TLS: a controller that only trusts the CA (server-side TLS, the
     operator's explicit ``insecure=1``) gets no session, so it never sees the node."""
     ep = f"tls/localhost:{free_port()}"
-    procs.append(_start("node", "II", "--listen", ep, *_mtls(test_ca), "--wait", "30"))
+    procs.append(_start("node", "II", "--listen", ep, *test_ca.args("siteb"), "--wait", "30"))
     req = RunRequest(
         config="A4",
         duration_s=1.0,
@@ -176,7 +220,7 @@ def test_a_controller_without_a_client_certificate_is_refused(
             "model": "toy",
             "endpoint": ep,
             "appear_timeout_s": "2",
-            "tls_root_ca": str(test_ca / "ca.pem"),
+            "tls_root_ca": test_ca.options("sitea")["tls_root_ca"],
             "insecure": "1",
         },
     )
@@ -185,8 +229,6 @@ def test_a_controller_without_a_client_certificate_is_refused(
 
 
 def test_two_sites_need_mutual_tls_unless_told_otherwise(tmp_path: Path) -> None:
-    from sim.errors import ConfigError
-
     req = RunRequest(
         config="A4",
         duration_s=1.0,
