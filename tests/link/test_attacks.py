@@ -1,7 +1,9 @@
 """An outsider on the same machine against a running networked run (real Zenoh sessions on
 loopback): without the run's credential it gets no session at all; with the credential but
 without the message key, its forged ABORT, STOP, demand records and table batch are refused,
-counted and mark the run suspect; replayed genuine messages are dropped as replays."""
+counted and mark the run suspect; replayed genuine messages are dropped as replays. Between
+sites (mutual TLS with a test CA): a valid certificate speaks only for the participants its
+common name names, and one of any other name gets nothing through, directly or by a router."""
 
 from __future__ import annotations
 
@@ -19,9 +21,9 @@ from link import keys
 from link import wire as w
 from link.run import RunRequest, execute_run
 from link.runsecret import RunSecret
-from link.session import SessionOptions, UsrPwd, open_session
+from link.session import SessionOptions, UsrPwd, free_port, open_session
 from store import load_run
-from tests.linkhelp import Recorder, configs_file
+from tests.linkhelp import Recorder, SiteCA, configs_file
 
 pytestmark = pytest.mark.slow
 
@@ -186,8 +188,9 @@ def test_replayed_tables_and_echoes_are_dropped(live: LiveRun, secrets: list[Run
 
 
 def test_between_sites_no_peer_may_publish_on_a_sessions_own_keys() -> None:
-    """The access control a site's session runs with (``keys.ingress_acl``): node II's
-    session drops another peer's feedback, echoes and liveliness as II, takes its demands."""
+    """The access control of a site's session without mutual TLS (``--insecure``,
+    ``keys.ingress_acl``): node II's session drops another peer's feedback, echoes and
+    liveliness as II, takes its demands."""
     from link.session import local_endpoint
 
     ep = local_endpoint()
@@ -217,3 +220,159 @@ def test_between_sites_no_peer_may_publish_on_a_sessions_own_keys() -> None:
         node.close()
     assert sorted(got) == ["xil/r1/c/demand", "xil/r1/ctl/ctl"]
     assert set(alive) == {"xil/r1/alive/I"}  # its appearance and its leaving
+
+
+KEYS = {
+    "ctl": lambda r: [keys.hello("I"), keys.run_ctl(r, "ctl")],
+    "I": lambda r: [keys.coupling(r, "demand"), keys.run_ctl(r, "I"), keys.data(r, "I", "t")],
+    "II": lambda r: [
+        keys.coupling(r, "feedback"),
+        keys.coupling(r, "echo"),
+        keys.run_ctl(r, "II"),
+        keys.data(r, "II", "t"),
+    ],
+    None: lambda r: [f"xil/{r}/unowned"],
+}
+"""Keys of each participant (None: of nobody) in a run ``r``; each site publishes on all."""
+
+
+class Inbox:
+    """What a session receives on the key space: (key, payload) of puts and deletes, and the
+    keys of liveliness tokens that appeared."""
+
+    def __init__(self, session: zenoh.Session) -> None:
+        self.got: set[tuple[str, str]] = set()
+        self.alive: set[str] = set()
+        self.cond = threading.Condition()
+        self.subs = [
+            session.declare_subscriber("xil/**", self._sample),
+            session.liveliness().declare_subscriber("xil/**", self._token, history=True),
+        ]
+
+    def _sample(self, s: zenoh.Sample) -> None:
+        with self.cond:
+            self.got.add((str(s.key_expr), s.payload.to_bytes().decode()))
+            self.cond.notify_all()
+
+    def _token(self, s: zenoh.Sample) -> None:
+        if s.kind == zenoh.SampleKind.PUT:
+            with self.cond:
+                self.alive.add(str(s.key_expr))
+
+    def wait_for(self, item: tuple[str, str], timeout_s: float = 5.0) -> bool:
+        with self.cond:
+            return self.cond.wait_for(lambda: item in self.got, timeout_s)
+
+
+def _attack(
+    target: Inbox, peers: dict[str, zenoh.Session], fences: dict[str, tuple[str, str]]
+) -> list[zenoh.LivelinessToken]:
+    """Each site puts and deletes on every participant's keys and declares liveliness as
+    each, in a run named after it (``r<site>``), with its name as the payload; ``fences``:
+    a put per site that must arrive (first, so that the target's subscription is known
+    there, and last: a transport keeps order, so everything before it was taken or
+    dropped)."""
+    for site, (key, payload) in fences.items():
+        peers[site].put(key, payload)
+        assert target.wait_for((key, payload)), (site, target.got)
+    tokens = []
+    for site, peer in peers.items():
+        rid = f"r{site}"
+        for who, made in KEYS.items():
+            for key in made(rid):
+                peer.put(key, site)
+            if who is not None:
+                peer.delete(keys.run_ctl(f"d{site}", who))
+                tokens.append(peer.liveliness().declare_token(keys.run_alive(rid, who)))
+    for site, (key, _) in fences.items():
+        peers[site].put(key, f"{site} done")
+        assert target.wait_for((key, f"{site} done")), (site, target.got)
+    time.sleep(0.2)  # for what has no fence (a stranger's puts, the tokens)
+    return tokens
+
+
+def _from(site: str, who: str) -> set[tuple[str, str]]:
+    """What ``site``'s puts and delete on ``who``'s keys look like when they arrive."""
+    rid = f"r{site}"
+    return {(k, site) for k in KEYS[who](rid)} | {(keys.run_ctl(f"d{site}", who), "")}
+
+
+def _wait_peers(session: zenoh.Session, n: int) -> None:
+    deadline = time.monotonic() + 5.0
+    while len(list(session.info.peers_zid())) < n and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert len(list(session.info.peers_zid())) == n
+
+
+def test_between_sites_a_certificate_speaks_only_for_its_participants(test_ca: SiteCA) -> None:
+    """Node I's session at site A (``keys.site_acl``): a valid certificate of the CA named
+    for node II (``II``) gets node II's keys through, never the controller's or node I's;
+    site A's own certificate (``ctl I``) gets the controller's through, not node I's; a
+    certificate of another name (``localhost``) gets nothing through and hears nothing."""
+    ep = f"tls/localhost:{free_port()}"
+    node = open_session(
+        SessionOptions(listen=(ep,), tls=test_ca.tls("sitea"), acl=keys.site_acl("I"))
+    )
+    sites = ("sitea", "siteb", "stranger")
+    peers = {s: open_session(SessionOptions(connect=(ep,), tls=test_ca.tls(s))) for s in sites}
+    try:
+        inbox = Inbox(node)
+        heard = {s: Inbox(peers[s]) for s in ("siteb", "stranger")}
+        _wait_peers(node, len(peers))
+        fences = {
+            "sitea": (keys.run_ctl("fence", "ctl"), "sitea"),
+            "siteb": (keys.run_ctl("fence", "II"), "siteb"),
+        }
+        tokens = _attack(inbox, peers, fences)
+        node.put(keys.coupling("rI", "demand"), "I")  # what node I says, to whom it reaches
+        assert heard["siteb"].wait_for((keys.coupling("rI", "demand"), "I"))
+        time.sleep(0.1)
+        for t in tokens:
+            t.undeclare()
+    finally:
+        for p in peers.values():
+            p.close()
+        node.close()
+    taken = {(k, v) for k, v in inbox.got if not k.startswith(("xil/fence/", "xil/rI/"))}
+    assert taken == _from("sitea", "ctl") | _from("siteb", "II")
+    assert inbox.alive == {keys.run_alive("rsitea", "ctl"), keys.run_alive("rsiteb", "II")}
+    assert not [k for k, _ in heard["stranger"].got if k.startswith("xil/rI/")]
+
+
+def test_through_a_router_a_certificate_speaks_only_for_its_participants(
+    test_ca: SiteCA,
+) -> None:
+    """The router (certificate ``router``, ``keys.site_acl(None)``) passes on node II's keys
+    from site B's certificate, never the controller's or node I's, and node I's from site
+    A's; the controller's session, a client of it (``via_router``), takes no one's puts on
+    its own keys; a stranger's certificate gets nothing through."""
+    ep = f"tls/localhost:{free_port()}"
+    router = open_session(
+        SessionOptions(
+            mode="router", listen=(ep,), tls=test_ca.tls("router"), acl=keys.site_acl(None)
+        )
+    )
+
+    def client(site: str, acl: dict[str, object] | None = None) -> zenoh.Session:
+        return open_session(
+            SessionOptions(mode="client", connect=(ep,), tls=test_ca.tls(site), acl=acl)
+        )
+
+    ctl = client("sitea", keys.site_acl("ctl", via_router=True))
+    peers = {s: client(s) for s in ("sitea", "siteb", "stranger")}
+    try:
+        inbox = Inbox(ctl)
+        fences = {
+            "sitea": (keys.run_ctl("fence", "I"), "sitea"),
+            "siteb": (keys.run_ctl("fence", "II"), "siteb"),
+        }
+        tokens = _attack(inbox, peers, fences)
+        for t in tokens:
+            t.undeclare()
+    finally:
+        for p in (*peers.values(), ctl):
+            p.close()
+        router.close()
+    taken = {(k, v) for k, v in inbox.got if not k.startswith("xil/fence/")}
+    assert taken == _from("sitea", "I") | _from("siteb", "II")
+    assert inbox.alive == {keys.run_alive("rsitea", "I"), keys.run_alive("rsiteb", "II")}
