@@ -121,8 +121,12 @@ def test_a_site_certificate_names_the_participants_it_speaks_for(test_ca: SiteCA
     for other in ("I ctl", "ctl  I", "ctl,I", "router", "localhost", "", "ctl ctl"):
         assert keys.cert_roles(other) == (), other
     assert len(keys.site_cert_names()) == 7
-    with pytest.raises(ConfigError, match="no PEM certificate"):
+    with pytest.raises(ConfigError, match="not a readable PEM X"):
         common_name(test_ca.dir / "ca.key")
+    garbled = test_ca.dir / "garbled.pem"  # a PEM frame around bytes that are no certificate
+    garbled.write_text("-----BEGIN CERTIFICATE-----\nAAAA\n-----END CERTIFICATE-----\n")
+    with pytest.raises(ConfigError, match=r"garbled\.pem: not a readable PEM X"):
+        common_name(garbled)
 
 
 def test_each_side_goes_by_certificate_name_between_sites(test_ca: SiteCA) -> None:
