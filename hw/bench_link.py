@@ -56,6 +56,9 @@ rather than through its watchdog."""
 ERROR_FRAMES_PER_S = 20
 """More error frames than this within one second stop the client (zero torque): a bus that
 keeps destroying frames is not one to drive a motor on. Fewer are counted only."""
+HOST_STALL_CYCLES = 3
+"""Beside a watchdog trip: a gap of more than this many command cycles between this host's own
+command frames means the host stalled (its load, or a virtual machine's steal time)."""
 SEND_LOCK_TIMEOUT_S = 1.0
 """How long ``stop`` waits for a sender stuck in the driver before it gives up its safe sends
 (the bench's watchdog then brings it to zero torque)."""
@@ -167,10 +170,29 @@ class _CanSide:
         faults = reported_faults(elec) if elec else Fault.NONE
         if faults or (mech is not None and mech.signals["BenchState"] == BenchState.FAULT):
             self.setpoint = Setpoint(time_s=self._clock())
+            cause = describe_faults(faults) if faults else "fault, cause not reported yet"
+            if faults & Fault.WATCHDOG:
+                cause += self._command_gap_note()
             raise BenchError(
-                f"bench on {self.spec.describe()} in safe state (zero torque): "
-                f"{describe_faults(faults) if faults else 'fault, cause not reported yet'}"
+                f"bench on {self.spec.describe()} in safe state (zero torque): {cause}"
             )
+
+    def _command_gap_note(self) -> str:
+        """Beside a watchdog trip, which side went quiet: this host (its own command frames
+        stopped) or the way to the bench (they went out on time)."""
+        gap = self._telemetry.command_gap_s(time.monotonic())
+        if gap is None:  # lock step: no sender of its own, the bench's time is virtual
+            return ""
+        ms, nominal = f"{1e3 * gap:.0f} ms", f"{1e3 * self.cycle_s:.0f} ms"
+        if gap > HOST_STALL_CYCLES * self.cycle_s:
+            return (
+                f"; this host sent no command frame for {ms} (nominal {nominal}): it stalled "
+                "itself (its load, or a virtual machine's steal time), not the bench"
+            )
+        return (
+            f"; this host sent its command frames on time (at most {ms} apart): they were "
+            "lost or delayed on the way to the bench"
+        )
 
     # -- any thread ----------------------------------------------------------------------
 

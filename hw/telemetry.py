@@ -129,6 +129,15 @@ class BenchTelemetry:
         with self._lock:
             self._commands.tick(now_s)
 
+    def command_gap_s(self, now_s: float, last: int = 100) -> float | None:
+        """The longest time between two of the sender's command frames over its last ``last``
+        cycles (a second), counting the time since the newest; None before its first."""
+        with self._lock:
+            log = self._commands
+            if log.last_s is None:
+                return None
+            return max(max(log.periods[-last:], default=0.0), now_s - log.last_s)
+
     def cycles_late(self, missed: int) -> None:
         """The sender woke too late and skipped ``missed`` cycles."""
         with self._lock:

@@ -4,6 +4,7 @@ Wall-clock behaviour with generous bounds: CAN errors reach the caller as ``Benc
 the bench falls back to zero torque; malformed status frames are rejected and counted.
 """
 
+import re
 import threading
 import time
 from collections.abc import Iterator
@@ -255,3 +256,18 @@ def test_lockstep_client_is_the_same_over_the_remote_bus_and_in_process() -> Non
     health = session.health()
     assert health["command"]["rate_hz"] == pytest.approx(100.0)  # in the bench's virtual time
     assert health["emulator"]["stale_commands"] == 0
+
+
+def test_a_watchdog_trip_says_that_this_host_went_quiet(bench: Bench) -> None:
+    """Holding the client's state lock stalls its sender, as a stalled machine would: the
+    bench's watchdog (0.1 s here) trips, and the fault the caller gets says that this host sent
+    no command frame for about that long, not that the bench or the bus failed."""
+    with BenchDrivetrain.open(bench.spec, SCALING, CLIENT) as client:
+        exchange(client, 20)
+        with client._link.fresh:  # the sender thread waits here: no command frame goes out
+            time.sleep(0.3)
+        with pytest.raises(BenchError, match="watchdog timeout; this host sent no") as err:
+            exchange(client, 300)
+    text = str(err.value)
+    gap_ms = int(re.search(r"no command frame for (\d+) ms \(nominal 10 ms\)", text)[1])  # type: ignore[index]
+    assert gap_ms >= 250 and "it stalled itself" in text and "not the bench" in text

@@ -101,3 +101,19 @@ def test_health_reports_counters_faults_and_the_decoders_counts() -> None:
     after_reset = telemetry.health(now_s=103.0, bus={}, latest={}, errors=[], scaling={})
     assert after_reset["faults_seen"] == [] and after_reset["fault_events"] == []
     assert after_reset["bench_state"] is None and after_reset["faults_now"] == []
+
+
+def test_the_longest_command_gap_counts_the_time_since_the_newest_frame() -> None:
+    """Beside a watchdog trip the client tells whether it went quiet itself: the longest gap
+    between its own command frames over the last 100 cycles, the time since the newest too."""
+    telemetry = BenchTelemetry(FrameDecoder(STATUS_FRAMES), cycle_time_s(CMD))
+    assert telemetry.command_gap_s(0.0) is None  # no sender of its own (lock step)
+    for t in (0.0, 0.01, 0.02, 0.09, 0.10):
+        telemetry.command_cycle(t)
+    assert telemetry.command_gap_s(0.105) == pytest.approx(0.07)
+    assert telemetry.command_gap_s(0.30) == pytest.approx(0.20)  # silent since 0.10
+    for i in range(100):
+        telemetry.command_cycle(0.31 + 0.01 * i)
+    assert telemetry.command_gap_s(1.305) == pytest.approx(0.21)  # 0.10 -> 0.31, still in
+    telemetry.command_cycle(1.31)
+    assert telemetry.command_gap_s(1.315) == pytest.approx(0.01)  # out of the last 100
