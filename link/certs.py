@@ -8,7 +8,7 @@ a TLS session and then nothing through, which a run would only show as a node th
 appears. So each side checks its own certificate's name before it opens a session, and a
 wrong one is one line naming the file and the name it needs.
 
-The certificate is read with ``cryptography`` (its X.509 parser), never by hand.
+The certificate is read with ``cryptography``'s X.509 parser.
 """
 
 from __future__ import annotations
