@@ -154,9 +154,7 @@ class RunControl(ConsoleBase):
         from link.run import FanOut, StopRequest
 
         self.stop_event = StopRequest()
-        # No plot before the first interval: at the start there is nothing to draw yet, and
-        # drawing six plots takes the interpreter from a run that may last a second.
-        self._last_plot = self.clock()
+        self._last_plot = self.clock()  # (again when the run has started: on_run_started)
         self._held_lines = []
         self._markers = 0
         self.action_tab("live")
@@ -309,6 +307,10 @@ class RunControl(ConsoleBase):
     # -- messages from the run thread -----------------------------------------------------
     def on_run_started(self, message: RunStarted) -> None:
         self.model.started(message.run_id, message.run_dir, message.duration_s)
+        # No plot before the first interval of the run itself (its set-up, a first compile,
+        # may take seconds): drawing six plots takes the interpreter from a run that may last
+        # a second, and at its start there is nothing to draw yet.
+        self._last_plot = self.clock()
         self._refresh_live([LogLine("info", f"run {message.run_id} started", 0.0)])
 
     def on_run_updated(self, _message: RunUpdated) -> None:

@@ -19,18 +19,19 @@ SIZE = (100, 30)
 
 
 class Watching:
-    """Notes, at each batch the run hands on, how long the run has gone and how much drawing
-    the plots have done (``Plot.build_s``, CPU seconds)."""
+    """Notes, at each batch the run hands on, how long the run has gone and how often the
+    plots have been drawn with data (``Plot.version``, bumped by each redraw; not the first
+    paint of the empty plots, which a loaded machine may do after the run has started)."""
 
-    def __init__(self, inner: Any, seen: list[tuple[float, float]]) -> None:
-        self.inner, self.seen, self.t0 = inner, seen, 0.0
+    def __init__(self, inner: Any, seen: list[tuple[float, int]], plot: Plot) -> None:
+        self.inner, self.seen, self.plot, self.t0 = inner, seen, plot, 0.0
 
     def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
-        self.t0 = time.monotonic()
+        self.t0 = time.monotonic()  # the plots' clock starts with the run, after its set-up
         self.inner.on_start(run_id, run_dir, duration_s)
 
     def on_samples(self, batch: Any) -> None:
-        self.seen.append((time.monotonic() - self.t0, Plot.build_s))
+        self.seen.append((time.monotonic() - self.t0, self.plot.version))
         self.inner.on_samples(batch)
 
     def on_link(self, batch: Any) -> None:
@@ -44,15 +45,17 @@ class Watching:
 
 
 async def test_the_first_redraw_of_an_accelerated_run_waits_for_its_share(tmp_path: Path) -> None:
-    seen: list[tuple[float, float]] = []
+    seen: list[tuple[float, int]] = []
+    plots: list[Plot] = []
 
     def run_fn(request: Any, observer: Any, stop: Any) -> Path:
-        # An accelerated A1 that lasts 4 s of wall time, as a long cycle would.
-        return execute_run(request, Paced(Watching(observer, seen)), stop)
+        # An accelerated A1 that lasts 5 s of wall time, as a long cycle would.
+        return execute_run(request, Paced(Watching(observer, seen, plots[0])), stop)
 
     app = XilbenchApp(runs_dir=tmp_path, run_fn=run_fn)
     async with app.run_test(size=SIZE) as pilot:
-        app.query_one("#duration", Input).value = "4"
+        plots.append(app.query_one("#plot-speed", Plot))
+        app.query_one("#duration", Input).value = "5"
         await pilot.press("s")
         await app.workers.wait_for_complete()
         await pilot.pause()
