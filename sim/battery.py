@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
+from sim.jit import njit
 from sim.params import OCV_POINTS, BatteryParams
 
 

@@ -21,8 +21,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
+from sim.jit import njit
 from sim.params import DriverParams
 
 

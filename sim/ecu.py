@@ -9,9 +9,8 @@ friction brakes take the rest.
 
 from __future__ import annotations
 
-from numba import njit
-
 from sim import motor, vehicle
+from sim.jit import njit
 from sim.params import BatteryParams, MotorParams, VehicleParams
 
 REGEN_FADE_MPS = 1.5

@@ -16,8 +16,7 @@ path asks for more than the rated power, and the ramp limit never overshoots its
 
 from __future__ import annotations
 
-from numba import njit
-
+from sim.jit import njit
 from sim.params import EmsParams, FuelCellParams
 
 

@@ -17,8 +17,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from sim.jit import njit
 from sim.params import FARADAY_C_PER_MOL, H2_LHV_J_PER_G, H2_MOLAR_MASS_G_PER_MOL, FuelCellParams
 
 LHV_VOLTAGE_V = H2_LHV_J_PER_G * H2_MOLAR_MASS_G_PER_MOL / (2.0 * FARADAY_C_PER_MOL)

@@ -12,9 +12,9 @@ run, or a node's receiving threads, then use the other core instead of waiting f
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from sim import driver, ecu, ems, fuelcell, motor, powersources, vehicle
+from sim.jit import njit
 from sim.params import unpack
 from sim.units import EXCHANGE_DT, MODEL_DT, RPM_PER_RADPS, STEPS_PER_EXCHANGE
 

@@ -9,8 +9,8 @@ alike, so regeneration returns less than the mechanical power.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from sim.jit import njit
 from sim.params import MotorParams
 from sim.units import RPM_PER_RADPS
 

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+
+from sim.jit import njit
 
 GRAVITY_MPS2 = 9.81
 FARADAY_C_PER_MOL = 96485.33212

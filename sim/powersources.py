@@ -11,9 +11,9 @@ advances exactly.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from sim import battery, fuelcell
+from sim.jit import njit
 from sim.params import BatteryParams, FuelCellParams
 from sim.solver import C2, C3, W1, W2, W3
 

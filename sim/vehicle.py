@@ -9,8 +9,8 @@ backwards); speed never goes negative.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from sim.jit import njit
 from sim.params import GRAVITY_MPS2, VehicleParams
 from sim.solver import C2, C3, W1, W2, W3
 

@@ -28,6 +28,7 @@ rerun installed, and listing runs does not load pandas.
 from __future__ import annotations
 
 import ast
+import os
 import subprocess
 import sys
 import tomllib
@@ -202,3 +203,19 @@ def test_package_does_not_import_forbidden_modules(package: str) -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "", f"{package} imports {out.stdout.strip()}"
+
+
+def test_importing_the_exception_tree_has_no_side_effects() -> None:
+    code = (
+        "import os, sys\n"
+        "before = dict(os.environ)\n"
+        "import sim.errors\n"
+        "assert dict(os.environ) == before, 'environment changed'\n"
+        "assert 'numba' not in sys.modules, 'numba loaded'\n"
+        "print('ok')\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], check=False, capture_output=True, text=True, env=env, cwd=ROOT
+    )
+    assert out.stdout.strip() == "ok", out.stderr
