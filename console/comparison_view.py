@@ -2,8 +2,8 @@
 raw samples for terminal box plots and a Markdown report to export.
 
 ``compare(run, baseline)`` is the only place the console calls the transparency analysis
-(``analysis.transparency.compare_runs``). Until that library is in the build, it raises
-``AnalysisUnavailableError`` and the Compare screen says so.
+(``analysis.transparency.compare_runs``); the analysis is imported when a comparison is asked
+for, so the console starts without loading scipy.
 """
 
 from __future__ import annotations
@@ -15,15 +15,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from sim.errors import AnalysisError
 from store import StoredRun, load_run
 
 BOX_SIGNALS = ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torque_nm")
 """The four signals the paper analyses (Figures 14–17)."""
-
-
-class AnalysisUnavailableError(AnalysisError):
-    """The transparency analysis is not part of this build yet."""
 
 
 @dataclass(frozen=True)
@@ -52,12 +47,10 @@ def box_data(runs: list[tuple[str, StoredRun]]) -> dict[str, dict[str, np.ndarra
 
 def compare(run_ref: str | Path, baseline_ref: str | Path, runs_dir: Path) -> ComparisonView:
     """Compare one run against a baseline; ``AnalysisError`` if it cannot be done."""
-    try:
-        from analysis.report import render
-        from analysis.tolerances import load_tolerances, project_tolerances
-        from analysis.transparency import compare_runs
-    except ImportError as err:
-        raise AnalysisUnavailableError("analysis not available in this build") from err
+    from analysis.report import render
+    from analysis.tolerances import load_tolerances, project_tolerances
+    from analysis.transparency import compare_runs
+
     run = load_run(run_ref, runs_dir)
     baseline = load_run(baseline_ref, runs_dir)
     # The project's tolerances (<runs_dir>/tolerances.toml) apply here as on the command line.

@@ -16,7 +16,7 @@ from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, Static
 from textual_plotext import PlotextPlot
 
-from console.comparison_view import AnalysisUnavailableError, ComparisonView, compare
+from console.comparison_view import ComparisonView, compare
 from sim.errors import XilbenchError
 from sim.units import KMH_PER_MPS
 from store.files import write_text_atomic
@@ -59,18 +59,10 @@ class CompareScreen(Screen[None]):
     def compute(self) -> None:
         try:
             view = compare(self.run_id, self.baseline_id, self.runs_dir)
-        except AnalysisUnavailableError as err:
-            self.app.call_from_thread(self._unavailable, str(err))
         except XilbenchError as err:
             self.app.call_from_thread(self._failed, str(err))
         else:
             self.app.call_from_thread(self._show, view)
-
-    def _unavailable(self, text: str) -> None:
-        self.query_one("#verdict", Static).update(
-            f"[yellow]{text}[/] — the transparency analysis (issue 5) is not part of it yet; "
-            "the runs are stored and can be compared once it is."
-        )
 
     def _failed(self, text: str) -> None:
         self.query_one("#verdict", Static).update(f"[b red]comparison failed:[/] {text}")
