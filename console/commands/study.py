@@ -8,13 +8,11 @@ The report folder appears whole or not at all; the last stdout line is ``study.m
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
+from dataclasses import replace
 from pathlib import Path
-from typing import Literal
 
 from console.commands.run_options import add_run_options
-from sim.errors import ConfigError, RunAbortedError, XilbenchError
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -45,155 +43,36 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=main)
 
 
-class _Progress:
-    """One line per run on stderr; warnings of the run are passed through."""
-
-    def __init__(self, label: str) -> None:
-        self.label = label
-
-    def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
-        print(f"study: {self.label}: {run_id} ({duration_s:g} s)", file=sys.stderr)
-
-    def on_link(self, batch: object) -> None:
-        pass
-
-    def on_samples(self, batch: object) -> None:
-        pass
-
-    def on_event(self, level: Literal["info", "warning", "error"], text: str) -> None:
-        if level != "info":
-            print(f"study: {self.label}: {level}: {text}", file=sys.stderr)
-
-    def on_finish(self, status: str, reason: str | None) -> None:
-        pass
-
-
 def main(args: argparse.Namespace) -> int:
-    from analysis.study import Skipped, StudyReport, build_study, with_compensations
     from analysis.tolerances import load_tolerances, parse_override, project_tolerances
+    from console.study import StudyRequest, check_request, run_study, write_study
     from link.compensation import parse_compensation
-    from link.configs import load_configurations
-    from link.run import FanOut, RunObserver, RunRequest, execute_run
-    from link.runnable import runnable_reason
-    from store import StoredRun, load_run
 
-    if args.repeat < 1:
-        raise ConfigError(f"--repeat must be at least 1, got {args.repeat}")
-    if args.duration is not None and args.duration <= 0:
-        raise ConfigError(f"--duration must be positive, got {args.duration:g}")
-    if not 0 < args.alpha < 0.5:
-        raise ConfigError(f"--alpha {args.alpha}: must be between 0 and 0.5")
-    kinds = list(dict.fromkeys(parse_compensation(c).spec for c in args.compensation.split(",")))
     runs_dir = args.runs_dir or args.out / "runs"
-    tol = load_tolerances(
+    signals = [x for s in args.signals for x in s.split(",") if x] if args.signals else None
+    request = StudyRequest(
+        configs=args.configs,
+        repeat=args.repeat,
+        runs_dir=runs_dir,
+        compensations=[parse_compensation(c).spec for c in args.compensation.split(",")],
+        cycle=args.cycle,
+        duration_s=args.duration,
+        preset=args.preset,
+        seed=args.seed,
+        configs_file=args.configs_file,
+        signals=signals,
+        alpha=args.alpha,
+        recording=not args.no_recording,
+    )
+    check_request(request)
+    tolerances = load_tolerances(
         project_tolerances(runs_dir, args.tolerances),
         dict(parse_override(t) for t in args.tolerance),
     )
-    known = load_configurations(args.configs_file)
-    asked = list(args.configs) or list(known)
-    for name in asked:
-        if name not in known:
-            raise ConfigError(f"unknown configuration {name!r}; known: {', '.join(known)}")
-    # A configuration is judged against its criterion: run that too.
-    names: list[str] = []
-    for name in asked:
-        crit = known[name].criterion
-        if crit not in names and crit not in asked:
-            print(f"study: adding {crit}, the criterion of {name}", file=sys.stderr)
-            names.append(crit)
-        if name not in names:
-            names.append(name)
-
-    def delayed(name: str) -> bool:
-        """Has a link delay to compensate (a configuration without one runs once, plain)."""
-        return known[name].coupling == "network" and known[name].link != "none"
-
-    skipped: list[Skipped] = []
-    runs: dict[tuple[str, str], list[StoredRun]] = {}
-    """(configuration, compensation) → its runs."""
-    for name in names:
-        # Every configuration runs accelerated, B1-B3 with the software bench in lock step.
-        reason = runnable_reason(known[name])
-        if reason is not None:
-            skipped.append(Skipped(name, reason))
-            print(f"study: skipping {name}: {reason}", file=sys.stderr)
-            continue
-        for kind in kinds if delayed(name) else ["none"]:
-            label = name if kinds == ["none"] else f"{name} ({kind})"
-            for k in range(args.repeat):
-                request = RunRequest(
-                    config=name,
-                    cycle=args.cycle,
-                    duration_s=args.duration,
-                    preset=args.preset,
-                    runs_dir=runs_dir,
-                    seed=args.seed + k,
-                    config_file=args.configs_file,
-                    compensation=kind,
-                )
-                observers: list[RunObserver] = [_Progress(f"{label} test {k + 1}/{args.repeat}")]
-                if not args.no_recording:
-                    from console.recording import RerunRecorder
-
-                    observers.append(RerunRecorder(viewer_url=None, extra_rrd=None))
-                try:
-                    path = execute_run(request, FanOut(*observers))
-                except RunAbortedError as err:
-                    # Aborted runs are kept: the report names them as a weakness.
-                    print(f"study: {err}", file=sys.stderr)
-                    if err.run_dir is None:
-                        continue
-                    path = Path(str(err.run_dir))
-                except XilbenchError as err:
-                    skipped.append(Skipped(label, str(err)))
-                    print(f"study: skipping {label}: {err}", file=sys.stderr)
-                    break
-                runs.setdefault((name, kind), []).append(load_run(path))
-
-    def study_of(kind: str) -> StudyReport:
-        return build_study(
-            {n: runs.get((n, kind if delayed(n) else "none"), []) for n in names},
-            {n: known[n].criterion for n in names},
-            configs=names,
-            skipped=skipped,
-            repeat=args.repeat,
-            cycle=args.cycle,
-            duration_s=args.duration,
-            signals=[x for s in args.signals for x in s.split(",") if x] if args.signals else None,
-            alpha=args.alpha,
-            tolerances=tol,
-        )
-
-    study = with_compensations({k: study_of(k) for k in kinds}, [n for n in names if delayed(n)])
-    report = write_study(study, args.out)
-    print(report)
+    study = run_study(replace(request, tolerances=tolerances), _say)
+    print(write_study(study, args.out))
     return 0
 
 
-def write_study(study: object, out: Path) -> Path:
-    """Write ``out/report/`` whole: staged in a hidden folder, then renamed."""
-    from analysis.inputs import unit_of
-    from analysis.study import StudyReport
-    from analysis.study_report import render_study_csv, render_study_json, render_study_markdown
-    from console.boxplots import draw_boxplots
-    from store.files import publish_dir, write_text_atomic
-
-    assert isinstance(study, StudyReport)
-    staging = out / ".report.partial"
-    shutil.rmtree(staging, ignore_errors=True)
-    try:
-        staging.mkdir(parents=True)
-        images: dict[str, str] = {}
-        for s in study.signals():
-            panels = [(crit, r.boxes) for crit, r in study.signal_results(s)]
-            name = f"boxplot_{s}.png"
-            draw_boxplots(panels, s, unit_of(s), staging / name)
-            images[s] = name
-        write_text_atomic(staging / "study.md", render_study_markdown(study, images))
-        write_text_atomic(staging / "study.csv", render_study_csv(study))
-        write_text_atomic(staging / "study.json", render_study_json(study))
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    final = publish_dir(staging, out / "report")
-    return final / "study.md"
+def _say(line: str) -> None:
+    print(f"study: {line}", file=sys.stderr)

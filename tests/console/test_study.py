@@ -14,7 +14,7 @@ from analysis.study import Skipped, build_study
 from analysis.study_report import render_study_csv, render_study_markdown
 from analysis.synthetic import write_synthetic_run
 from console.cli import main
-from console.commands.study import write_study
+from console.study import write_study
 from store import StoredRun, load_run
 
 N = 2001
