@@ -1,5 +1,5 @@
-"""Rendering of a comparison: terminal table, Markdown, JSON, CSV; and ``ComparisonReport``, the
-results with those renderings at hand (what ``compare_runs`` returns).
+"""Rendering of a comparison (``analysis.results.ComparisonResult``): terminal table, Markdown,
+JSON, CSV, and the main tables as DataFrames for a UI (``result_frames``).
 
 Pure text; the numbers come from ``analysis.transparency`` as an ``analysis.results`` value.
 Tables follow the paper's layout (Tables 10–21) so a reader can put them side by side.
@@ -12,11 +12,13 @@ import io
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, is_dataclass
+from dataclasses import asdict, is_dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 from analysis.results import ComparisonResult, SignalResult
 from analysis.rows import (
+    BOX_HEADER,
+    PAIRWISE_HEADER,
     box_cells,
     deviation_cells,
     level_rows,
@@ -30,19 +32,6 @@ if TYPE_CHECKING:  # pandas loads only when a UI asks for the tables
     import pandas as pd
 
 Format = Literal["table", "md", "json", "csv"]
-
-
-@dataclass(frozen=True)
-class ComparisonReport(ComparisonResult):
-    """A comparison's results, with their renderings at hand."""
-
-    def to_markdown(self) -> str:
-        return render(self, "md")
-
-    @property
-    def tables(self) -> dict[str, pd.DataFrame]:
-        """The main tables as DataFrames (for a UI): levels, per-signal pairs and errors."""
-        return result_frames(self)
 
 
 # Columns of the per-configuration DataFrame: metric of ``ConfigDeviation.values`` → title.
@@ -155,25 +144,13 @@ def signal_tables(r: SignalResult, *, markdown: bool, alpha: float) -> list[str]
     pair_rows = [[f"{p.sample1}–{p.sample2}", *pairwise_cells(p)] for p in r.pairs]
     parts.append(
         "Pairwise comparisons (Test Statistic = mean rank 1 − mean rank 2):\n\n"
-        + grid(
-            [
-                "Sample1–Sample2",
-                "Test Statistic",
-                "Std. Error",
-                "Std. Test Statistic",
-                "Sig.",
-                "Adj. Sig.",
-                "VD A",
-            ],
-            pair_rows,
-            markdown=markdown,
-        )
+        + grid(list(PAIRWISE_HEADER), pair_rows, markdown=markdown)
     )
     box_rows = [[cells[k] for k in _BOX_COLUMNS] for cells in map(box_cells, r.boxes)]
     parts.append(
         f"Box plot ({u}; Tukey hinges, whiskers at 1.5 IQR):\n\n"
         + grid(
-            ["Config", "Median", "Q1", "Q3", "Whisker low", "Whisker high", "Outliers", "Extremes"],
+            [BOX_HEADER[k] for k in _BOX_COLUMNS],
             box_rows,
             markdown=markdown,
         )

@@ -51,6 +51,31 @@ def repeat_sd_rows(deviations: Sequence[ConfigDeviation]) -> list[list[str]]:
     return rows
 
 
+PAIRWISE_HEADER = (
+    "Sample1–Sample2",
+    "Test Statistic",
+    "Std. Error",
+    "Std. Test Statistic",
+    "Sig.",
+    "Adj. Sig.",
+    "Vargha–Delaney A",
+)
+"""SPSS's header of Tables 18–21 (the pair, then ``pairwise_cells``), and the effect size."""
+
+BOX_HEADER = {
+    "label": "Config",
+    "n": "n",
+    "median": "Median",
+    "q1": "Q1 (hinge)",
+    "q3": "Q3 (hinge)",
+    "whisker_low": "Whisker low",
+    "whisker_high": "Whisker high",
+    "outliers": "Outliers",
+    "extremes": "Extremes",
+}
+"""Column of ``box_cells`` -> its title (Figures 14–17 as numbers)."""
+
+
 def pairwise_cells(p: PairwiseRow) -> list[str]:
     """Tables 18–21 after the pair's name: statistic, error, standardised, Sig., Adj. Sig., A."""
     return [

@@ -10,8 +10,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 from analysis.decision import Level
-from analysis.report import ComparisonReport
-from analysis.results import SignalResult
+from analysis.results import ComparisonResult, SignalResult
 from analysis.roundtrip import RoundtripRow, roundtrip_row
 from analysis.tolerances import Tolerance, Tolerances
 from analysis.transparency import compare_runs
@@ -33,7 +32,7 @@ class GroupStudy:
 
     criterion: str
     configs: tuple[str, ...]
-    report: ComparisonReport | None
+    report: ComparisonResult | None
     note: str = ""
     """Why there is no comparison (criterion not run, nothing to compare with)."""
 

@@ -10,6 +10,8 @@ from collections.abc import Mapping
 from analysis.inputs import unit_of
 from analysis.report import csv_cell, csv_rows, json_document, level_matrix, to_jsonable
 from analysis.rows import (
+    BOX_HEADER,
+    PAIRWISE_HEADER,
     box_cells,
     deviation_cells,
     pairwise_cells,
@@ -197,44 +199,14 @@ def _pairwise_and_boxes(study: StudyReport, images: Mapping[str, str]) -> list[s
             for _c, r in res
             for p in r.pairs
         ]
-        out.append(
-            grid(
-                [
-                    "Sample1–Sample2",
-                    "Test Statistic",
-                    "Std. Error",
-                    "Std. Test Statistic",
-                    "Sig.",
-                    "Adj. Sig.",
-                    "Vargha–Delaney A",
-                ],
-                rows,
-                markdown=True,
-            )
-        )
+        out.append(grid(list(PAIRWISE_HEADER), rows, markdown=True))
         out.append(f"## {t_fig}. Box charts of {name} ({unit_of(s)})")
         if s in images:
             out.append(f"![{t_fig}: {name}]({images[s]})")
         rows = [
             [cells[k] for k in _BOX_COLUMNS] for _c, r in res for cells in map(box_cells, r.boxes)
         ]
-        out.append(
-            grid(
-                [
-                    "Config",
-                    "n",
-                    "Median",
-                    "Q1 (hinge)",
-                    "Q3 (hinge)",
-                    "Whisker low",
-                    "Whisker high",
-                    "Outliers",
-                    "Extremes",
-                ],
-                rows,
-                markdown=True,
-            )
-        )
+        out.append(grid([BOX_HEADER[k] for k in _BOX_COLUMNS], rows, markdown=True))
     return out
 
 

@@ -1,7 +1,7 @@
 """The transparency comparison: runs against a baseline run, per signal (paper Section 4, and more).
 
 ``compare_runs(runs, baseline)`` is the library entry point the CLI and the TUI call; it returns
-a ``ComparisonReport``: the results of ``analysis.results``, rendered by ``analysis.report``.
+a ``ComparisonResult``: the results of ``analysis.results``, rendered by ``analysis.report``.
 Groups for the paper's tests are configurations: the first run of each configuration (the
 baseline itself for its own) is that configuration's sample, further runs are repeats (Tables
 10–13) and, for the baseline's configuration, the noise floor.
@@ -27,8 +27,7 @@ from analysis.inputs import (
 )
 from analysis.intervals import deviation_intervals, excess_interval, mean_test
 from analysis.posthoc import pairwise_comparisons
-from analysis.report import ComparisonReport
-from analysis.results import ConfigDeviation, NoiseFloor, RunInfo, SignalResult
+from analysis.results import ComparisonResult, ConfigDeviation, NoiseFloor, RunInfo, SignalResult
 from analysis.roundtrip import roundtrip_row
 from analysis.stats import anova_oneway, kruskal_from_ranks, levene_mean, rank_groups
 from analysis.timeseries import BaselineSpectrum, best_lag, error_metrics
@@ -37,7 +36,7 @@ from sim.errors import AnalysisError
 from sim.units import EXCHANGE_DT
 from store import StoredRun, load_run
 
-__all__ = ["DEFAULT_SIGNALS", "ComparisonReport", "compare_paths", "compare_runs", "unit_of"]
+__all__ = ["DEFAULT_SIGNALS", "ComparisonResult", "compare_paths", "compare_runs", "unit_of"]
 
 METHOD = (
     "Paper's method (SPSS): Levene's test centred on the mean; one-way ANOVA; Kruskal–Wallis H "
@@ -63,7 +62,7 @@ Groups = dict[str, list[StoredRun]]
 
 def compare_paths(
     refs: Sequence[str | Path], baseline: str | Path, runs_dir: Path | None = None, **kw: Any
-) -> ComparisonReport:
+) -> ComparisonResult:
     """``compare_runs`` from run folders or run ids (what the CLI and the TUI have in hand)."""
     base = load_run(baseline, runs_dir)
     runs = [load_run(r, runs_dir) for r in refs]
@@ -299,7 +298,7 @@ def compare_runs(
     alpha: float = 0.05,
     tolerances: Tolerances | None = None,
     truncate: bool = False,
-) -> ComparisonReport:
+) -> ComparisonResult:
     """Compare ``runs`` (the baseline is added if absent) with ``baseline``, per signal."""
     if not 0 < alpha < 0.5:
         raise AnalysisError(f"alpha must be in (0, 0.5), got {alpha}")
@@ -341,7 +340,7 @@ def compare_runs(
             weaknesses.append(floor.text)
 
     infos = _run_infos(runs, baseline, groups, {rid: t.size for rid, t in times.items()})
-    return ComparisonReport(
+    return ComparisonResult(
         runs=tuple(infos),
         baseline=next(i for i in infos if i.role == "baseline"),
         signals=sigs,

@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from analysis.report import render
+from analysis.report import render, result_frames
+from analysis.results import ComparisonResult
 from analysis.synthetic import synthetic_signals, write_synthetic_run
 from analysis.tolerances import load_tolerances
-from analysis.transparency import ComparisonReport, compare_runs
+from analysis.transparency import compare_runs
 from sim.errors import AnalysisError, ConfigError, RunStoreError
 from sim.presets import load_preset
 from store import load_run
@@ -43,7 +44,7 @@ def runs(tmp_path: Path) -> dict[str, Path]:
     }
 
 
-def _compare(paths: dict[str, Path], names: list[str], **kw: Any) -> ComparisonReport:
+def _compare(paths: dict[str, Path], names: list[str], **kw: Any) -> ComparisonResult:
     runs = [load_run(paths[n]) for n in names]
     return compare_runs(runs, load_run(paths["base"]), **kw)
 
@@ -182,8 +183,8 @@ def test_reruns_of_one_configuration_are_compared_run_by_run(
     assert any("compared run by run" in w for w in rep.weaknesses)
     assert any("has preset 'paper'" in w for w in rep.weaknesses)
     assert rep.verdict.startswith("Verdict vs A1 (b-A1): vehicle_speed_mps (τ 0.5556 m/s): A1#2")
-    assert set(rep.tables) >= {"Transparency levels", f"{SPEED}: pairwise (SPSS)"}
-    assert rep.to_markdown().startswith("# Transparency comparison")
+    assert set(result_frames(rep)) >= {"Transparency levels", f"{SPEED}: pairwise (SPSS)"}
+    assert render(rep, "md").startswith("# Transparency comparison")
     with pytest.raises(AnalysisError, match="only the baseline b-A1 is given"):
         _compare(runs, ["base"])
 
