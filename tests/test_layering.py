@@ -219,3 +219,15 @@ def test_importing_the_exception_tree_has_no_side_effects() -> None:
         [sys.executable, "-c", code], check=False, capture_output=True, text=True, env=env, cwd=ROOT
     )
     assert out.stdout.strip() == "ok", out.stderr
+
+
+def test_test_helpers_are_imported_one_way() -> None:
+    """Helpers by their full name (``tests.console.console_helpers``): a bare name would load
+    the same module a second time under another name."""
+    helpers = {p.stem for p in (ROOT / "tests").rglob("*.py") if not p.name.startswith("test_")}
+    found = []
+    for path in sorted((ROOT / "tests").rglob("*.py")):
+        for line, name in imported_modules(path.read_text(encoding="utf-8"), "tests.x"):
+            if name.split(".")[0] in helpers:
+                found.append(f"{path.relative_to(ROOT)}:{line} imports {name}")
+    assert found == []

@@ -6,7 +6,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from console_helpers import write_run
+
+from tests.console.console_helpers import write_run
 
 
 @pytest.fixture

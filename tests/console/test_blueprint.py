@@ -9,12 +9,12 @@ from typing import Any
 import numpy as np
 import pytest
 import rerun.blueprint as rrb
-from console_helpers import read_scalars
 
 from console.recording import TABLE9_ENTITY, RerunRecorder, blueprint, reference_rtt_s
 from link.configs import load_configurations
 from link.run import RunRequest, execute_run
 from store import RECORDING, load_run
+from tests.console.console_helpers import read_scalars
 
 
 def views(bp: rrb.Blueprint) -> dict[str, list[str]]:

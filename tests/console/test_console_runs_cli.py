@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from console_helpers import read_scalars, read_text_log
 
 from console.baselines import load_baselines, set_baseline
 from console.cli import main
 from sim.errors import RunStoreError
+from tests.console.console_helpers import read_scalars, read_text_log
 
 
 def test_list_shows_runs_newest_first_with_baseline(

@@ -10,7 +10,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from console_helpers import fill_b2, footer_keys, paced_run, screen_text
 from textual.widgets import Input, Select, TabbedContent
 
 from console.tui.app import XilbenchApp
@@ -18,6 +17,7 @@ from console.tui.dialogs import ConfirmScreen
 from console.tui.live_pane import bench_lines, nice_range
 from link.run import SampleBatch
 from store import iter_runs
+from tests.console.console_helpers import fill_b2, footer_keys, paced_run, screen_text
 
 SIZE = (100, 30)
 

@@ -12,11 +12,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from console_helpers import fill_b2, screen_text, write_run
 from textual.pilot import Pilot
 
 from console.baselines import set_baseline
 from console.tui.app import XilbenchApp
+from tests.console.console_helpers import fill_b2, screen_text, write_run
 
 
 async def settle(pilot: Pilot[Any]) -> None:

@@ -16,12 +16,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from console_helpers import blueprint_time_ranges, listening_addresses, read_text_log
 from textual.widgets import Input, RichLog
 
 from console.tui.app import XilbenchApp
 from console.viewer import ViewerServer, free_port, rerun_binary
 from store import RECORDING, iter_runs
+from tests.console.console_helpers import blueprint_time_ranges, listening_addresses, read_text_log
 
 SIZE = (100, 30)
 

@@ -7,13 +7,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from console_helpers import Paced
 from textual.widgets import Input
 
 from console.tui.app import XilbenchApp
 from console.tui.live_pane import Plot
 from console.tui.run_control import ACCELERATED_PLOT_SHARE, FIRST_PLOT_COST_S
 from link.run import execute_run
+from tests.console.console_helpers import Paced
 
 SIZE = (100, 30)
 

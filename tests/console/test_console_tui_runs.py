@@ -6,7 +6,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from console_helpers import paced_run, read_scalars, read_text_log
 from textual.widgets import Input
 
 from console.baselines import load_baselines
@@ -15,6 +14,7 @@ from console.tui.compare_screen import CompareScreen
 from console.tui.dialogs import ConfirmScreen, MarkerScreen
 from console.viewer import free_port
 from store import RECORDING, iter_runs
+from tests.console.console_helpers import paced_run, read_scalars, read_text_log
 
 SIZE = (100, 30)
 

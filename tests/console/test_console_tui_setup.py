@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from console_helpers import footer_keys
 from textual.widgets import DataTable, Input, Select, TabbedContent
 
 from console.baselines import load_baselines
@@ -13,6 +12,7 @@ from console.tui.app import XilbenchApp
 from console.tui.compare_screen import CompareScreen
 from console.tui.dialogs import HelpScreen
 from link.runnable import runnable_reason
+from tests.console.console_helpers import footer_keys
 
 SIZE = (100, 30)
 

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from console_helpers import read_scalars, read_text_log
 from textual.widgets import Input
 
 from console.baselines import set_baseline
@@ -17,6 +16,7 @@ from console.tui.app import XilbenchApp
 from link.configs import load_configurations
 from store import RECORDING, iter_runs, load_run
 from tests.conftest import run_folder, xilbench
+from tests.console.console_helpers import read_scalars, read_text_log
 
 
 def test_deviation_and_running_rmse() -> None:
