@@ -153,10 +153,6 @@ def initial_state(params: BenchParams) -> ShaftState:
     return ShaftState(drive_winding_c=params.ambient_c, load_winding_c=params.ambient_c)
 
 
-def _lag(value: float, target: float, alpha: float) -> float:
-    return value + (target - value) * alpha
-
-
 def clip_symmetric(value: float, limit: float) -> float:
     """``value`` limited to ``[-limit, limit]`` (a torque envelope is symmetric in sign)."""
     return min(max(value, -limit), limit)

@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from hw.bench_physics import RPM_PER_RADPS, TABLE_7, MotorRating
+from hw.bench_physics import TABLE_7, MotorRating
 from sim.errors import ConfigError
 
 DEFAULT_MARGIN = 0.9
@@ -151,8 +151,3 @@ def derive_scaling(
     power_room = margin * bench.peak_power_w / (speed_factor * vehicle.peak_power_w)
     torque_factor = min(torque_factor, power_room)
     return BenchScaling(torque_factor, speed_factor, vehicle, bench)
-
-
-def bench_max_speed_radps(bench: MotorRating) -> float:
-    """Bench maximum speed [rad/s]."""
-    return bench.max_speed_rpm / RPM_PER_RADPS

@@ -8,8 +8,6 @@ alike, so regeneration returns less than the mechanical power.
 
 from __future__ import annotations
 
-import numpy as np
-
 from sim.jit import njit
 from sim.params import MotorParams
 from sim.units import RPM_PER_RADPS
@@ -52,15 +50,3 @@ def operate(torque_cmd: float, omega: float, p: MotorParams) -> tuple[float, flo
     limit = torque_limit(omega, p)
     torque = min(max(torque_cmd, -limit), limit)
     return torque, electrical_power(torque, omega, p)
-
-
-def efficiency_map(p: MotorParams, speeds_rpm: np.ndarray, torques_nm: np.ndarray) -> np.ndarray:
-    """Motoring efficiency on a speed × torque grid (NaN outside the torque envelope)."""
-    out = np.full((len(speeds_rpm), len(torques_nm)), np.nan)
-    for i, n in enumerate(speeds_rpm):
-        w = n / RPM_PER_RADPS
-        limit = torque_limit(w, p)
-        for j, t in enumerate(torques_nm):
-            if 0 < t <= limit and w > 0:
-                out[i, j] = t * w / electrical_power(t, w, p)
-    return out
