@@ -107,15 +107,37 @@ _BOX_COLUMNS = (
 
 def signal_tables(r: SignalResult, *, markdown: bool, alpha: float) -> list[str]:
     """The paper's tables for one signal, then the tables beyond the paper."""
-    u = r.unit
-    parts = []
     dev_headers = ["Test", *[d.config for d in r.deviations]]
-    parts.append(
-        f"Deviation from the criterion {r.labels[0]} (SD of run − criterion, {u}):\n\n"
-        + grid(dev_headers, repeat_sd_rows(r.deviations), markdown=markdown)
-    )
+    pair_rows = [[f"{p.sample1}–{p.sample2}", *pairwise_cells(p)] for p in r.pairs]
+    box_rows = [[cells[k] for k in _BOX_COLUMNS] for cells in map(box_cells, r.boxes)]
+    return [
+        f"Deviation from the criterion {r.labels[0]} (SD of run − criterion, {r.unit}):\n\n"
+        + grid(dev_headers, repeat_sd_rows(r.deviations), markdown=markdown),
+        "Tests over "
+        + ", ".join(r.labels)
+        + ":\n\n"
+        + grid(
+            ["Test", "Statistic", "df1", "df2", "Sig.", "Note"],
+            _test_rows(r, alpha),
+            markdown=markdown,
+        ),
+        "Pairwise comparisons (Test Statistic = mean rank 1 − mean rank 2):\n\n"
+        + grid(list(PAIRWISE_HEADER), pair_rows, markdown=markdown),
+        f"Box plot ({r.unit}; Tukey hinges, whiskers at 1.5 IQR):\n\n"
+        + grid([BOX_HEADER[k] for k in _BOX_COLUMNS], box_rows, markdown=markdown),
+        _baseline_table(r, markdown=markdown, alpha=alpha),
+        _verdict_lines(r),
+    ]
+
+
+def _test_rows(r: SignalResult, alpha: float) -> list[list[str]]:
+    """Levene, the one-way ANOVA and Kruskal–Wallis over the signal's groups (Tables 14–17)."""
     lv, an, kw = r.levene, r.anova, r.kruskal
-    tests = [
+    anova_note = an.note or (
+        "" if lv.pvalue >= alpha else "variances not homogeneous: ANOVA not applicable"
+    )
+    kw_note = (kw.note + "; " if kw.note else "") + f"ε² = {kw.epsilon_squared:.2e}"
+    return [
         ["Levene (mean)", fmt(lv.statistic), f"{lv.df1}", f"{lv.df2:,}", fmt_p(lv.pvalue), lv.note],
         [
             "One-way ANOVA",
@@ -123,72 +145,47 @@ def signal_tables(r: SignalResult, *, markdown: bool, alpha: float) -> list[str]
             f"{an.df_between}",
             f"{an.df_within:,}",
             fmt_p(an.pvalue),
-            an.note
-            or ("" if lv.pvalue >= alpha else "variances not homogeneous: ANOVA not applicable"),
+            anova_note,
         ],
-        [
-            "Kruskal–Wallis H",
-            fmt(kw.statistic),
-            f"{kw.df}",
-            "",
-            fmt_p(kw.pvalue),
-            (kw.note + "; " if kw.note else "") + f"ε² = {kw.epsilon_squared:.2e}",
-        ],
+        ["Kruskal–Wallis H", fmt(kw.statistic), f"{kw.df}", "", fmt_p(kw.pvalue), kw_note],
     ]
-    parts.append(
-        "Tests over "
-        + ", ".join(r.labels)
-        + ":\n\n"
-        + grid(["Test", "Statistic", "df1", "df2", "Sig.", "Note"], tests, markdown=markdown)
-    )
-    pair_rows = [[f"{p.sample1}–{p.sample2}", *pairwise_cells(p)] for p in r.pairs]
-    parts.append(
-        "Pairwise comparisons (Test Statistic = mean rank 1 − mean rank 2):\n\n"
-        + grid(list(PAIRWISE_HEADER), pair_rows, markdown=markdown)
-    )
-    box_rows = [[cells[k] for k in _BOX_COLUMNS] for cells in map(box_cells, r.boxes)]
-    parts.append(
-        f"Box plot ({u}; Tukey hinges, whiskers at 1.5 IQR):\n\n"
-        + grid(
-            [BOX_HEADER[k] for k in _BOX_COLUMNS],
-            box_rows,
-            markdown=markdown,
-        )
-    )
+
+
+def _baseline_table(r: SignalResult, *, markdown: bool, alpha: float) -> str:
+    """Each configuration against the baseline: RMS with its interval, the level, the rest."""
+    u = r.unit
     ts_rows = [[cells[k] for k in _TS_COLUMNS] for cells in map(deviation_cells, r.deviations)]
     pct = f"{100 * (1 - 2 * alpha):.0f} %"
     tau = r.tolerance
-    parts.append(
+    header = [
+        "Config",
+        f"RMS ({u})",
+        f"{pct} CI RMS",
+        f"Judged ({u}) [{pct} CI]",
+        f"Level (τ = {tau.value:g})",
+        f"{pct} CI SD",
+        f"Mean diff ({u})",
+        f"{pct} CI mean diff",
+        "p (mean, autocorr.)",
+        "ν",
+        "NRMSE",
+        "Lag (s)",
+        f"RMS at lag ({u})",
+        "Within ±τ",
+    ]
+    return (
         f"Against the baseline — tolerance τ = {tau.value:g} {u} ({tau.source}); "
-        f"{r.noise_floor.text}:\n\n"
-        + grid(
-            [
-                "Config",
-                f"RMS ({u})",
-                f"{pct} CI RMS",
-                f"Judged ({u}) [{pct} CI]",
-                f"Level (τ = {tau.value:g})",
-                f"{pct} CI SD",
-                f"Mean diff ({u})",
-                f"{pct} CI mean diff",
-                "p (mean, autocorr.)",
-                "ν",
-                "NRMSE",
-                "Lag (s)",
-                f"RMS at lag ({u})",
-                "Within ±τ",
-            ],
-            ts_rows,
-            markdown=markdown,
-        )
+        f"{r.noise_floor.text}:\n\n" + grid(header, ts_rows, markdown=markdown)
     )
+
+
+def _verdict_lines(r: SignalResult) -> str:
     lines = []
     for d in r.deviations:
         lines.append(f"- {d.config}: {d.level.upper()} — {d.reason}")
         if d.decision.missing:
             lines.append(f"  missing evidence: {d.decision.missing}")
-    parts.append("\n".join(lines))
-    return parts
+    return "\n".join(lines)
 
 
 def level_matrix(
