@@ -201,51 +201,20 @@ def _compare_signal(
     pairs = pairwise_comparisons(ranked, list(labels))
     pair_of = {(p.sample1, p.sample2): p for p in pairs}
     b = arrays[0]
-    tau = tolerance.value
     spectrum = BaselineSpectrum(b, round(tol.max_lag_s / dt) if dt > 0 else 0)
     floor, repeat_ms = _noise_floor(unit, series, primaries[0], groups[labels[0]][1:])
     devs = []
     for ci, c in enumerate(labels[1:], start=1):
-        x = arrays[ci]
-        d = x - b
-        err = error_metrics(x, b, tau)
-        lag = best_lag(x, spectrum, dt)
-        iv = deviation_intervals(d, alpha)
-        df = float(iv.df)
-        if repeat_ms is not None:
-            ex = excess_interval(float(iv.ms), float(iv.ms_se), df, repeat_ms, alpha)
-            decision = decide(
-                "deviation RMS beyond the noise floor", math.sqrt(max(ex.excess_ms, 0.0)),
-                ex.low, ex.high, tol=tau, tol_source=tolerance.source, df=ex.df, alpha=alpha,
-                unit=unit,
-            )  # fmt: skip
-        else:
-            decision = decide(
-                "deviation RMS", err.rmse, float(iv.rms_low), float(iv.rms_high), tol=tau,
-                tol_source=tolerance.source, df=df, alpha=alpha, unit=unit,
-            )  # fmt: skip
-        pair = pair_of[(labels[0], c)]
-        devs.append(
-            ConfigDeviation(
-                config=c,
-                run_id=primaries[ci].run_id,
-                errors=err,
-                lag=lag,
-                mean_test=mean_test(iv),
-                rms_low=float(iv.rms_low),
-                rms_high=float(iv.rms_high),
-                sd_low=float(iv.sd_low),
-                sd_high=float(iv.sd_high),
-                decision=decision,
-                vd_a=1.0 - pair.vd_a,  # the pair's A is baseline over this configuration
-                adj_sig=pair.adj_sig,
-                repeat_sd=tuple(float(np.std(series[r.run_id] - b, ddof=1)) for r in groups[c]),
-            )
-        )
-        if df < FEW_DF:
+        dev = _deviation(
+            c, arrays[ci], b, [series[r.run_id] for r in groups[c]],
+            run_id=primaries[ci].run_id, pair=pair_of[(labels[0], c)], spectrum=spectrum,
+            repeat_ms=repeat_ms, tolerance=tolerance, alpha=alpha, dt=dt, unit=unit,
+        )  # fmt: skip
+        devs.append(dev)
+        if dev.mean_test.df < FEW_DF:
             weaknesses.append(
-                f"{s}, {c}: the deviation's interval rests on ν = {df:.0f} degrees of freedom "
-                "(a slow trace for its length): wide, so MIDDLE is likely"
+                f"{s}, {c}: the deviation's interval rests on ν = {dev.mean_test.df:.0f} degrees "
+                "of freedom (a slow trace for its length): wide, so MIDDLE is likely"
             )
     return SignalResult(
         signal=s,
@@ -260,6 +229,57 @@ def _compare_signal(
         boxes=tuple(box_summary(c, ranked.group_sorted(i)) for i, c in enumerate(labels)),
         deviations=tuple(devs),
         noise_floor=floor,
+    )
+
+
+def _deviation(
+    c: str,
+    x: np.ndarray,
+    b: np.ndarray,
+    repeats: list[np.ndarray],
+    *,
+    run_id: str,
+    pair: Any,
+    spectrum: BaselineSpectrum,
+    repeat_ms: np.ndarray | None,
+    tolerance: Tolerance,
+    alpha: float,
+    dt: float,
+    unit: str,
+) -> ConfigDeviation:
+    """Configuration ``c`` (samples ``x``) against the baseline ``b``: errors, lag, intervals
+    and the level; ``repeats`` are its runs' samples (for the repeat SD), ``pair`` its pairwise
+    comparison with the baseline."""
+    tau = tolerance.value
+    err = error_metrics(x, b, tau)
+    iv = deviation_intervals(x - b, alpha)
+    df = float(iv.df)
+    if repeat_ms is not None:
+        ex = excess_interval(float(iv.ms), float(iv.ms_se), df, repeat_ms, alpha)
+        decision = decide(
+            "deviation RMS beyond the noise floor", math.sqrt(max(ex.excess_ms, 0.0)),
+            ex.low, ex.high, tol=tau, tol_source=tolerance.source, df=ex.df, alpha=alpha,
+            unit=unit,
+        )  # fmt: skip
+    else:
+        decision = decide(
+            "deviation RMS", err.rmse, float(iv.rms_low), float(iv.rms_high), tol=tau,
+            tol_source=tolerance.source, df=df, alpha=alpha, unit=unit,
+        )  # fmt: skip
+    return ConfigDeviation(
+        config=c,
+        run_id=run_id,
+        errors=err,
+        lag=best_lag(x, spectrum, dt),
+        mean_test=mean_test(iv),
+        rms_low=float(iv.rms_low),
+        rms_high=float(iv.rms_high),
+        sd_low=float(iv.sd_low),
+        sd_high=float(iv.sd_high),
+        decision=decision,
+        vd_a=1.0 - pair.vd_a,  # the pair's A is baseline over this configuration
+        adj_sig=pair.adj_sig,
+        repeat_sd=tuple(float(np.std(r - b, ddof=1)) for r in repeats),
     )
 
 
