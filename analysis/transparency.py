@@ -310,6 +310,23 @@ def _run_infos(
     return infos
 
 
+def _with_baseline(
+    runs: Sequence[StoredRun], baseline: StoredRun, sigs: Sequence[str], alpha: float
+) -> list[StoredRun]:
+    """The runs with the baseline first if absent, checked comparable (one line if not)."""
+    if not 0 < alpha < 0.5:
+        raise AnalysisError(f"alpha must be in (0, 0.5), got {alpha}")
+    if not sigs:
+        raise AnalysisError("no signals to compare")
+    out = list(runs)
+    if all(r.run_id != baseline.run_id for r in out):
+        out.insert(0, baseline)
+    _check_comparable(out, baseline)
+    if all(r.run_id == baseline.run_id for r in out):
+        raise AnalysisError(f"only the baseline {baseline.run_id} is given: nothing to compare")
+    return out
+
+
 def compare_runs(
     runs: Sequence[StoredRun],
     baseline: StoredRun,
@@ -320,21 +337,11 @@ def compare_runs(
     truncate: bool = False,
 ) -> ComparisonResult:
     """Compare ``runs`` (the baseline is added if absent) with ``baseline``, per signal."""
-    if not 0 < alpha < 0.5:
-        raise AnalysisError(f"alpha must be in (0, 0.5), got {alpha}")
     tol = tolerances or load_tolerances()
     sigs = tuple(signals or DEFAULT_SIGNALS)
-    if not sigs:
-        raise AnalysisError("no signals to compare")
-    runs = list(runs)
-    if all(r.run_id != baseline.run_id for r in runs):
-        runs.insert(0, baseline)
-    _check_comparable(runs, baseline)
-
+    runs = _with_baseline(runs, baseline, sigs, alpha)
     weaknesses: list[str] = []
     others = [r for r in runs if r.run_id != baseline.run_id]
-    if not others:
-        raise AnalysisError(f"only the baseline {baseline.run_id} is given: nothing to compare")
     groups = _group(baseline, others, weaknesses)
     weaknesses.extend(setting_differences(baseline, others))
 
