@@ -79,24 +79,8 @@ def write_synthetic_run(
         else synthetic_signals(n, delay_s=delay_s, noise=noise, seed=seed)
     )
     w.write_table("signals", frame)
-    rng = np.random.default_rng(seed + 7)
     k = len(frame)
-    rtt = np.full(k, rtt_s) + (0.01 * rng.random(k) if rtt_s > 0 else 0.0)
-    lost_flags = np.zeros(k, dtype=bool)
-    lost_flags[:lost] = True
-    w.write_table(
-        "link",
-        pd.DataFrame(
-            {
-                "seq": np.arange(k),
-                "send_s": frame["time_s"],
-                "recv_s": frame["time_s"] + rtt / 2,
-                "rtt_s": np.where(lost_flags, np.nan, rtt),
-                "lost": lost_flags,
-                "late": np.zeros(k, dtype=bool),
-            }
-        ),
-    )
+    w.write_table("link", _synthetic_link(frame["time_s"].to_numpy(), rtt_s, lost, seed))
     # Written through the run.json schema, so a synthetic run reads like one link/ wrote: with
     # the default preset's values (the tolerances' ratings come from them). Not a simulated
     # direct run (its traces are made up), so no coupling is claimed.
@@ -116,3 +100,23 @@ def write_synthetic_run(
     meta |= meta_extra or {}
     w.write_meta(meta)
     return w.commit()
+
+
+def _synthetic_link(time_s: np.ndarray, rtt_s: float, lost: int, seed: int) -> pd.DataFrame:
+    """A link table for ``time_s``: ``rtt_s`` plus up to 10 ms of jitter, the first ``lost``
+    packets lost."""
+    rng = np.random.default_rng(seed + 7)
+    k = len(time_s)
+    rtt = np.full(k, rtt_s) + (0.01 * rng.random(k) if rtt_s > 0 else 0.0)
+    lost_flags = np.zeros(k, dtype=bool)
+    lost_flags[:lost] = True
+    return pd.DataFrame(
+        {
+            "seq": np.arange(k),
+            "send_s": time_s,
+            "recv_s": time_s + rtt / 2,
+            "rtt_s": np.where(lost_flags, np.nan, rtt),
+            "lost": lost_flags,
+            "late": np.zeros(k, dtype=bool),
+        }
+    )
