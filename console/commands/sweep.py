@@ -15,10 +15,16 @@ import argparse
 import sys
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from console.commands.run_options import COMPENSATION_HELP, add_run_options
-from console.sweep import Job, parse_grid, plan_sweep, run_jobs
+from console.sweep import Job, SweepPlan, parse_grid, plan_sweep, run_jobs
 from sim.errors import ConfigError
+
+if TYPE_CHECKING:
+    from analysis.curve import Curve
+    from analysis.tolerances import Tolerances
+    from store import StoredRun
 
 SIGNALS = ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torque_nm")
 
@@ -55,13 +61,32 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from analysis.curve import build_curve
     from analysis.tolerances import load_tolerances, parse_override
     from console.commands.run_options import parse_options
-    from console.sweep_report import write_report
-    from store import load_run
-    from store.files import publish_dir
+    from link.compensation import parse_compensation
 
+    values = _grid(args)
+    kinds = list(dict.fromkeys(parse_compensation(c).spec for c in args.compensation.split(",")))
+    tol = load_tolerances(args.tolerances, dict(parse_override(t) for t in args.tolerance))
+    options = parse_options(args.option)
+    out: Path = args.out
+    plan = plan_sweep(
+        args.config, values, out, profile=args.profile, configs_file=args.configs_file
+    )
+    jobs = _jobs(args, plan, kinds, options, out / "runs")
+
+    def progress(done: int, total: int, job: Job, result: tuple[str, str | None]) -> None:
+        note = f": {result[1]}" if result[1] else ""
+        print(f"sweep: {done}/{total} {job.config} seed {job.seed}{note}", file=sys.stderr)
+
+    results = run_jobs(jobs, scheduler=args.scheduler, workers=args.workers, progress=progress)
+    curves = _curves(args, plan, kinds, _collect(jobs, results), tol)
+    print(_publish(curves, out, args))
+    return 0
+
+
+def _grid(args: argparse.Namespace) -> list[float]:
+    """The swept values, after the options that must agree with them are checked."""
     if args.scale is not None and not args.profile:
         raise ConfigError("--scale needs --profile NAME (the profile to scale)")
     if args.profile and args.scale is None:
@@ -73,17 +98,13 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError(f"--duration must be positive, got {args.duration:g}")
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
-    from link.compensation import parse_compensation
+    return values
 
-    kinds = list(dict.fromkeys(parse_compensation(c).spec for c in args.compensation.split(",")))
-    tol = load_tolerances(args.tolerances, dict(parse_override(t) for t in args.tolerance))
-    options = parse_options(args.option)
-    out: Path = args.out
-    plan = plan_sweep(
-        args.config, values, out, profile=args.profile, configs_file=args.configs_file
-    )
-    runs_dir = out / "runs"
-    delayed = [p for p in plan.points if p.link != "none"]
+
+def _jobs(
+    args: argparse.Namespace, plan: SweepPlan, kinds: list[str], options: Any, runs_dir: Path
+) -> list[Job]:
+    """The baseline once, then every delayed point ``--repeat`` times per compensation."""
 
     def job(config: str, seed: int, comp: str) -> Job:
         return Job(
@@ -98,6 +119,7 @@ def main(args: argparse.Namespace) -> int:
             compensation=comp,
         )
 
+    delayed = [p for p in plan.points if p.link != "none"]
     jobs = [job(plan.baseline.config, args.seed, "none")]
     jobs += [
         job(p.config, args.seed + k, comp)
@@ -105,25 +127,39 @@ def main(args: argparse.Namespace) -> int:
         for p in delayed
         for k in range(args.repeat)
     ]
+    return jobs
 
-    def progress(done: int, total: int, job: Job, result: tuple[str, str | None]) -> None:
-        note = f": {result[1]}" if result[1] else ""
-        print(f"sweep: {done}/{total} {job.config} seed {job.seed}{note}", file=sys.stderr)
 
-    results = run_jobs(jobs, scheduler=args.scheduler, workers=args.workers, progress=progress)
-    ran: dict[tuple[str, str], list] = {}
+Ran = dict[tuple[str, str], list["StoredRun"]]
+"""(configuration, compensation) -> its stored runs."""
+
+
+def _collect(jobs: list[Job], results: list[tuple[str, str | None]]) -> Ran:
+    """(configuration, compensation) -> its stored runs; a job that did not run is said."""
+    from store import load_run
+
+    ran: Ran = {}
     for j, (path, error) in zip(jobs, results, strict=True):
         if path:
             ran.setdefault((j.config, j.compensation), []).append(load_run(Path(path)))
         elif error:
             print(f"sweep: {j.config}: not run: {error}", file=sys.stderr)
+    return ran
+
+
+def _curves(
+    args: argparse.Namespace, plan: SweepPlan, kinds: list[str], ran: Ran, tol: Tolerances
+) -> dict[str, Curve]:
+    """Per compensation, the transparency–delay curve against the zero-delay baseline."""
+    from analysis.curve import build_curve
+
     baseline_runs = ran.get((plan.baseline.config, "none"))
     if not baseline_runs or baseline_runs[0].status != "complete":
         raise ConfigError(f"the zero-delay baseline {plan.baseline.config} did not complete")
     baseline = baseline_runs[0]
     have = set(baseline.table("signals").columns)
     signals = args.signals or [s for s in SIGNALS if s in have]
-    curves = {
+    return {
         comp: build_curve(
             baseline,
             [
@@ -135,11 +171,17 @@ def main(args: argparse.Namespace) -> int:
         )
         for comp in kinds
     }
+
+
+def _publish(curves: dict[str, Curve], out: Path, args: argparse.Namespace) -> Path:
+    """``out/report/`` written whole (staged, then renamed); returns the Markdown's path."""
+    from console.sweep_report import write_report
+    from store.files import publish_dir
+
     final = out / "report"
     with tempfile.TemporaryDirectory(dir=out, prefix=".report-") as tmp:
         staging = Path(tmp) / "report"
         staging.mkdir()
         md = write_report(curves, staging, config=args.config, profile=args.profile)
         publish_dir(staging, final)
-    print(final / md.name)
-    return 0
+    return final / md.name
