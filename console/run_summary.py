@@ -38,7 +38,7 @@ class RunSummary:
     @property
     def status_text(self) -> str:
         """complete, stopped (by the operator, in order), aborted, ..."""
-        from console.tui.live import display_status
+        from console.run_status import display_status
 
         return display_status(self.status, self.reason)
 

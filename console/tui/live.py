@@ -17,17 +17,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from console.overlay import DEVIATION_SIGNALS, Baseline, DeviationTracker
+from console.run_status import display_status
+from console.tui.live_link import WINDOW_S, LinkView, LogLine, RttStats
 from sim.units import KMH_PER_MPS
 
 if TYPE_CHECKING:
     from link.run import SampleBatch
 
-WINDOW_S = 60.0
-"""Seconds of signal history the live plots show."""
 WLTP_EVENT = "WLTP trace left"
 """How a run's live trace check words a band violation (link/directrun.py, sim/wltp.py)."""
-SPIKE_MIN_S = 0.05
-"""A roundtrip delay counts as a spike above max(3 × median, median + 50 ms)."""
 LATE_S = 0.001
 """A real-time exchange that starts more than one model step late is late (as the nodes count)."""
 
@@ -61,55 +59,6 @@ INGESTED = tuple(dict.fromkeys((*PLOTTED, *COUPLING, *EVERY)))
 
 
 @dataclass
-class LogLine:
-    level: str
-    text: str
-    sim_time_s: float
-
-
-@dataclass
-class RttStats:
-    current_s: float | None = None
-    mean_s: float | None = None
-    p99_s: float | None = None
-    received: int = 0
-    lost: int = 0
-
-    @property
-    def loss_pct(self) -> float:
-        total = self.received + self.lost
-        return 100.0 * self.lost / total if total else 0.0
-
-
-class RttHistogram:
-    """Quantiles of all roundtrip delays so far in constant time per update.
-
-    Log-spaced bins from 1 µs to 100 s, 1.5 % wide: a p99 to within 1.5 % is plenty on a
-    screen, and sorting 180,001 values at every update would take the run's time.
-    """
-
-    EDGES = np.geomspace(1e-6, 100.0, 1201)
-
-    def __init__(self) -> None:
-        self.counts = np.zeros(len(self.EDGES) + 1, dtype=np.int64)
-
-    def add(self, values: np.ndarray) -> None:
-        bins = np.searchsorted(self.EDGES, values, side="right")
-        self.counts += np.bincount(bins, minlength=len(self.counts))
-
-    def quantile(self, q: float) -> float | None:
-        n = int(self.counts.sum())
-        if n == 0:
-            return None
-        k = int(np.searchsorted(np.cumsum(self.counts), q * n))
-        if k == 0:
-            return 0.0  # below 1 µs: a direct coupling
-        if k >= len(self.EDGES):
-            return float(self.EDGES[-1])
-        return float(np.sqrt(self.EDGES[k - 1] * self.EDGES[k]))  # the bin's geometric centre
-
-
-@dataclass
 class LiveModel:
     """What the console knows about the current (or last) run."""
 
@@ -129,7 +78,8 @@ class LiveModel:
     clock: Callable[[], float] = time.monotonic
     newest_arrival: float | None = None
     """Clock time at which the newest ingested batch reached the observer."""
-    rtt: RttStats = field(default_factory=RttStats)
+    link: LinkView = field(default_factory=LinkView)
+    """Roundtrip statistics, the roundtrip plot window, link spikes."""
     networked: bool = False
     """The modules talk over a link (else both run in one process)."""
     has_bench: bool = False
@@ -149,13 +99,7 @@ class LiveModel:
     health: dict[str, float] = field(default_factory=dict)
     bench: dict[str, float] = field(default_factory=dict)
     violations: int = 0
-    spikes: int = 0
     _window: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    _rtt_window: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
-    """Networked runs: (send time, roundtrip) of the echoed packets in the plot window."""
-    _rtt_hist: RttHistogram = field(default_factory=RttHistogram, repr=False)
-    _rtt_sum: float = 0.0
-    _in_spike: bool = False
 
     # -- lifecycle ------------------------------------------------------------------------
     def begin(
@@ -206,22 +150,16 @@ class LiveModel:
                 self.health[f"{node} overruns"] = float(h.get("overruns", 0))
 
     def link_summary(self, summary: object) -> None:
-        """At the end, the roundtrip statistics of run.json (they also count the packets that
-        never came back, which the live stream cannot); the newest live value is kept."""
-        if not isinstance(summary, dict):
-            return
+        """At the end, the roundtrip statistics of run.json (``LinkView.summary``)."""
+        self.link.summary(summary)
 
-        def num(key: str) -> float | None:
-            v = summary.get(key)
-            return float(v) if isinstance(v, int | float) else None
+    @property
+    def rtt(self) -> RttStats:
+        return self.link.rtt
 
-        self.rtt = RttStats(
-            current_s=self.rtt.current_s,
-            mean_s=num("mean_s"),
-            p99_s=num("p99_s"),
-            received=int(num("received") or 0),
-            lost=int(num("lost") or 0),
-        )
+    @property
+    def spikes(self) -> int:
+        return self.link.spikes
 
     @property
     def active(self) -> bool:
@@ -299,8 +237,8 @@ class LiveModel:
 
     def series(self, name: str) -> tuple[np.ndarray, np.ndarray] | None:
         """(time_s, values) of ``name`` in the plot window, or ``None`` if the run lacks it."""
-        if name == "rtt_s" and self._rtt_window is not None:
-            return self._rtt_window
+        if name == "rtt_s" and self.link.window is not None:
+            return self.link.window
         if name not in self._window:
             return None
         return self._window["time_s"], self._window[name]
@@ -351,7 +289,7 @@ class LiveModel:
         if self.deviation is not None:
             self.deviation.add(t, cols)
         if "rtt_s" in cols:
-            lines += self._ingest_rtt(t, cols["rtt_s"], cols.get("link_lost"))
+            lines += self.link.ingest(t, cols["rtt_s"], cols.get("link_lost"))
         for name, v in last.items():
             if name.startswith(("health_", "loop_")):
                 self.health[name] = float(v[-1])
@@ -367,8 +305,8 @@ class LiveModel:
             if not len(b.time_s):
                 continue
             if "rtt_s" in b.columns:
-                lines += self._ingest_rtt(b.time_s, b.columns["rtt_s"], None)
-                self._append_rtt_window(b.time_s, np.asarray(b.columns["rtt_s"], dtype=float))
+                lines += self.link.ingest(b.time_s, b.columns["rtt_s"], None)
+                self.link.append_window(b.time_s, np.asarray(b.columns["rtt_s"], dtype=float))
             for name, values in b.columns.items():
                 if name.startswith("health_") and name.endswith("_lateness_s"):
                     node = name.removeprefix("health_").removesuffix("_lateness_s")
@@ -378,15 +316,6 @@ class LiveModel:
                     self.health[f"{node} worst ms"] = round(worst, 1)
         return lines
 
-    def _append_rtt_window(self, t: np.ndarray, rtt: np.ndarray) -> None:
-        if self._rtt_window is not None:
-            t = np.concatenate([self._rtt_window[0], t])
-            rtt = np.concatenate([self._rtt_window[1], rtt])
-        order = np.argsort(t, kind="stable")  # echoes of several nodes' batches interleave
-        t, rtt = t[order], rtt[order]
-        keep = t >= t[-1] - WINDOW_S
-        self._rtt_window = (t[keep], rtt[keep])
-
     def _append_window(self, t: np.ndarray, cols: dict[str, np.ndarray]) -> None:
         new = {"time_s": t, **cols}
         old = self._window
@@ -394,46 +323,3 @@ class LiveModel:
             new = {k: np.concatenate([old[k], v]) for k, v in new.items()}
         keep = new["time_s"] >= new["time_s"][-1] - WINDOW_S
         self._window = {k: v[keep] for k, v in new.items()}
-
-    def _ingest_rtt(
-        self, t: np.ndarray, rtt: np.ndarray, lost_flags: np.ndarray | None
-    ) -> list[LogLine]:
-        rtt = np.asarray(rtt, dtype=float)
-        lost = ~np.isfinite(rtt)
-        if lost_flags is not None:
-            lost |= np.asarray(lost_flags) > 0
-        got = rtt[~lost]
-        self.rtt.lost += int(lost.sum())
-        self.rtt.received += len(got)
-        if not len(got):
-            return []
-        self._rtt_hist.add(got)
-        self._rtt_sum += float(got.sum())
-        self.rtt.current_s = float(got[-1])
-        self.rtt.mean_s = self._rtt_sum / self.rtt.received
-        self.rtt.p99_s = self._rtt_hist.quantile(0.99)
-        median = self._rtt_hist.quantile(0.5) or 0.0
-        threshold = max(3 * median, median + SPIKE_MIN_S)
-        over = (rtt > threshold) & ~lost
-        starts, self._in_spike = _episode_starts(over, self._in_spike)
-        self.spikes += len(starts)
-        return [
-            LogLine("warning", f"link spike: RTT {1e3 * rtt[k]:.0f} ms", float(t[k]))
-            for k in starts
-        ]
-
-
-def display_status(status: str, reason: str | None) -> str:
-    """A run's status as the operator tells it: an aborted run that the operator (or Ctrl-C,
-    or closing the console) stopped in order is *stopped*, a run cut short otherwise *aborted*."""
-    if status == "aborted" and (reason or "").startswith(("stopped", "interrupted")):
-        return "stopped"
-    return status
-
-
-def _episode_starts(flags: np.ndarray, was_on: bool) -> tuple[list[int], bool]:
-    """Indices where ``flags`` turns on (continuing from ``was_on``), and the final state."""
-    if not len(flags):
-        return [], was_on
-    prev = np.concatenate([[was_on], flags[:-1]])
-    return [int(k) for k in np.flatnonzero(flags & ~prev)], bool(flags[-1])

@@ -21,7 +21,7 @@ from textual.notifications import SeverityLevel
 
 from console.tui.base import ConsoleBase
 from console.tui.dialogs import ConfirmScreen, MarkerScreen
-from console.tui.live import LogLine
+from console.tui.live_link import LogLine
 from console.tui.live_pane import Plot
 from console.tui.messages import RunFinished, RunStarted, RunUpdated
 from console.tui.observer import TuiObserver

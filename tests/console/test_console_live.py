@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from console.tui.live import LiveModel, RttHistogram
+from console.tui.live import LiveModel
+from console.tui.live_link import RttHistogram
 from console.tui.messages import RunStarted, RunUpdated
 from console.tui.observer import TuiObserver
 from link.run import SampleBatch
