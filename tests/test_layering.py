@@ -231,3 +231,16 @@ def test_test_helpers_are_imported_one_way() -> None:
             if name.split(".")[0] in helpers:
                 found.append(f"{path.relative_to(ROOT)}:{line} imports {name}")
     assert found == []
+
+
+def test_only_the_tui_command_imports_the_tui() -> None:
+    """Headless commands (``runs list``, ``compare``, ...) never load Textual's screens."""
+    found = []
+    for path in sorted((ROOT / "console").rglob("*.py")):
+        rel = path.relative_to(ROOT)
+        if rel.parts[1] == "tui" or rel == Path("console/commands/tui.py"):
+            continue
+        for line, name in imported_modules(path.read_text(encoding="utf-8"), "console.x"):
+            if name == "console.tui" or name.startswith("console.tui."):
+                found.append(f"{rel}:{line} imports {name}")
+    assert found == []
