@@ -112,22 +112,10 @@ class RunControl(ConsoleBase):
         if self.model.active:
             self.notify("a run is already going: stop it first (t)", severity="warning")
             return
-        try:
-            request = self.setup_pane.request()
-            if request.viewer == SERVE:
-                request = replace(request, viewer=self._served_viewer().grpc_url)
-            recorder = self.recorder_factory(request)
-        except XilbenchError as err:
-            self.notify(str(err), title="Cannot start", severity="error", timeout=10)
+        prepared = self._prepare_request()
+        if prepared is None:
             return
-        except Exception as err:  # a bug; the operator still gets words, and nothing is written
-            self.notify(
-                f"the run was not started: {str(err).strip() or type(err).__name__}",
-                title="Cannot start",
-                severity="error",
-                timeout=10,
-            )
-            return
+        request, recorder = prepared
         cfg = self.configs[request.config]
         nodes = {"I+II": "in-process"} if cfg.coupling == "direct" else {}
         from console.overlay import load_baseline
@@ -158,6 +146,34 @@ class RunControl(ConsoleBase):
         self._held_lines = []
         self._markers = 0
         self.action_tab("live")
+        self.live_pane.show(self.model, self._start_lines(request, baseline_note))
+        self.refresh_bindings()
+        observers = [self.observer] if recorder is None else [self.observer, recorder]
+        # Start the run once the Live tab is on screen: its first layout and paint then do
+        # not compete with the run's first seconds.
+        self.call_after_refresh(self._run, request, FanOut(*observers), self.stop_event)
+
+    def _prepare_request(self) -> tuple[RunRequest, RunObserver | None] | None:
+        """The Setup pane's request and its recorder, or None after telling the operator why
+        not (nothing is written then)."""
+        try:
+            request = self.setup_pane.request()
+            if request.viewer == SERVE:
+                request = replace(request, viewer=self._served_viewer().grpc_url)
+            return request, self.recorder_factory(request)
+        except XilbenchError as err:
+            self.notify(str(err), title="Cannot start", severity="error", timeout=10)
+        except Exception as err:  # a bug; the operator still gets words, and nothing is written
+            self.notify(
+                f"the run was not started: {str(err).strip() or type(err).__name__}",
+                title="Cannot start",
+                severity="error",
+                timeout=10,
+            )
+        return None
+
+    def _start_lines(self, request: RunRequest, baseline_note: str) -> list[LogLine]:
+        """The event log's first lines: what starts, its baseline, where it streams."""
         lines = [
             LogLine("info", f"starting {request.config} ({request.mode})", 0.0),
             LogLine("info", baseline_note, 0.0),
@@ -166,12 +182,7 @@ class RunControl(ConsoleBase):
             lines.append(LogLine("info", f"Rerun web viewer: {self.viewer_server.web_url}", 0.0))
         elif request.viewer:
             lines.append(LogLine("info", f"streaming to Rerun viewer {request.viewer}", 0.0))
-        self.live_pane.show(self.model, lines)
-        self.refresh_bindings()
-        observers = [self.observer] if recorder is None else [self.observer, recorder]
-        # Start the run once the Live tab is on screen: its first layout and paint then do
-        # not compete with the run's first seconds.
-        self.call_after_refresh(self._run, request, FanOut(*observers), self.stop_event)
+        return lines
 
     def _served_viewer(self) -> ViewerServer:
         """The loopback web viewer, started on first use and stopped when the console exits."""
