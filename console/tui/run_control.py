@@ -19,12 +19,11 @@ from typing import TYPE_CHECKING
 from textual import work
 from textual.notifications import SeverityLevel
 
-from console.tui.base import ConsoleBase
-from console.tui.dialogs import ConfirmScreen, MarkerScreen
 from console.tui.live_link import LogLine
 from console.tui.live_pane import Plot
 from console.tui.messages import RunFinished, RunStarted, RunUpdated
 from console.tui.observer import TuiObserver
+from console.tui.run_stop import RunStopping
 from sim.errors import RunAbortedError, XilbenchError
 
 if TYPE_CHECKING:
@@ -36,7 +35,6 @@ RecorderFactory = Callable[["RunRequest"], "RunObserver | None"]
 
 SERVE = "serve"
 """The viewer option that serves a web viewer on 127.0.0.1 for the console's lifetime."""
-QUIT_REASON = "stopped by operator (console closed)"
 ACCELERATED_UPDATE_S = 0.5
 """Accelerated runs: readouts at most twice a second (in real time ``update_interval_s``)."""
 ACCELERATED_PLOT_SHARE = 0.05
@@ -45,8 +43,6 @@ of the wall time: a redraw of six plots takes ~0.1 s of the interpreter the run 
 FIRST_PLOT_COST_S = 0.1
 """What a redraw of the plots is taken to cost until one has been measured: the console's
 first accelerated run (often over in about a second) then redraws no sooner than 2 s in."""
-STOP_WAIT_S = 60.0
-"""How long closing the console waits for a run's orderly stop before it gives up on it."""
 
 
 def default_recorder(request: RunRequest) -> RunObserver | None:
@@ -81,7 +77,7 @@ def _motors(preset: str) -> int:
         return 1
 
 
-class RunControl(ConsoleBase):
+class RunControl(RunStopping):
     """The run-control part of the console (a base of ``XilbenchApp``)."""
 
     run_fn: RunFn
@@ -224,91 +220,6 @@ class RunControl(ConsoleBase):
         except XilbenchError as err:
             meta, status, reason = {}, "failed", str(err)
         self.post_message(RunFinished(status, reason, path=path, meta=meta))
-
-    # -- stop, abort, quit ----------------------------------------------------------------
-    def action_stop(self) -> None:
-        if not self.model.active or self.stop_event is None:
-            self.notify("no run is going", severity="warning")
-            return
-        self._request_stop("stopped by operator", "info", "stop requested by operator")
-
-    def _request_stop(self, reason: str, level: str, text: str) -> None:
-        assert self.stop_event is not None
-        if self.model.state != "stopping":
-            self.model.state = "stopping"
-            self._operator_event(level, text)
-        self.stop_event.request(reason)
-        self.live_pane.show(self.model, [], plots=False)
-
-    def action_abort(self) -> None:
-        if not self.model.active:
-            self.notify("no run is going", severity="warning")
-            return
-
-        def answered(yes: bool | None) -> None:
-            if yes and self.stop_event is not None and self.model.active:
-                self._request_stop("aborted by operator", "error", "run aborted by operator")
-
-        self.push_screen(ConfirmScreen("Abort the run now? Its data so far is kept."), answered)
-
-    def action_quit_console(self) -> None:
-        """``q`` / Ctrl-C: quit at once when idle; during a run ask, stop in order, then quit."""
-        if isinstance(self.screen, ConfirmScreen):
-            return
-        if not self.model.active:
-            self.exit()
-            return
-        if self.quit_after_run:
-            self.notify("stopping the run; the console closes when it has stopped")
-            return
-
-        def answered(yes: bool | None) -> None:
-            if yes and self.stop_event is not None and self.model.active:
-                self.quit_after_run = True
-                self._request_stop(QUIT_REASON, "info", "console closing: stopping the run")
-                self.notify("stopping the run in order; the console closes when it has stopped")
-
-        self.push_screen(
-            ConfirmScreen(
-                "A run is going. Stop it in order (bench to zero torque, data kept) and quit?"
-            ),
-            answered,
-        )
-
-    def on_unmount(self) -> None:
-        # However the console ends, a run it started does not run on without it.
-        if self.model.active and self.stop_event is not None:
-            self.stop_event.request(QUIT_REASON)
-            if self._run_thread is not None and self._run_thread is not threading.current_thread():
-                self._run_thread.join(STOP_WAIT_S)
-        if self.viewer_server is not None:
-            self.viewer_server.stop()
-            self.viewer_server = None
-
-    # -- markers --------------------------------------------------------------------------
-    def action_marker(self) -> None:
-        if not self.model.active:
-            self.notify("markers go into a running run's recording", severity="warning")
-            return
-        at = self.model.sim_time_s  # where the operator pressed m, not where the text ends
-
-        def answered(text: str | None) -> None:
-            if text is None:
-                return
-            self._markers += 1
-            label = f"operator marker {self._markers}" + (f": {text}" if text else "")
-            self._operator_event("info", label, at)
-
-        self.push_screen(MarkerScreen(at), answered)
-
-    def _operator_event(self, level: str, text: str, at: float | None = None) -> None:
-        """Into the log pane and, at the current sim time, into the Rerun recording."""
-        t = self.model.sim_time_s if at is None else at
-        mark = getattr(self.recorder, "mark", None)
-        if mark is not None:
-            mark(level, text, t)
-        lines, self._held_lines = [*self._held_lines, LogLine(level, text, t)], []
-        self.live_pane.show(self.model, lines, plots=False)
 
     def paced(self, mode: str) -> bool:
         """Whether a run in ``mode`` goes at the wall clock's pace (its screen then follows
