@@ -1,8 +1,10 @@
 """Opening a python-can bus by interface name and channel, and logging its traffic.
 
 Any python-can interface works: ``socketcan``, ``pcan``, ``vector``, ``kvaser`` in a lab;
-``virtual`` within one process; ``remote`` (python-can-remote, channel ``ws://host:port/``)
-across processes. Every failure becomes a ``BenchError`` that names the interface and channel.
+``virtual`` within one process; ``unix`` (the embedded bench's bridge, ``hw.unix_bridge``:
+channel = the path of its socket, reachable by this user only) across processes;
+``remote`` (python-can-remote, channel ``ws://host:port/``) for a site's own server.
+Every failure becomes a ``BenchError`` that names the interface and channel.
 ``udp_multicast`` is refused: it sends to the machine's network interface, not loopback.
 """
 
@@ -19,6 +21,8 @@ import can
 
 from sim.errors import BenchError, ConfigError
 
+BRIDGE_INTERFACE = "unix"
+"""The embedded bench's Unix-socket bridge (``hw.unix_bridge``; the same name there)."""
 DEFAULT_BITRATE = 500_000
 """Bit rate of the MiniHiL bus [bit/s]."""
 LOG_SUFFIXES = (".blf", ".asc")
@@ -29,9 +33,9 @@ class BusSpec:
     """Where the bench is: a python-can interface and channel."""
 
     interface: str = "virtual"
-    """python-can interface name (``virtual``, ``remote``, ``socketcan``, ``pcan``, ...)."""
+    """python-can interface name (``virtual``, ``unix``, ``remote``, ``socketcan``, ...)."""
     channel: str = "minihil"
-    """Channel of that interface (``can0``, ``PCAN_USBBUS1``, ``ws://127.0.0.1:PORT/``, ...)."""
+    """Channel of that interface (``can0``, ``PCAN_USBBUS1``, a socket path, ``ws://...``)."""
     bitrate: int = DEFAULT_BITRATE
     """Bit rate [bit/s]."""
     options: dict[str, Any] = field(default_factory=dict)
@@ -52,16 +56,19 @@ def open_bus(spec: BusSpec) -> can.BusABC:
             f"{spec.describe()}: udp_multicast leaves this machine over its network interface; "
             "use 'remote' (python-can-remote on 127.0.0.1) to cross processes"
         )
-    if spec.interface not in can.VALID_INTERFACES:
-        raise BenchError(
-            f"{spec.describe()}: unknown interface "
-            f"(known: {', '.join(sorted(can.VALID_INTERFACES))})"
-        )
+    if spec.interface != BRIDGE_INTERFACE and spec.interface not in can.VALID_INTERFACES:
+        known = sorted({*can.VALID_INTERFACES, BRIDGE_INTERFACE})
+        raise BenchError(f"{spec.describe()}: unknown interface (known: {', '.join(known)})")
     kwargs: dict[str, Any] = dict(spec.options)
     if spec.interface == "virtual":
         # The virtual bus has no bit timing; passing one is harmless but say what we use.
         kwargs.setdefault("receive_own_messages", False)
     try:
+        if spec.interface == BRIDGE_INTERFACE:
+            from hw.unix_bridge import UnixBridgeBus  # loads python-can-remote only when used
+
+            bus: can.BusABC = UnixBridgeBus(spec.channel, bitrate=spec.bitrate, **kwargs)
+            return bus
         return can.Bus(
             interface=spec.interface, channel=spec.channel, bitrate=spec.bitrate, **kwargs
         )

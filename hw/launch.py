@@ -1,9 +1,10 @@
 """Start the embedded bench: the software bench on a CAN bus of its own.
 
 ``embedded_bench()`` is what a real-time ``xilbench run B1`` uses when no CAN adapter is given:
-a python-can-remote server on 127.0.0.1 (a free port) bridging a ``virtual`` bus, and the
-bench emulator (``python -m hw.service``) as its own process on that server, so that its
-watchdog outlives a dead node. Both are stopped (SIGTERM, then SIGKILL after a grace period)
+a bridge (``hw.unix_bridge``: python-can-remote's protocol on a Unix socket in a private 0700
+folder, for this user only) relaying a ``virtual`` bus, and the bench emulator
+(``python -m hw.service``) as its own process on that bridge, so that its watchdog outlives a
+dead node. Both are stopped (SIGTERM, then SIGKILL after a grace period)
 when the context ends, even on errors.
 
 ``lockstep_bench()`` is the software bench in virtual time (accelerated runs): the emulator on
@@ -21,7 +22,6 @@ import os
 import socket
 import subprocess
 import sys
-import tempfile
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
@@ -29,11 +29,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO, Any
 
-from hw.bus import DEFAULT_BITRATE, BusSpec, open_bus
+from hw.bus import BRIDGE_INTERFACE, DEFAULT_BITRATE, BusSpec, open_bus
 from hw.client import DEFAULT_CLIENT, BenchDrivetrain, ClientConfig
 from hw.die_with_parent import REALTIME_FLAG
 from hw.emulator import DEFAULT_WATCHDOG_S, EmulatorConfig
-from hw.ports import LOOPBACK, free_port
+from hw.private_tmp import PrivateTmpError, make_private_dir, remove_private_dir, temporary_file
 from hw.scaling import BenchScaling, VehicleMotorRating, derive_scaling
 from hw.service import READY_LINE, LockstepPump
 from sim.errors import BenchError
@@ -44,19 +44,25 @@ LOCKSTEP_NEEDS_SOFTWARE_BENCH = (
     "built-in software bench (no --can-interface), or use --mode realtime"
 )
 STOP_GRACE_S = 5.0
+SOCKET_NAME = "can.sock"
+MAX_SOCKET_PATH = 107
+"""Longest path a Unix socket may have on Linux (``sun_path`` is 108 bytes with its NUL)."""
 
 
-def _wait_for_port(proc: subprocess.Popen[bytes], host: str, port: int, timeout_s: float) -> None:
+def _wait_for_socket(proc: subprocess.Popen[bytes], path: Path, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if proc.poll() is not None:
-            raise BenchError(
-                f"python-can-remote server on {host}:{port} exited with status {proc.returncode}"
-            )
-        with contextlib.suppress(OSError), socket.create_connection((host, port), timeout=0.2):
+            raise BenchError(f"bench bridge on {path} exited with status {proc.returncode}")
+        with (
+            contextlib.suppress(OSError),
+            socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as probe,
+        ):
+            probe.settimeout(0.2)
+            probe.connect(str(path))
             return
         time.sleep(0.05)
-    raise BenchError(f"python-can-remote server on {host}:{port} not listening after {timeout_s} s")
+    raise BenchError(f"bench bridge on {path} not listening after {timeout_s} s")
 
 
 def stop_process(proc: subprocess.Popen[bytes], grace_s: float = STOP_GRACE_S) -> int:
@@ -88,47 +94,70 @@ def _child_env() -> dict[str, str]:
 
 
 @dataclass(frozen=True)
-class RemoteServer:
-    """A running python-can-remote server."""
+class BridgeServer:
+    """A running bench bridge (``hw.unix_bridge``) on a Unix socket only this user can reach."""
 
-    url: str
-    """``ws://127.0.0.1:PORT/``, the channel of the ``remote`` interface."""
+    path: Path
+    """The socket, in a fresh 0700 folder of the per-user private temporary folder."""
     pid: int
+
+    def spec(self, bitrate: int = DEFAULT_BITRATE) -> BusSpec:
+        """The bus of this bridge, for ``open_bus`` (and the emulator's command line)."""
+        return BusSpec(interface=BRIDGE_INTERFACE, channel=str(self.path), bitrate=bitrate)
+
+
+def _socket_path() -> tuple[Path, Path]:
+    """A fresh private folder and the socket path in it (``BenchError`` if too long)."""
+    try:
+        folder = make_private_dir("bench-")
+    except (PrivateTmpError, OSError) as err:
+        raise BenchError(f"cannot make a private folder for the bench bridge: {err}") from err
+    path = folder / SOCKET_NAME
+    if len(os.fsencode(path)) > MAX_SOCKET_PATH:
+        remove_private_dir(folder)
+        raise BenchError(
+            f"{path}: longer than a Unix socket path may be ({MAX_SOCKET_PATH} bytes); "
+            "set TMPDIR to a shorter folder"
+        )
+    return folder, path
 
 
 @contextlib.contextmanager
-def remote_server(
-    port: int | None = None,
+def bridge_server(
     *,
     bitrate: int = DEFAULT_BITRATE,
     log_path: Path | None = None,
     realtime: bool = False,
-) -> Iterator[RemoteServer]:
-    """A python-can-remote server on 127.0.0.1 over a ``virtual`` bus (``realtime``: its
-    process in a real-time scheduling class where permitted, as the emulator's)."""
-    port = free_port() if port is None else port
+) -> Iterator[BridgeServer]:
+    """The bench bridge over a ``virtual`` bus on a private Unix socket, removed at the end
+    (``realtime``: its process in a real-time scheduling class where permitted, as the
+    emulator's). The socket's path is on the bridge's and the emulator's command lines (``ps``
+    shows it to everyone): harmless, its folder is 0700 and the bridge checks the peer's uid.
+    """
+    folder, path = _socket_path()
     cmd = [
-        sys.executable, "-m", "can_remote", "--interface=virtual", "--channel=0",
-        f"--bitrate={bitrate}", "--host", LOOPBACK, "--port", str(port),
+        sys.executable, "-m", "hw.unix_bridge", "--socket", str(path), f"--bitrate={bitrate}",
     ]  # fmt: skip
-    # The server logs every connection at DEBUG; keep it out of the operator's terminal.
-    sink: IO[bytes] | int = open(log_path, "wb") if log_path else subprocess.DEVNULL
+    # The bridge logs every connection; keep it out of the operator's terminal.
+    sink: IO[bytes] | int = subprocess.DEVNULL
     try:
+        sink = open(log_path, "wb") if log_path else subprocess.DEVNULL
         proc = subprocess.Popen(
-            _with_parent(cmd, realtime),
-            stdout=sink,
-            stderr=subprocess.STDOUT,
-            env=_child_env(),
+            _with_parent(cmd, realtime), stdout=sink, stderr=subprocess.STDOUT, env=_child_env()
         )
     except OSError as err:
-        raise BenchError(f"cannot start python-can-remote on {LOOPBACK}:{port}: {err}") from err
+        if not isinstance(sink, int):
+            sink.close()
+        remove_private_dir(folder)
+        raise BenchError(f"cannot start the bench bridge on {path}: {err}") from err
     try:
-        _wait_for_port(proc, LOOPBACK, port, STARTUP_TIMEOUT_S)
-        yield RemoteServer(url=f"ws://{LOOPBACK}:{port}/", pid=proc.pid)
+        _wait_for_socket(proc, path, STARTUP_TIMEOUT_S)
+        yield BridgeServer(path=path, pid=proc.pid)
     finally:
         stop_process(proc)
         if not isinstance(sink, int):
             sink.close()
+        remove_private_dir(folder)
 
 
 def emulator_command(
@@ -164,7 +193,10 @@ def emulator_process(
         *extra_args,
     ]
     # stderr goes to a file, not a pipe: nobody drains a pipe while the run goes on.
-    errors = open(stderr_path, "w+b") if stderr_path else tempfile.TemporaryFile()
+    try:
+        errors = open(stderr_path, "w+b") if stderr_path else temporary_file()
+    except (PrivateTmpError, OSError) as err:
+        raise BenchError(f"cannot start the bench emulator on {spec.describe()}: {err}") from err
     try:
         proc = subprocess.Popen(
             # In real time the bench's frames keep their period on a busy machine; in lock
@@ -199,8 +231,9 @@ class EmbeddedBench:
     """The running embedded bench: where the client connects."""
 
     spec: BusSpec
-    """Bus of the bench (``remote`` on the loopback server)."""
-    server_url: str
+    """Bus of the bench (``unix``: the bridge's socket)."""
+    server_path: Path
+    """The bridge's socket (in a 0700 folder: this user's processes only)."""
     server_pid: int
     emulator_pid: int
 
@@ -216,13 +249,13 @@ def embedded_bench(
     emulator_log: Path | None = None,
     lockstep: bool = False,
 ) -> Iterator[EmbeddedBench]:
-    """python-can-remote server + bench emulator on 127.0.0.1, stopped when the block ends.
+    """Bench bridge + bench emulator on a private Unix socket, stopped when the block ends.
 
     ``emulator_log`` keeps the emulator's standard error (its fault reports) in a file;
     ``lockstep`` starts it in virtual time.
     """
-    with remote_server(bitrate=bitrate, log_path=server_log, realtime=not lockstep) as server:
-        spec = BusSpec(interface="remote", channel=server.url, bitrate=bitrate)
+    with bridge_server(bitrate=bitrate, log_path=server_log, realtime=not lockstep) as server:
+        spec = server.spec(bitrate)
         with emulator_process(
             spec,
             timeout_ms=timeout_ms,
@@ -232,7 +265,7 @@ def embedded_bench(
             lockstep=lockstep,
         ) as proc:
             yield EmbeddedBench(
-                spec=spec, server_url=server.url, server_pid=server.pid, emulator_pid=proc.pid
+                spec=spec, server_path=server.path, server_pid=server.pid, emulator_pid=proc.pid
             )
 
 

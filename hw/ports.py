@@ -4,11 +4,11 @@ python-can-remote server, local Zenoh nodes, the Rerun web viewer)."""
 import fcntl
 import os
 import socket
-import tempfile
 import threading
 import time
 from collections import deque
-from pathlib import Path
+
+from hw.private_tmp import PrivateTmpUnavailableError, open_private
 
 LOOPBACK = "127.0.0.1"
 HOLD_S = 120.0
@@ -18,8 +18,21 @@ _recent: deque[int] = deque(maxlen=256)
 _lock = threading.Lock()
 
 
-def _registry() -> Path:
-    return Path(tempfile.gettempdir()) / f"xilbench-ports-{os.getuid()}"
+REGISTRY_NAME = "ports"
+"""The registry's name in the per-user private temporary folder (``hw.private_tmp``)."""
+
+
+def _open_registry() -> int:
+    """The registry, opened without following a symlink; -1 if there is none to be had.
+
+    Until 2026-12 it was ``/tmp/xilbench-ports-<uid>``, opened with ``O_CREAT`` through
+    whatever another user had planted there; that path is no longer touched. An unsafe
+    private folder (a symlink, another owner, open modes) is refused (``PrivateTmpError``).
+    """
+    try:
+        return open_private(REGISTRY_NAME, os.O_RDWR | os.O_CREAT)
+    except (OSError, PrivateTmpUnavailableError):
+        return -1  # no shared registry (read-only /tmp): this process's memory only
 
 
 def free_port(host: str = LOOPBACK) -> int:
@@ -28,13 +41,10 @@ def free_port(host: str = LOOPBACK) -> int:
     The OS may hand the same port to two binds in a row once the first socket is closed; a run
     asks for several at once (controller, node I, node II), and a sweep starts runs in parallel
     worker processes. So a port handed out recently — by this process, or by any other through
-    a small locked registry file in the temporary folder — is not given again.
+    a small locked registry file in the per-user private temporary folder — is not given again.
     """
     with _lock:
-        try:
-            fd = os.open(_registry(), os.O_RDWR | os.O_CREAT, 0o600)
-        except OSError:
-            fd = -1  # no shared registry (read-only /tmp): this process's memory only
+        fd = _open_registry()
         try:
             if fd >= 0:
                 fcntl.flock(fd, fcntl.LOCK_EX)

@@ -83,8 +83,8 @@ def open_bench(plan: RunPlan, options: BenchOptions, log: Callable[[str], None])
     bench = session.bench
     if bench is not None:
         log(
-            f"embedded software bench on {bench.server_url}: "
-            f"can_remote server pid {bench.server_pid}, emulator pid {bench.emulator_pid}"
+            f"embedded software bench on {bench.server_path}: "
+            f"bridge pid {bench.server_pid}, emulator pid {bench.emulator_pid}"
         )
     log(f"bench connected on {session.drivetrain.spec.describe()}")
     return session

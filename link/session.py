@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import os
 import sys
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -27,6 +26,7 @@ from typing import Any, Literal
 import zenoh
 
 from hw.ports import free_port
+from hw.private_tmp import make_private_file
 from sim.errors import ConfigError, LinkError
 
 __all__ = [
@@ -218,10 +218,10 @@ class _DictionaryFile:
     def __enter__(self) -> Path | None:
         if self.auth is None or not self.auth.dictionary:
             return None
-        fd, name = tempfile.mkstemp(prefix="xil-usr-", suffix=".txt")  # mode 0600
+        # 0600, O_EXCL, in the per-user 0700 folder: no other user can see or plant the name.
+        fd, self.path = make_private_file(prefix="xil-usr-", suffix=".txt")
         with os.fdopen(fd, "w") as f:
             f.writelines(f"{u}:{p}\n" for u, p in self.auth.dictionary.items())
-        self.path = Path(name)
         return self.path
 
     def __exit__(self, *exc: object) -> None:

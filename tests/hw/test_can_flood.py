@@ -1,6 +1,6 @@
 """The software bench under a flood of junk frames, on the real bus between processes.
 
-The embedded bench (python-can-remote server and the emulator, two processes on 127.0.0.1) in
+The embedded bench (its bridge and the emulator, two processes on a private Unix socket) in
 real time; a third process floods the bus with 20,000 frames/s of what the bench must ignore
 (29-bit 0x100 with a valid command payload, remote and error frames, unknown IDs). The test is
 the host: it commands the bench every 10 ms and reads its status frames on the same bus.
@@ -45,7 +45,8 @@ ESTOP_WITHIN_S = 0.020
 
 FLOODER = """
 import sys, time, can
-bus = can.Bus(interface="remote", channel=sys.argv[1], bitrate=500000)
+from hw.bus import BusSpec, open_bus
+bus = open_bus(BusSpec(interface="unix", channel=sys.argv[1]))  # the bench's own bridge
 rate, seconds = float(sys.argv[2]), float(sys.argv[3])
 junk = [
     can.Message(arbitration_id=0x100, data=bytes.fromhex(sys.argv[4]), is_extended_id=True),

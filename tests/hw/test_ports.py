@@ -4,12 +4,14 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
 from hw import ports
 from hw.ports import LOOPBACK, _read_taken, free_port
+from hw.private_tmp import private_dir
 
 CHILD = "from hw.ports import free_port\nprint(' '.join(str(free_port()) for _ in range(25)))"
 
@@ -32,9 +34,9 @@ def test_parallel_processes_never_get_the_same_port() -> None:
 
 
 def test_a_garbled_registry_is_only_a_hint(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    reg = tmp_path / "reg"
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # a private folder of its own
+    reg = private_dir() / ports.REGISTRY_NAME
     reg.write_bytes(b"junk\n70000 1\n\xff\xfe 12\n5000 abc\n")
-    monkeypatch.setattr(ports, "_registry", lambda: reg)
     p = free_port()
     fd = os.open(reg, os.O_RDWR)
     try:

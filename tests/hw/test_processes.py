@@ -1,7 +1,7 @@
-"""Bench emulator and bench client in separate processes through python-can-remote.
+"""Bench emulator and bench client in separate processes through the bench bridge.
 
-The test starts a python-can-remote server on 127.0.0.1 (a free port) and the software bench
-as its own process on it; the bench client runs in the test process. These tests run on the
+The test starts the bench bridge (python-can-remote's protocol on a private Unix socket,
+``hw.unix_bridge``) and the software bench as its own process on it; the bench client runs in the test process. These tests run on the
 wall clock, so every bound is generous: they check behaviour, not speed (benchmarks/ does that).
 """
 
@@ -24,7 +24,7 @@ from hw.launch import (
     _child_env,
     bench_drivetrain,
     embedded_bench,
-    remote_server,
+    bridge_server,
     stop_process,
 )
 from hw.protocol import CMD, STATUS_ELEC, STATUS_FRAMES, STATUS_MECH, FrameDecoder, FrameEncoder
@@ -158,11 +158,10 @@ def test_bench_faults_reach_the_operator_in_plain_words(bench: EmbeddedBench) ->
 
 
 def test_cli_emulator_stops_on_sigterm_and_the_client_reports_the_lost_bench() -> None:
-    with remote_server() as server:
-        url = server.url
-        spec = BusSpec(interface="remote", channel=url)
-        cmd = [sys.executable, "-m", "console.cli", "bench-emulator", "--interface", "remote",
-               "--channel", url, "--timeout-ms", "100", "--seed", "1"]  # fmt: skip
+    with bridge_server() as server:
+        spec = server.spec()
+        cmd = [sys.executable, "-m", "console.cli", "bench-emulator", "--interface", "unix",
+               "--channel", spec.channel, "--timeout-ms", "100", "--seed", "1"]  # fmt: skip
         proc = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=_child_env()
         )
@@ -186,10 +185,10 @@ def test_cli_emulator_stops_on_sigterm_and_the_client_reports_the_lost_bench() -
 
 
 def test_unreachable_bench_is_a_one_line_bench_error() -> None:
-    with remote_server() as server:  # a server with no bench behind it
+    with bridge_server() as server:  # a bridge with no bench behind it
         with pytest.raises(BenchError, match="does not answer"):
             BenchDrivetrain.open(
-                BusSpec(interface="remote", channel=server.url),
+                server.spec(),
                 SCALING,
                 ClientConfig(connect_timeout_s=0.5),
             )
@@ -214,8 +213,9 @@ def _alive(pid: int) -> bool:
 def test_embedded_default_starts_and_stops_both_processes() -> None:
     with bench_drivetrain(SCALING, config=CLIENT, timeout_ms=WATCHDOG_MS) as client:
         drive(client, 150.0, 20)
-        assert client.spec.interface == "remote"
-        assert client.spec.channel.startswith("ws://127.0.0.1:")
+        # The bridge's socket in a private folder (tests/hw/test_local_edge.py attacks it).
+        assert client.spec.interface == "unix"
+        assert client.spec.channel.endswith("/can.sock")
         health = client.health()
     assert health["faults_seen"] == []
     # The launcher reaped both children (no zombies, no orphans).

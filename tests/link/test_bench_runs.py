@@ -184,14 +184,15 @@ def test_embedded_bench_dies_with_its_owner() -> None:
 def test_b3_with_the_bench_at_the_remote_site(tmp_path: Path, ramp: Path) -> None:
     """Site B runs `xilbench node II --can-interface ... --can-channel ...` next to its bench
     (here: the software bench on a python-can-remote server); site A runs `xilbench run B3`."""
-    from hw.launch import embedded_bench, free_port
+    from hw.launch import embedded_bench
+    from hw.ports import free_port
 
     ep = f"tcp/127.0.0.1:{free_port()}"
     site_log = tmp_path / "site-b.blf"
     with embedded_bench() as bench:
         node = subprocess.Popen(
             [sys.executable, "-m", "link.node", "II", "--listen", ep,
-             "--can-interface", "remote", "--can-channel", bench.server_url,
+             "--can-interface", bench.spec.interface, "--can-channel", bench.spec.channel,
              "--can-log", str(site_log), "--wait", "60", "--insecure"],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         )  # fmt: skip
@@ -209,7 +210,7 @@ def test_b3_with_the_bench_at_the_remote_site(tmp_path: Path, ramp: Path) -> Non
         meta = json.loads((run / "run.json").read_text())
         assert meta["status"] == "complete" and meta["link"]["model"] == "real network"
         assert meta["bench"]["embedded"] is False
-        assert meta["bench"]["bus"]["channel"] == bench.server_url
+        assert meta["bench"]["bus"]["channel"] == bench.spec.channel
         sites = {s["module"]: s for s in meta["sites"]}
         assert sites["II"]["site"] == "remote"
         signals = pd.read_parquet(run / "signals.parquet")
