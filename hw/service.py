@@ -9,7 +9,7 @@ exchange of physics per command frame, answered at once with its status frames. 
 handling without a loop of its own is ``LockstepPump``: whoever sent a command (the client,
 in the same thread) pumps the bench's side of the bus — no thread hand-off per exchange.
 The bench's bus accepts BENCH_CMD's 11-bit ID only (``command_filter``), as a real bench's CAN
-controller does in hardware: over python-can-remote the server drops everything else before
+controller does in hardware: over the bench bridge the server drops everything else before
 it reaches the emulator's socket, so a flood of foreign traffic costs the bench nothing (what
 gets through and is not a command — remote and error frames with that ID, malformed frames —
 the emulator counts). ``--accept-all`` shows it every frame instead.
@@ -82,7 +82,7 @@ def serve(
 
     ``lockstep``: virtual time, one exchange of physics per command frame (no clock).
     ``acceptance_filter``: the bus delivers only frames with BENCH_CMD's 11-bit ID, as a real
-    bench's CAN controller would (python-can-remote's server applies it before the socket).
+    bench's CAN controller would (the bridge's server applies it before the socket).
     """
     if acceptance_filter:
         spec = replace(spec, options={**spec.options, "can_filters": command_filter()})
@@ -162,12 +162,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--interface",
         default="virtual",
-        help="python-can interface: virtual, remote, socketcan, pcan, vector, kvaser, ...",
+        help="python-can interface: virtual, unix (the bench bridge), remote, socketcan, ...",
     )
     parser.add_argument(
         "--channel",
         default="minihil",
-        help="channel of the interface (remote: ws://127.0.0.1:PORT/)",
+        help="channel of the interface (unix: the bridge's socket path; remote: ws://HOST:PORT/)",
     )
     parser.add_argument("--bitrate", type=int, default=DEFAULT_BITRATE, help="bit/s")
     parser.add_argument(

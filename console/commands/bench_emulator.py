@@ -16,8 +16,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "bench-emulator",
         help="the software MiniHiL drivetrain bench on a python-can interface",
         description="Run the software MiniHiL (two motors on one shaft, Table 7 of the paper) on "
-        "a python-can bus until SIGINT/SIGTERM. Across processes use python-can-remote: "
-        "--interface remote --channel ws://127.0.0.1:PORT/. On the wall clock by default; "
+        "a python-can bus until SIGINT/SIGTERM. Across processes use the bench bridge "
+        "(python -m hw.unix_bridge --socket PATH, this user only): --interface unix --channel "
+        "PATH; or a site's python-can-remote server: --interface remote --channel "
+        "ws://HOST:PORT/. On the wall clock by default; "
         "--lockstep for virtual time (one exchange of physics per command frame).",
     )
     service.add_arguments(p)
