@@ -100,6 +100,14 @@ def private_dir() -> Path:
         return path
 
 
+def refuse_if_unsafe() -> None:
+    """``PrivateTmpError`` if the per-user folder exists and is unsafe (before a run makes its
+    folder: the refusal is one line, nothing half-made). One that cannot be made at all (a
+    read-only temp folder) is not refused here: its users have their own fallbacks."""
+    with contextlib.suppress(PrivateTmpUnavailableError):
+        private_dir()
+
+
 def open_private(name: str, flags: int, mode: int = FILE_MODE) -> int:
     """``os.open`` of ``name`` inside the private directory, never through a symlink.
 

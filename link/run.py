@@ -14,6 +14,7 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
+from hw.private_tmp import refuse_if_unsafe
 from link.finish import finish_run
 from link.observer import (
     BATCH_SAMPLES,
@@ -65,6 +66,7 @@ def execute_run(
         from link.netrun import NetworkRun
 
         network = NetworkRun(resolved)  # checks the placement options: before any folder
+        refuse_if_unsafe()  # the ports and credentials go there: refused before any folder too
         writer = RunWriter(request.runs_dir, plan.run_id)
         meta = base_meta(resolved)
         meta.plan = network.plan.summary()
