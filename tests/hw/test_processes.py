@@ -1,8 +1,9 @@
 """Bench emulator and bench client in separate processes through the bench bridge.
 
 The test starts the bench bridge (python-can-remote's protocol on a private Unix socket,
-``hw.unix_bridge``) and the software bench as its own process on it; the bench client runs in the test process. These tests run on the
-wall clock, so every bound is generous: they check behaviour, not speed (benchmarks/ does that).
+``hw.unix_bridge``) and the software bench as its own process on it; the bench client runs in
+the test process. These tests run on the wall clock, so every bound is generous: they check
+behaviour, not speed (benchmarks/ does that).
 """
 
 import math
@@ -23,8 +24,8 @@ from hw.launch import (
     EmbeddedBench,
     _child_env,
     bench_drivetrain,
-    embedded_bench,
     bridge_server,
+    embedded_bench,
     stop_process,
 )
 from hw.protocol import CMD, STATUS_ELEC, STATUS_FRAMES, STATUS_MECH, FrameDecoder, FrameEncoder

@@ -1,8 +1,8 @@
 """B1–B3 end to end: the real `xilbench run` with the MiniHiL bench in the loop, in real time.
 
 Every run starts two node processes (Zenoh on 127.0.0.1) and Module II's node starts the
-embedded software bench: a python-can-remote server on a free loopback port and the bench
-emulator, two more processes. Short ramp cycles (no WLTC idle at the start) so the vehicle
+embedded software bench: its bridge on a private Unix socket and the bench emulator, two more
+processes. Short ramp cycles (no WLTC idle at the start) so the vehicle
 moves within seconds.
 """
 
@@ -183,7 +183,7 @@ def test_embedded_bench_dies_with_its_owner() -> None:
 
 def test_b3_with_the_bench_at_the_remote_site(tmp_path: Path, ramp: Path) -> None:
     """Site B runs `xilbench node II --can-interface ... --can-channel ...` next to its bench
-    (here: the software bench on a python-can-remote server); site A runs `xilbench run B3`."""
+    (here: the software bench on its bridge); site A runs `xilbench run B3`."""
     from hw.launch import embedded_bench
     from hw.ports import free_port
 
