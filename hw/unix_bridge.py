@@ -161,13 +161,16 @@ def _handshake(sock: socket.socket, path: str) -> str:
     sock.sendall(request.encode("ascii"))
     # The server sends nothing after the 101 until our bus request: no frame is buffered here.
     response = http.client.HTTPResponse(sock)
-    response.begin()
-    if response.status != 101:
-        raise ConnectionError(f"bridge at {path} refused: {response.status} {response.reason}")
-    protocol = response.getheader("Sec-WebSocket-Protocol", "")
-    if response.getheader("Sec-WebSocket-Accept") != get_accept_key(key) or protocol not in (
-        PROTOCOLS
-    ):
+    try:
+        response.begin()
+        status, reason = response.status, response.reason
+        protocol = response.getheader("Sec-WebSocket-Protocol", "")
+        accept = response.getheader("Sec-WebSocket-Accept")
+    finally:
+        response.close()  # its file object only: the socket stays open for the WebSocket
+    if status != 101:
+        raise ConnectionError(f"bridge at {path} refused: {status} {reason}")
+    if accept != get_accept_key(key) or protocol not in PROTOCOLS:
         raise ConnectionError(f"bridge at {path} answered an invalid WebSocket handshake")
     return protocol
 

@@ -21,10 +21,13 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
+import can
 import pytest
 
+from hw.bus import BusSpec, open_bus
 from hw.client import BenchDrivetrain, ClientConfig
 from hw.launch import EmbeddedBench, bridge_server, embedded_bench, stop_process
 from hw.ports import LOOPBACK, free_port
@@ -357,3 +360,28 @@ def test_the_bench_folder_is_gone_after_the_run() -> None:
         folder = b.server_path.parent
         assert folder.is_dir()
     assert not folder.exists()
+
+
+def test_a_client_chooses_only_its_filters() -> None:
+    """The bus is the bridge's: a client's other bus options (here ``receive_own_messages``,
+    which would echo its own frames back) are dropped; ``can_filters`` still apply."""
+    with bridge_server() as server:
+        spec = server.spec()
+        greedy = open_bus(replace(spec, options={"receive_own_messages": True}))
+        other = open_bus(spec)
+        filtered = open_bus(
+            replace(spec, options={"can_filters": [{"can_id": 0x7, "can_mask": 0x7FF}]})
+        )
+        try:
+            greedy.send(can.Message(arbitration_id=0x5, data=b"\x01", is_extended_id=False))
+            got = other.recv(5.0)  # positive control: the frame is on the bus
+            assert got is not None and got.arbitration_id == 0x5
+            assert greedy.recv(0.5) is None and filtered.recv(0.5) is None
+        finally:
+            for bus in (greedy, other, filtered):
+                bus.shutdown()
+
+
+def test_a_missing_bridge_is_one_line() -> None:
+    with pytest.raises(BenchError, match=r"'unix' channel '/nonexistent/can\.sock': cannot open"):
+        open_bus(BusSpec(interface="unix", channel="/nonexistent/can.sock"))
