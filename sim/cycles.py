@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
+from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -12,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from sim.errors import ConfigError
-from sim.units import KMH_PER_MPS
+from sim.textfile import decode_text, read_limited
+from sim.units import EXCHANGE_DT, KMH_PER_MPS
 
 SHIPPED = {
     "wltc-class1": "wltc_class1.csv",
@@ -63,11 +65,35 @@ class DriveCycle:
         return slopes[idx]
 
 
+MAX_CYCLE_S = 7200.0
+"""Longest cycle accepted [s]: four WLTCs back to back (a range test). A run holds its tables
+in memory, about 50 MB of signals per WLTC length; a longer test is a series of runs."""
+MAX_CYCLE_ROWS = round(MAX_CYCLE_S / EXCHANGE_DT) + 1
+"""Most samples accepted: one per exchange (10 ms) over the longest cycle; the loop reads the
+trace only at exchanges, so finer samples carry nothing."""
+MAX_CYCLE_BYTES = 64 << 20
+"""Largest cycle file read: a row of two full-precision floats is under 50 bytes, so
+``MAX_CYCLE_ROWS`` rows fit with room for spaces and CRLF line ends."""
+
+
+def _shown(value: object) -> str:
+    """A piece of the file as an error line shows it: at most 40 characters."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:37]}..."
+
+
 def _parse_csv(source: str, text: str) -> tuple[np.ndarray, np.ndarray]:
     reader = csv.reader(io.StringIO(text))
+    try:
+        return _parse_rows(source, reader)
+    except csv.Error as err:  # a NUL byte, a field past the csv module's limit
+        raise ConfigError(f"{source}: line {reader.line_num}: {err}") from err
+
+
+def _parse_rows(source: str, reader: Iterator[list[str]]) -> tuple[np.ndarray, np.ndarray]:
     header = next(reader, None)
     if header is None or [h.strip() for h in header] != ["time_s", "speed_kmh"]:
-        raise ConfigError(f"{source}: header must be 'time_s,speed_kmh', got {header}")
+        raise ConfigError(f"{source}: header must be 'time_s,speed_kmh', got {_shown(header)}")
     times: list[float] = []
     speeds: list[float] = []
     for lineno, row in enumerate(reader, start=2):
@@ -78,13 +104,23 @@ def _parse_csv(source: str, text: str) -> tuple[np.ndarray, np.ndarray]:
         try:
             t, v = float(row[0]), float(row[1])
         except ValueError as err:
-            raise ConfigError(f"{source}: line {lineno}: not a number: {row}") from err
+            raise ConfigError(f"{source}: line {lineno}: not a number: {_shown(row)}") from err
         if not (np.isfinite(t) and np.isfinite(v)):
             raise ConfigError(f"{source}: line {lineno}: value is not finite")
         if v < 0:
             raise ConfigError(f"{source}: line {lineno}: negative speed {v}")
         if times and t <= times[-1]:
             raise ConfigError(f"{source}: line {lineno}: time {t} is not after {times[-1]}")
+        if t > MAX_CYCLE_S:
+            raise ConfigError(
+                f"{source}: line {lineno}: time {t:g} s is past the longest cycle accepted "
+                f"({MAX_CYCLE_S:g} s)"
+            )
+        if len(times) == MAX_CYCLE_ROWS:
+            raise ConfigError(
+                f"{source}: more than {MAX_CYCLE_ROWS:,} samples (one per 10 ms exchange "
+                f"over {MAX_CYCLE_S:g} s)"
+            )
         times.append(t)
         speeds.append(v)
     time_s, speed_mps = np.asarray(times), np.asarray(speeds) / KMH_PER_MPS
@@ -101,6 +137,11 @@ MAX_ACCEL_MPS2 = 10.0
 def _check_trace(source: str, t: np.ndarray, v: np.ndarray) -> None:
     if len(t) < 2:
         raise ConfigError(f"{source}: a cycle needs at least two points")
+    if len(t) > MAX_CYCLE_ROWS or t[-1] > MAX_CYCLE_S:
+        raise ConfigError(
+            f"{source}: a cycle has at most {MAX_CYCLE_ROWS:,} samples over at most "
+            f"{MAX_CYCLE_S:g} s, got {len(t):,} over {t[-1]:g} s"
+        )
     if t[0] != 0.0:
         raise ConfigError(f"{source}: the cycle must start at time_s = 0, got {t[0]}")
     too_fast = np.flatnonzero(v * KMH_PER_MPS > MAX_SPEED_KMH)
@@ -125,6 +166,8 @@ def cycle_from_samples(
 ) -> DriveCycle:
     """A cycle from samples sent by another site (a run plan), checked like a CSV file."""
     where = f"cycle {name}"
+    if len(time_s) > MAX_CYCLE_ROWS:  # before numpy copies the lists
+        raise ConfigError(f"{where}: more than {MAX_CYCLE_ROWS:,} samples")
     try:
         t = np.asarray(time_s, dtype=np.float64)
         v = np.asarray(speed_mps, dtype=np.float64)
@@ -146,16 +189,13 @@ def load_cycle(ref: str = "wltc-class3b") -> DriveCycle:
     """A shipped cycle by name (``wltc-class1`` .. ``wltc-class3b``) or a CSV file by path."""
     if ref in SHIPPED:
         source = f"sim/cycles/{SHIPPED[ref]}"
-        text = resources.files("sim").joinpath("cycles", SHIPPED[ref]).read_text()
+        data = resources.files("sim").joinpath("cycles", SHIPPED[ref]).read_bytes()
         name = ref
     else:
         path = Path(ref)
         if path.suffix.lower() != ".csv":
             raise ConfigError(f"unknown cycle {ref!r}; shipped: {', '.join(SHIPPED)}, or a .csv")
         source, name = str(path), path.stem
-        try:
-            text = path.read_text()
-        except OSError as err:
-            raise ConfigError(f"{source}: cannot read cycle: {err.strerror}") from err
-    t, v = _parse_csv(source, text)
+        data = read_limited(path, MAX_CYCLE_BYTES, "cycle")
+    t, v = _parse_csv(source, decode_text(source, data))
     return DriveCycle(name=name, source=source, time_s=t, speed_mps=v)

@@ -28,6 +28,8 @@ from sim.params import (
     Preset,
     VehicleParams,
 )
+from sim.presets.bounds import check_bounds, check_relations
+from sim.textfile import decode_text, read_limited
 
 SECTIONS: dict[str, Any] = {
     "vehicle": VehicleParams,
@@ -48,25 +50,29 @@ def shipped_presets() -> list[str]:
     )
 
 
+MAX_PRESET_BYTES = 1 << 20
+"""Largest preset file read: the shipped ones are 6 kB of values and comments."""
+
+
 def _read(ref: str) -> tuple[str, dict[str, Any]]:
     """(source name, raw table) for a shipped preset name or a file path."""
     if ref in shipped_presets():
         source = f"sim/presets/{ref}.toml"
-        text = resources.files("sim.presets").joinpath(f"{ref}.toml").read_text()
+        data = resources.files("sim.presets").joinpath(f"{ref}.toml").read_bytes()
     else:
         path = Path(ref)
         if path.suffix != ".toml" and not path.exists():
             known = ", ".join(shipped_presets())
             raise ConfigError(f"unknown preset {ref!r}; shipped: {known}, or give a .toml file")
         source = str(path)
-        try:
-            text = path.read_text()
-        except OSError as err:
-            raise ConfigError(f"{source}: cannot read preset: {err.strerror}") from err
+        data = read_limited(path, MAX_PRESET_BYTES, "preset")
+    text = decode_text(source, data)
     try:
         return source, tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{source}: {err}") from err
+    except RecursionError as err:  # arrays nested thousands deep
+        raise ConfigError(f"{source}: values nested too deeply") from err
 
 
 def _resolve(ref: str, seen: tuple[str, ...] = ()) -> tuple[str, dict[str, Any]]:
@@ -95,19 +101,33 @@ def _field_value(source: str, key: str, value: Any, kind: Any) -> Any:
         ok = isinstance(value, list) and all(
             isinstance(v, int | float) and not isinstance(v, bool) for v in value
         )
-        ok = ok and all(math.isfinite(v) for v in value)
+        ok = ok and all(_finite(v) for v in value)
         if not ok or len(value) != OCV_POINTS:
             raise ConfigError(f"{source}: {key} must be a list of {OCV_POINTS} finite numbers")
         return tuple(float(v) for v in value)
     if kind is int:
         if not isinstance(value, int) or isinstance(value, bool):
-            raise ConfigError(f"{source}: {key} must be an integer, got {value!r}")
+            raise ConfigError(f"{source}: {key} must be an integer, got {_shown(value)}")
         return value
     if not isinstance(value, int | float) or isinstance(value, bool):
-        raise ConfigError(f"{source}: {key} must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ConfigError(f"{source}: {key} must be a finite number, got {value!r}")
+        raise ConfigError(f"{source}: {key} must be a number, got {_shown(value)}")
+    if not _finite(value):
+        raise ConfigError(f"{source}: {key} must be a finite number, got {_shown(value)}")
     return float(value)
+
+
+def _finite(value: float) -> bool:
+    """Finite as a float: TOML integers have no size limit (10**400 overflows a float)."""
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
+
+
+def _shown(value: object) -> str:
+    """A value as an error line shows it: at most 40 characters."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:37]}..."
 
 
 def _section(source: str, name: str, raw: Any, cls: Any) -> Any:
@@ -161,20 +181,6 @@ def _check_ranges(source: str, p: Preset) -> None:
     for key, value in non_negative.items():
         if value < 0:
             raise ConfigError(f"{source}: {key} must be >= 0, got {value}")
-    # Physical bounds: a road vehicle, wheels and gearing that exist.
-    bounded = {
-        "vehicle.mass_kg": (p.vehicle.mass_kg, 50.0, 60_000.0),
-        "vehicle.tyre_radius_m": (p.vehicle.tyre_radius_m, 0.05, 2.0),
-        "vehicle.gear_ratio": (p.vehicle.gear_ratio, 0.1, 50.0),
-        "vehicle.rotating_mass_factor": (p.vehicle.rotating_mass_factor, 1.0, 3.0),
-        "driver.nominal_mass_kg": (p.driver.nominal_mass_kg, 50.0, 60_000.0),
-        # A lag of 10 ms is one exchange: anything shorter is no lag at this rate.
-        "driver.reaction_s": (p.driver.reaction_s, 0.01, 5.0),
-        "driver.preview_s": (p.driver.preview_s, 0.0, 5.0),
-    }
-    for key, (value, low, high) in bounded.items():
-        if not low <= value <= high:
-            raise ConfigError(f"{source}: {key} must be in [{low:g}, {high:g}], got {value}")
     fractions = {
         "vehicle.transmission_efficiency": p.vehicle.transmission_efficiency,
         "fuel_cell.dcdc_efficiency": p.fuel_cell.dcdc_efficiency,
@@ -195,6 +201,8 @@ def _check_ranges(source: str, p: Preset) -> None:
         )
     if not p.ems.soc_low < p.ems.soc_target < p.ems.soc_high:
         raise ConfigError(f"{source}: need ems.soc_low < ems.soc_target < ems.soc_high")
+    check_bounds(source, p)
+    check_relations(source, p)
 
 
 def load_preset(ref: str = "default") -> Preset:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sim.cycles import load_cycle
@@ -71,3 +72,70 @@ def test_an_impossible_cycle_is_refused(tmp_path: Path, rows: str, match: str) -
 def test_the_shipped_cycles_pass() -> None:
     for name in ("wltc-class1", "wltc-class2", "wltc-class3a", "wltc-class3b"):
         load_cycle(name)
+
+
+def test_every_preset_value_has_a_physical_bound() -> None:
+    """Each field of each record is bounded (a new field needs its bound and reason)."""
+    import typing
+
+    from sim.presets import SECTIONS
+    from sim.presets.bounds import BOUNDS
+
+    fields = {f"{s}.{f}" for s, cls in SECTIONS.items() for f in typing.get_type_hints(cls)}
+    assert fields == set(BOUNDS)
+    assert all(low < high for low, high in BOUNDS.values())
+
+
+def test_the_shipped_presets_are_inside_their_bounds_with_room() -> None:
+    """Not on an edge: a bound that the shipped values touch is probably a wrong bound."""
+    from sim.presets.bounds import BOUNDS
+
+    for name in ("default", "paper"):
+        values = load_preset(name).as_dict()
+        for key, (low, high) in BOUNDS.items():
+            section, field = key.split(".")
+            for v in np.atleast_1d(values[section][field]):  # type: ignore[index]
+                assert low <= v <= high, (name, key, v)
+
+
+@pytest.mark.parametrize(
+    ("body", "match"),
+    [
+        ("[fuel_cell]\nequivalent_resistance_ohm = 0", r"must be in \[1e-05, 0.1\], got 0.0"),
+        ("[battery]\ncell_radius_m = 0", r"battery.cell_radius_m must be in \[0.003, 0.1\]"),
+        (
+            "[battery]\nocv_v = [" + ", ".join(f"{3 + k / 10}" for k in range(21)) + "]",
+            r"battery.ocv_v\[16\] must be in \[1.5, 4.5\], got 4.6",
+        ),
+        ("[vehicle]\nmass_kg = " + "1" * 400, "vehicle.mass_kg must be a finite number, got 111"),
+        ("[motor]\nn_motors = " + "1" * 400, r"motor.n_motors must be in \[1, 8\]"),
+        ("[motor]\ncopper_loss_coeff = 1", r"need motor.copper_loss_coeff \* motor.peak_torque"),
+        ("[battery]\nmax_charge_a = -1000", r"beyond 20 C of the pack \(-920 A\)"),
+        ("[battery]\nmax_discharge_a = 2000", "drops 2.5 V per cell, more than half"),
+        ("[driver]\nkp_n_per_mps = 1e5", "<= 10 rad/s, got 59.5"),
+        ("[ems]\nsoc_high = 1.5", r"ems.soc_high must be in \[0, 1\]"),
+        ("[battery]\nambient_c = 300", r"battery.ambient_c must be in \[-40, 60\]"),
+    ],
+)
+def test_each_bound_names_file_key_and_bound(tmp_path: Path, body: str, match: str) -> None:
+    path = _preset(tmp_path, body)
+    with pytest.raises(ConfigError, match=match) as err:
+        load_preset(str(path))
+    assert str(err.value).startswith(f"{path}: ") and "\n" not in str(err.value)
+
+
+def test_a_preset_file_too_large_is_not_read(tmp_path: Path) -> None:
+    from sim.presets import MAX_PRESET_BYTES
+
+    path = tmp_path / "big.toml"
+    with path.open("wb") as f:
+        f.truncate(MAX_PRESET_BYTES + 1)
+    with pytest.raises(ConfigError, match=r"preset file is 1,048,577 bytes, more than the"):
+        load_preset(str(path))
+
+
+def test_values_nested_too_deeply(tmp_path: Path) -> None:
+    path = tmp_path / "deep.toml"
+    path.write_text("x = " + "[" * 100_000 + "]" * 100_000 + "\n")
+    with pytest.raises(ConfigError, match=f"^{path}: "):
+        load_preset(str(path))
