@@ -7,10 +7,13 @@ from pathlib import Path
 from typing import Any
 
 from console.baselines import load_baselines
-from store import PartialRun, StoredRun, iter_partials, iter_runs
+from sim.errors import RunStoreError
+from store import BrokenRun, PartialRun, StoredRun, check_run, iter_partials, scan_runs
 
 PARTIAL_RUNNING = "partial: running"
 PARTIAL_CRASHED = "partial: crashed (runs recover)"
+BROKEN = "broken"
+"""A committed folder that cannot be read as a run: its ``reason`` says why."""
 
 
 @dataclass(frozen=True)
@@ -37,9 +40,11 @@ class RunSummary:
 
     @property
     def status_text(self) -> str:
-        """complete, stopped (by the operator, in order), aborted, ..."""
+        """complete, stopped (by the operator, in order), aborted, broken: why, ..."""
         from console.tui.live import display_status
 
+        if self.status == BROKEN:
+            return f"{BROKEN}: {self.reason}"
         return display_status(self.status, self.reason)
 
     @property
@@ -57,28 +62,50 @@ def _name(value: Any) -> str:
 
 
 def summarize(run: StoredRun, baselines: dict[str, str]) -> RunSummary:
-    meta = run.meta
-    cfg = meta.get("config", {})
-    group = str(cfg.get("criterion", run.config)) if isinstance(cfg, dict) else run.config
-    started = str(meta.get("started_at") or meta.get("start_time") or meta.get("start") or "?")
+    """A run's line, from run.json through its typed schema (a mistyped value raises
+    ``RunStoreError`` naming the file and the key)."""
+    info = run.info
+    group = str(info.config.get("criterion") or run.config)
+    started = info.started_at
+    if started == "?":  # hand-made folders name it otherwise
+        started = str(info.extra.get("start_time") or info.extra.get("start") or "?")
     date = started[:16].replace("T", " ") if started != "?" else "?"
-    simulated = meta.get("simulated_s")
-    if not isinstance(simulated, int | float):
-        simulated = _from_samples(meta.get("samples"))
-    reason = meta.get("reason")
+    simulated = info.simulated_s
+    if simulated is None:
+        simulated = _from_samples(info.samples)
     return RunSummary(
         run_id=run.run_id,
         config=run.config,
         group=group,
-        cycle=_name(meta.get("cycle")),
-        status=run.status + (" SUSPECT" if meta.get("suspect") else ""),
+        cycle=info.cycle.name,
+        status=run.status + (" SUSPECT" if info.is_suspect else ""),
         date=date,
         baseline=baselines.get(group) == run.run_id,
         path=run.path,
-        mode=str(meta.get("mode") or "?"),
+        mode=str(info.mode or "?"),
         simulated_s=None if simulated is None else float(simulated),
-        reason=None if reason is None else str(reason),
+        reason=info.reason,
     )
+
+
+def summarize_broken(path: Path, reason: str) -> RunSummary:
+    """A committed folder that is not a readable run: shown, with why, never left out."""
+    return RunSummary(
+        run_id=path.name, config="?", group="?", cycle="?", status=BROKEN, date="?",
+        baseline=False, path=path, reason=reason,
+    )  # fmt: skip
+
+
+def _summary(entry: StoredRun | BrokenRun, baselines: dict[str, str]) -> RunSummary:
+    if isinstance(entry, BrokenRun):
+        return summarize_broken(entry.path, entry.reason)
+    problem = check_run(entry)
+    if problem is not None:
+        return summarize_broken(entry.path, problem)
+    try:
+        return summarize(entry, baselines)
+    except RunStoreError as err:  # check_run read the schema already; this is a race
+        return summarize_broken(entry.path, str(err))
 
 
 def _from_samples(samples: object) -> float | None:
@@ -116,7 +143,7 @@ def list_runs(runs_dir: Path, partials: bool = False) -> list[RunSummary]:
     """Stored runs, newest first; with ``partials`` the partial folders before them (newest
     first: they are the latest runs)."""
     baselines = load_baselines(runs_dir)
-    runs = [summarize(r, baselines) for r in reversed(list(iter_runs(runs_dir)))]
+    runs = [_summary(r, baselines) for r in reversed(list(scan_runs(runs_dir)))]
     if not partials:
         return runs
     return [summarize_partial(p) for p in reversed(list(iter_partials(runs_dir)))] + runs

@@ -6,7 +6,17 @@ read or written).
 """
 
 from store.layout import CAN_LOG, HEALTH, LINK, RECORDING, RUN_JSON, SIGNALS, TABLES
-from store.reader import PartialRun, StoredRun, find_partial, iter_partials, iter_runs, load_run
+from store.reader import (
+    BrokenRun,
+    PartialRun,
+    StoredRun,
+    check_run,
+    find_partial,
+    iter_partials,
+    iter_runs,
+    load_run,
+    scan_runs,
+)
 from store.schema import CycleInfo, LinkSummary, RunMeta
 from store.writer import RunWriter, new_run_id
 
@@ -18,15 +28,18 @@ __all__ = [
     "RUN_JSON",
     "SIGNALS",
     "TABLES",
+    "BrokenRun",
     "CycleInfo",
     "LinkSummary",
     "PartialRun",
     "RunMeta",
     "RunWriter",
     "StoredRun",
+    "check_run",
     "find_partial",
     "iter_partials",
     "iter_runs",
     "load_run",
     "new_run_id",
+    "scan_runs",
 ]

@@ -160,40 +160,110 @@ def _first_line(err: Exception) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
+def _by_id(ref: str, runs_dir: Path) -> Path | None:
+    """The committed folder ``ref`` names in ``runs_dir``: the exact run id first (an id that
+    is the prefix of another is still that run), else the one folder it is a prefix of."""
+    runs_dir = Path(runs_dir)
+    if ref and "/" not in ref and not ref.startswith(".") and (runs_dir / ref).is_dir():
+        return runs_dir / ref
+    if not ref or not runs_dir.is_dir():
+        return None
+    candidates = [
+        p for p in runs_dir.iterdir()
+        if p.name.startswith(ref) and not p.name.startswith(".") and p.is_dir()
+    ]  # fmt: skip
+    if len(candidates) > 1:
+        raise RunStoreError(f"run id {ref!r} is ambiguous in {runs_dir}")
+    return candidates[0] if candidates else None
+
+
 def load_run(ref: str | Path, runs_dir: Path | None = None) -> StoredRun:
     """Open a run by folder path or by run id (or unique id prefix) inside ``runs_dir``."""
     path = Path(ref)
     if not path.is_dir() and runs_dir is not None:
-        candidates = [p for p in Path(runs_dir).glob(f"{ref}*") if p.is_dir()]
-        if len(candidates) > 1:
-            raise RunStoreError(f"run id {ref!r} is ambiguous in {runs_dir}")
-        if candidates:
-            path = candidates[0]
+        path = _by_id(str(ref), runs_dir) or path
     if not path.is_dir():
         raise RunStoreError(f"run {ref}: no such run folder")
+    return StoredRun(path=path, meta=_read_meta(path, str(ref)))
+
+
+def _read_meta(path: Path, ref: str) -> dict[str, Any]:
     meta_path = path / RUN_JSON
     try:
-        meta = json.loads(meta_path.read_text())
+        meta = json.loads(meta_path.read_bytes())
     except FileNotFoundError as err:
         raise RunStoreError(f"run {ref}: {RUN_JSON} is missing") from err
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise RunStoreError(f"run {ref}: {RUN_JSON} is corrupt: {err}") from err
+    except OSError as err:
+        raise RunStoreError(f"run {ref}: {RUN_JSON} is unreadable: {err.strerror}") from err
+    except (ValueError, RecursionError) as err:  # bad JSON, bad UTF-8, nesting
+        raise RunStoreError(f"run {ref}: {RUN_JSON} is corrupt: {_first_line(err)}") from err
     if not isinstance(meta, dict):
         raise RunStoreError(f"run {ref}: {RUN_JSON} is not an object")
-    return StoredRun(path=path, meta=meta)
+    return meta
 
 
 def iter_runs(runs_dir: Path) -> Iterator[StoredRun]:
     """Committed runs in ``runs_dir``, oldest first; unreadable folders are skipped."""
+    for entry in scan_runs(runs_dir):
+        if isinstance(entry, StoredRun):
+            yield entry
+
+
+@dataclass(frozen=True)
+class BrokenRun:
+    """A committed folder that cannot be read as a run, and why (one line)."""
+
+    path: Path
+    reason: str
+    meta: dict[str, Any] | None = None
+    """run.json, if it parsed as an object (its values may still be mistyped)."""
+
+    @property
+    def run_id(self) -> str:
+        return self.path.name
+
+
+def scan_runs(runs_dir: Path) -> Iterator[StoredRun | BrokenRun]:
+    """Every committed run folder of ``runs_dir``, oldest first: a run, or a broken one with
+    why. A run folder holds run.json or a table; other folders (``comparisons``, an operator's
+    own) are not runs."""
     runs_dir = Path(runs_dir)
     if not runs_dir.is_dir():
         return
     for path in sorted(runs_dir.iterdir()):
-        if path.is_dir() and not path.name.startswith(".") and (path / RUN_JSON).exists():
-            try:
-                yield load_run(path)
-            except RunStoreError:
-                continue
+        if path.name.startswith(".") or not path.is_dir():
+            continue
+        if not any((path / f).exists() for f in (RUN_JSON, *TABLES.values())):
+            continue
+        try:
+            yield load_run(path)
+        except RunStoreError as err:
+            yield BrokenRun(path, str(err).removeprefix(f"run {path}: "))
+
+
+def check_run(run: StoredRun) -> str | None:
+    """Why a committed run is broken, or None: its run.json against the schema, and each
+    table's Parquet footer (the file's schema and row count, not its data) — a folder a
+    listing can show without reading its tables."""
+    try:
+        info = run.info
+    except RunStoreError as err:
+        return str(err).removeprefix(f"run {run.path.name}: ")
+    import pyarrow.parquet as pq
+
+    for name, file in TABLES.items():
+        path = run.path / file
+        if not path.exists():
+            if name == "signals":
+                return f"{file} is missing"
+            continue
+        try:
+            rows = pq.read_metadata(path).num_rows
+        except Exception as err:  # pyarrow raises several unrelated types
+            return f"{file} is corrupt: {_first_line(err)}"
+        if name == "signals" and info.samples is not None and rows != info.samples:
+            return f"{file} has {rows} rows, {RUN_JSON} says {info.samples} samples"
+    return None
 
 
 @dataclass(frozen=True)
@@ -234,7 +304,9 @@ def find_partial(ref: str | Path, runs_dir: Path | None = None) -> Path:
     if path.is_dir() and path.name.endswith(PARTIAL_SUFFIX):
         return path
     if runs_dir is not None:
-        found = [p.path for p in iter_partials(runs_dir) if p.run_id.startswith(str(ref))]
+        partials = list(iter_partials(runs_dir))
+        exact = [p.path for p in partials if p.run_id == str(ref)]
+        found = exact or [p.path for p in partials if p.run_id.startswith(str(ref))]
         if len(found) > 1:
             raise RunStoreError(f"run id {ref!r} is ambiguous among the partial runs in {runs_dir}")
         if found:

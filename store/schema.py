@@ -9,7 +9,9 @@ and written back unchanged.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+import types
+import typing
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from typing import Any
 
 from sim.errors import RunStoreError
@@ -47,14 +49,77 @@ class LinkSummary:
     bad_messages: int = 0
 
 
-def _typed(cls: type, obj: object, where: str) -> Any:
+def _typed(cls: type, obj: object, where: str, key: str) -> Any:
+    """``obj`` as the dataclass ``cls`` (run.json's ``key``), every field type-checked."""
     if not isinstance(obj, dict):
-        raise RunStoreError(f"{where} must be an object")
+        raise RunStoreError(f"{where}: {key!r} must be an object")
     known = {f.name for f in fields(cls)}
+    values = {k: v for k, v in obj.items() if k in known}
+    check_types(cls, values, where, f"{key}.")
     try:
-        return cls(**{k: v for k, v in obj.items() if k in known})
+        return cls(**values)
     except TypeError as err:
-        raise RunStoreError(f"{where}: {err}") from err
+        raise RunStoreError(f"{where}: {key!r}: {err}") from err
+
+
+def _matches(value: object, hint: Any) -> bool:
+    """Is ``value`` (parsed JSON) of the annotated type ``hint``?"""
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        return any(_matches(value, h) for h in typing.get_args(hint))
+    if hint is Any:
+        return True
+    if hint is type(None):
+        return value is None
+    if hint is bool:
+        return isinstance(value, bool)
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if hint is float:  # JSON has one number type: 3 is a float too
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if hint is str:
+        return isinstance(value, str)
+    if origin is dict:
+        return isinstance(value, dict)
+    if origin is list:
+        (item,) = typing.get_args(hint)
+        return isinstance(value, list) and all(_matches(v, item) for v in value)
+    if isinstance(hint, type) and is_dataclass(hint):
+        return isinstance(value, hint)
+    raise TypeError(f"no JSON check for {hint!r}")  # a new field type: extend this function
+
+
+def _kind(hint: Any) -> str:
+    """The type ``hint`` in the words of an error line."""
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_kind(h) for h in typing.get_args(hint))
+    if origin is list:
+        item = _kind(typing.get_args(hint)[0]).removeprefix("an ").removeprefix("a ")
+        return f"a list of {item}s"
+    words = {type(None): "null", bool: "true or false", int: "an integer", float: "a number",
+             str: "a string", dict: "an object"}  # fmt: skip
+    return words.get(origin or hint, "an object")
+
+
+def check_types(cls: type, values: Json, where: str, prefix: str = "") -> None:
+    """Each of ``values`` of the type its field in ``cls`` declares; the first that is not
+    is named (``run.json: 'suspect' must be an object or null``)."""
+    hints = typing.get_type_hints(cls)
+    for key, value in values.items():
+        if key in hints and not _matches(value, hints[key]):
+            raise RunStoreError(f"{where}: {prefix + key!r} must be {_kind(hints[key])}")
+
+
+def _check_suspect(suspect: Json | None, where: str) -> None:
+    """The one nested value readers take apart: the reasons a run is suspect."""
+    if not suspect:
+        return
+    reasons = suspect.get("reasons", [])
+    if not isinstance(reasons, list) or not all(isinstance(r, str) for r in reasons):
+        raise RunStoreError(f"{where}: 'suspect.reasons' must be a list of strings")
+    if not isinstance(suspect.get("counts", {}), dict):
+        raise RunStoreError(f"{where}: 'suspect.counts' must be an object")
 
 
 @dataclass
@@ -163,19 +228,24 @@ class RunMeta:
         for key in ("config", "preset"):
             if not isinstance(values[key], dict):
                 raise RunStoreError(f"{where}: {key!r} must be an object")
+        if not isinstance(values["run_id"], str) or not isinstance(values.get("status", ""), str):
+            raise RunStoreError(f"{where}: run_id and status must be strings")
         cycle = values["cycle"]
+        if not isinstance(cycle, str | dict):
+            raise RunStoreError(f"{where}: 'cycle' must be an object or a name")
         values["cycle"] = (
-            CycleInfo(name=cycle) if isinstance(cycle, str) else _typed(CycleInfo, cycle, where)
+            CycleInfo(name=cycle)
+            if isinstance(cycle, str)
+            else _typed(CycleInfo, cycle, where, "cycle")
         )
         if values.get("link") is not None:
-            values["link"] = _typed(LinkSummary, values["link"], f"{where}: 'link'")
+            values["link"] = _typed(LinkSummary, values["link"], where, "link")
         values.setdefault("seed", 0)
         values.setdefault("duration_s", math.nan)
         values.setdefault("started_at", "?")
+        check_types(cls, values, where)
+        _check_suspect(values.get("suspect"), where)
         try:
-            meta = cls(**values, extra={k: v for k, v in obj.items() if k not in known})
+            return cls(**values, extra={k: v for k, v in obj.items() if k not in known})
         except TypeError as err:
             raise RunStoreError(f"{where}: {err}") from err
-        if not isinstance(meta.run_id, str) or not isinstance(meta.status, str):
-            raise RunStoreError(f"{where}: run_id and status must be strings")
-        return meta

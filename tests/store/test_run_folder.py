@@ -189,3 +189,53 @@ def test_a_corrupt_parquet_is_one_line_naming_the_run(
         message = str(err.value)
         assert message.startswith("run r-corrupt: signals.parquet is corrupt: "), message
         assert "\n" not in message
+
+
+def test_an_exact_run_id_wins_over_the_longer_id_it_is_a_prefix_of(tmp_path: Path) -> None:
+    short = committed(tmp_path, "20260101-000000-A1-aaaa")
+    longer = committed(tmp_path, "20260101-000000-A1-aaaa2")
+    assert load_run("20260101-000000-A1-aaaa", tmp_path).path == short
+    assert load_run("20260101-000000-A1-aaaa2", tmp_path).path == longer
+    with pytest.raises(RunStoreError, match="is ambiguous"):
+        load_run("20260101-000000-A1-a", tmp_path)
+
+
+def test_a_run_id_is_a_name_not_a_pattern(tmp_path: Path) -> None:
+    committed(tmp_path, "r-1")
+    with pytest.raises(RunStoreError, match=r"^run \*: no such run folder$"):
+        load_run("*", tmp_path)
+
+
+def test_an_exact_partial_id_wins_too(tmp_path: Path) -> None:
+    from store import find_partial
+
+    for run_id in ("r-1", "r-10"):
+        w = RunWriter(tmp_path, run_id)
+        w.write_meta(meta(run_id))
+        w.release()
+    assert find_partial("r-1", tmp_path).name == ".r-1.partial"
+    with pytest.raises(RunStoreError, match="ambiguous among the partial runs"):
+        find_partial("r-", tmp_path)
+
+
+def test_scan_and_check_tell_broken_folders_from_runs(tmp_path: Path) -> None:
+    """A listing sees every run folder; a broken one with why, read from run.json and the
+    Parquet footers only."""
+    from store import BrokenRun, check_run, scan_runs
+
+    committed(tmp_path, "a-ok")
+    committed(tmp_path, "b-none", signals=None)
+    (committed(tmp_path, "c-garbled") / SIGNALS).write_bytes(b"garbage")
+    (committed(tmp_path, "d-json") / RUN_JSON).write_bytes(b"\xff\xfe{")
+    (tmp_path / "e-not-a-run").mkdir()
+    entries = list(scan_runs(tmp_path))
+    assert [e.path.name for e in entries] == ["a-ok", "b-none", "c-garbled", "d-json"]
+    assert isinstance(entries[3], BrokenRun)
+    assert entries[3].reason.startswith("run.json is corrupt: ")
+    assert [check_run(e) for e in entries[:3]] == [  # type: ignore[arg-type]
+        None,
+        "signals.parquet is missing",
+        "signals.parquet is corrupt: Parquet file size is 7 bytes, smaller than the minimum "
+        "file footer (8 bytes)",
+    ]
+    assert [r.run_id for r in iter_runs(tmp_path)] == ["a-ok", "b-none", "c-garbled"]

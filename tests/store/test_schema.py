@@ -145,3 +145,37 @@ def test_an_older_run_json_reads_with_question_marks() -> None:
     meta = RunMeta.from_json({"run_id": "old", "config": {"name": "A1"}, "cycle": "wltc"})
     assert meta.cycle == CycleInfo(name="wltc") and meta.mode == "?"
     assert meta.preset_name == "?" and meta.criterion == "?" and meta.overruns is None
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"suspect": "yes"}, "'suspect' must be an object or null"),
+        ({"suspect": 3}, "'suspect' must be an object or null"),
+        ({"health": [1, 2]}, "'health' must be an object or null"),
+        ({"suspect": {"reasons": "forged"}}, "'suspect.reasons' must be a list of strings"),
+        ({"suspect": {"reasons": [1]}}, "'suspect.reasons' must be a list of strings"),
+        ({"seed": 1.5}, "'seed' must be an integer"),
+        ({"seed": True}, "'seed' must be an integer"),
+        ({"samples": "300"}, "'samples' must be an integer or null"),
+        ({"simulated_s": [1]}, "'simulated_s' must be a number or null"),
+        ({"sites": [1]}, "'sites' must be a list of objects"),
+        ({"reason": 3}, "'reason' must be a string or null"),
+        ({"cycle": {"name": 3}}, "'cycle.name' must be a string"),
+        ({"cycle": {"name": "c", "duration_s": "long"}}, "'cycle.duration_s' must be a number"),
+        ({"link": {"lost": "7"}}, "'link.lost' must be an integer"),
+        ({"link": {"p99_s": "slow"}}, "'link.p99_s' must be a number or null"),
+    ],
+)
+def test_each_field_is_type_checked_naming_file_and_field(
+    change: dict[str, Any], message: str
+) -> None:
+    with pytest.raises(RunStoreError) as err:
+        RunMeta.from_json(full_meta().to_json() | change, "runs/x/run.json")
+    assert str(err.value) == f"runs/x/run.json: {message}"
+
+
+def test_numbers_may_be_integers_and_nulls_where_optional() -> None:
+    """JSON has one number type; an older writer left optional values null."""
+    obj = full_meta().to_json() | {"duration_s": 1800, "wall_time_s": None, "suspect": None}
+    assert RunMeta.from_json(obj).duration_s == 1800
