@@ -12,7 +12,7 @@ from __future__ import annotations
 from numba import njit
 
 from sim import motor, vehicle
-from sim.params import BatteryParams, MotorParams, VehicleParams
+from sim.params import MotorParams, VehicleParams
 
 REGEN_FADE_MPS = 1.5
 """Below this speed regeneration fades linearly to zero."""
@@ -27,25 +27,27 @@ def command(
     aux_power_w: float,
     veh: VehicleParams,
     mot: MotorParams,
-    bat: BatteryParams,
+    max_discharge_a: float,
+    max_charge_a: float,
 ) -> tuple[float, float]:
-    """(drive torque T_tq·i_g at the wheels [N·m], friction-brake force [N])."""
+    """(drive torque T_tq·i_g at the wheels [N·m], friction-brake force [N]); the battery's
+    current limits are those at the present SOC (``sim.powersources.current_limits``)."""
     omega = v / veh.tyre_radius_m * veh.gear_ratio
     per_motor = mot.n_motors * veh.gear_ratio
     t_max = motor.torque_limit(omega, mot) * per_motor
     if force_n >= 0.0:
         drive = min(force_n * veh.tyre_radius_m / veh.transmission_efficiency, t_max)
-        available = fc_bus_power_w + bat.max_discharge_a * bus_voltage_v - aux_power_w
+        available = fc_bus_power_w + max_discharge_a * bus_voltage_v - aux_power_w
         need = mot.n_motors * motor.electrical_power(drive / per_motor, omega, mot)
-        if need > available > 0.0:
-            drive *= available / need
+        if need > available and need > 0.0:  # nothing available (an empty pack): no drive
+            drive *= max(available, 0.0) / need
         return drive, 0.0
     regen = force_n * veh.tyre_radius_m * veh.transmission_efficiency  # < 0
     regen = max(regen, -t_max)
     if v < REGEN_FADE_MPS:
         regen *= v / REGEN_FADE_MPS
     # Power the bus can take: the battery's charge limit plus what the fuel cell pushes in.
-    absorbable = -bat.max_charge_a * bus_voltage_v + fc_bus_power_w - aux_power_w
+    absorbable = -max_charge_a * bus_voltage_v + fc_bus_power_w - aux_power_w
     back = -mot.n_motors * motor.electrical_power(regen / per_motor, omega, mot)
     if back > absorbable:
         regen *= max(absorbable, 0.0) / back

@@ -105,10 +105,11 @@ def module_i_exchange(
     ctrl[CTRL_PEDAL] = force
     bus_demand = motor_power_w + em.auxiliary_power_w
     i_fc, u_fc, p_fc, i_b, u_b, p_b = powersources.outputs(y, bus_demand, fc, bat)
-    drive, brake = ecu.command(
-        force, v, u_b, fc.dcdc_efficiency * p_fc, em.auxiliary_power_w, veh, mot, bat
-    )
     soc = y[powersources.SOC]
+    i_high, i_low = powersources.current_limits(soc, bat)
+    drive, brake = ecu.command(
+        force, v, u_b, fc.dcdc_efficiency * p_fc, em.auxiliary_power_w, veh, mot, i_high, i_low
+    )
     target = ems.fuel_cell_target(bus_demand, soc, em, fc)
     row[0], row[1], row[2], row[3] = v_ref, drive, brake, bus_demand
     row[4], row[5], row[6], row[7] = p_fc, target, i_fc, u_fc

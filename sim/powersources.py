@@ -2,7 +2,8 @@
 
 Per model step: the fuel cell's power command moves towards the EMS target within the ramp
 rate; the stack current for it follows from the equivalent circuit; the battery takes the
-rest of the bus demand within its current limits (any shortfall is counted as unmet energy);
+rest of the bus demand within its current limits and its management's SOC cut-offs (any
+shortfall is counted as unmet energy);
 SOC, cell temperature, hydrogen and the energy integrals advance by ode3 with the fuel cell
 current held over the step (the battery current is re-solved at every stage); the RC branch
 advances exactly.
@@ -32,10 +33,22 @@ def initial_state(fc: FuelCellParams, bat: BatteryParams) -> np.ndarray:
 
 
 @njit(cache=True)
+def current_limits(soc: float, bat: BatteryParams) -> tuple[float, float]:
+    """(largest discharge, largest charge) pack current at ``soc`` [A]: the pack's ratings,
+    and the battery management's cut-offs: nothing out of an empty pack, nothing into a full
+    one (SOC stays within 0..1, to within one model step's charge)."""
+    return (
+        bat.max_discharge_a if soc > 0.0 else 0.0,
+        bat.max_charge_a if soc < 1.0 else 0.0,
+    )
+
+
+@njit(cache=True)
 def battery_current(power_w: float, soc: float, bat: BatteryParams) -> float:
     """Pack current for ``power_w``, within the discharge and charge limits [A]."""
     i = battery.current_for_power(power_w, soc, bat)
-    return min(max(i, bat.max_charge_a), bat.max_discharge_a)
+    high, low = current_limits(soc, bat)
+    return min(max(i, low), high)
 
 
 @njit(cache=True)

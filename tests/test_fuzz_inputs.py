@@ -270,3 +270,46 @@ def test_a_run_json_with_any_field_of_any_type(
     assert row.run_id in ("r-1", str(meta.get("run_id")))
     if row.status == "broken":
         assert row.reason and "\n" not in row.reason
+
+
+# ------------------------------------------------------------------ presets that load, run
+
+
+def _within(key: str) -> st.SearchStrategy[float]:
+    low, high = BOUNDS[key]
+    if isinstance(low, int) and isinstance(high, int):
+        return st.integers(low, high)
+    if low > 0 and high / low > 100:  # spanning decades: every decade as likely
+        return st.floats(math.log10(low), math.log10(high)).map(lambda x: min(10**x, high))
+    return st.floats(low, high)
+
+
+@settings(FUZZ, max_examples=30)
+@given(data=st.data())
+def test_a_preset_within_its_bounds_runs_within_physical_bounds(data: st.DataObject) -> None:
+    """Bounds and relations are enough: a preset they accept (the default with a few values
+    anywhere in their bounds) runs two minutes of WLTC class 3b with every signal finite, the
+    SOC within 0..100 % and the vehicle no faster than its motors can turn its wheels."""
+    from sim.cycles import load_cycle
+    from sim.presets import preset_from_values
+    from sim.units import RPM_PER_RADPS
+    from tests.sim.simrun import simulate
+
+    values = load_preset("default").as_dict()
+    for key in data.draw(st.lists(keys.filter(lambda k: k != "battery.ocv_v"), min_size=1,
+                                  max_size=4, unique=True)):  # fmt: skip
+        section, name = key.split(".")
+        values[section][name] = data.draw(_within(key), label=key)  # type: ignore[index]
+    try:
+        preset = preset_from_values(values)
+    except ConfigError as err:
+        assert str(err).startswith("run plan: preset: ") and "\n" not in str(err)
+        return
+    signals, _ = simulate(preset, load_cycle("wltc-class3b"), 120.0)
+    for name, v in signals.items():
+        assert np.all(np.isfinite(v)), name
+    soc = signals["battery_soc_pct"]
+    assert soc.min() >= -0.01 and soc.max() <= 100.01
+    wheel_max = (preset.motor.max_speed_rpm / RPM_PER_RADPS) * preset.vehicle.tyre_radius_m
+    speed = signals["vehicle_speed_mps"]
+    assert speed.min() >= 0 and speed.max() <= wheel_max / preset.vehicle.gear_ratio * 1.01

@@ -50,3 +50,33 @@ def test_thermal_steady_state_from_geometry() -> None:
     for _ in range(100_000):
         temp += dt * battery.temperature_rate(current, temp, BAT)
     assert temp - BAT.ambient_c == pytest.approx(rise, rel=1e-3)
+
+
+def test_an_empty_pack_gives_nothing_and_a_full_one_takes_nothing() -> None:
+    """The battery management's cut-offs: SOC stays within 0..1 (a bounded preset with a
+    small pack and a small stack drained it to -403 % before)."""
+    assert powersources.battery_current(1e6, 0.0, BAT) == 0.0
+    assert powersources.battery_current(-1e6, 0.0, BAT) == BAT.max_charge_a
+    assert powersources.battery_current(-1e6, 1.0, BAT) == 0.0
+    assert powersources.battery_current(1e6, 1.0, BAT) == BAT.max_discharge_a
+
+
+def test_a_small_pack_runs_empty_and_stays_at_empty() -> None:
+    import dataclasses
+
+    from sim.cycles import load_cycle
+    from tests.sim.simrun import simulate
+
+    p = load_preset("default")
+    small = dataclasses.replace(
+        p,
+        battery=p.battery._replace(
+            parallel=1, cell_capacity_as=360.0, max_discharge_a=5.0, max_charge_a=-2.0
+        ),
+        fuel_cell=p.fuel_cell._replace(rated_power_w=100.0, peak_power_w=100.0, min_power_w=0.0),
+    )
+    signals, _ = simulate(small, load_cycle("wltc-class3b"), 600.0)
+    soc = signals["battery_soc_pct"]
+    assert soc.min() == pytest.approx(0.0, abs=0.01) and soc.min() >= -0.01
+    assert soc[-1] < 1.0  # it did run empty
+    assert signals["vehicle_speed_mps"].max() < 5.0  # on 100 W and an empty pack, slowly
