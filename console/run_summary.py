@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -100,12 +101,13 @@ def _summary(entry: StoredRun | BrokenRun, baselines: dict[str, str]) -> RunSumm
     if isinstance(entry, BrokenRun):
         return summarize_broken(entry.path, entry.reason)
     problem = check_run(entry)
-    if problem is not None:
-        return summarize_broken(entry.path, problem)
     try:
-        return summarize(entry, baselines)
-    except RunStoreError as err:  # check_run read the schema already; this is a race
-        return summarize_broken(entry.path, str(err))
+        summary = summarize(entry, baselines)
+    except RunStoreError as err:  # a mistyped run.json: nothing of it is shown
+        return summarize_broken(entry.path, problem or str(err))
+    if problem is not None:  # a table is missing or corrupt: what run.json says, and why
+        return dataclasses.replace(summary, status=BROKEN, reason=problem)
+    return summary
 
 
 def _from_samples(samples: object) -> float | None:

@@ -204,6 +204,7 @@ def test_runs_list_shows_broken_folders_with_why(tmp_path: Path) -> None:
     ]
     assert " complete " in rows["r1-ok"]
     assert "broken: signals.parquet is missing" in rows["r2-no-signals"]
+    assert rows["r2-no-signals"].split()[1:3] == ["A1", "wltc-class3b"]  # run.json still read
     assert "broken: signals.parquet is corrupt" in rows["r3-corrupt"]
     assert "broken: run.json is corrupt" in rows["r4-bad-json"]
     assert "broken: run.json: 'suspect' must be an object or null" in rows["r5-mistyped"]
