@@ -3,16 +3,23 @@
 Each subcommand lives in ``console/commands/<name>.py`` with ``register(subparsers)`` and
 ``main(args) -> int``. Errors of the ``XilbenchError`` tree become one line on stderr and a
 non-zero exit status; anything else is a bug and keeps its traceback.
+
+A reader that stops reading (``xilbench run A1 | true``, ``runs list | head -1``) does not
+stop the command: what it would still have printed goes to ``/dev/null`` and the command
+finishes as it would have — a run is run to its end and committed, a recovery of several
+folders recovers them all — with its own exit status. Killing the command at the first
+write to the closed pipe (SIGPIPE's default) would leave a run's folder half written.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
-from collections.abc import Sequence
-from typing import NoReturn
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, NoReturn, TextIO
 
 from sim.errors import XilbenchError
 
@@ -57,18 +64,78 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+RUST_LOG = (
+    "warn,re_log_encoding::rrd::file_sink=off,re_log_encoding::rrd::encoder=off,"
+    "re_sdk::recording_stream=off"
+)
+"""Rerun's own log lines about its file writer (a full disk) are off: the recorder reports
+what became of ``recording.rrd`` itself, in the run's one line (``console.recording``)."""
+
+
+class PipeSafe:
+    """A text stream whose writes never raise ``BrokenPipeError``: once the reader has gone,
+    its file descriptor is pointed at ``/dev/null`` and writing goes on there."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._to_devnull()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._to_devnull()
+
+    def _to_devnull(self) -> None:
+        with contextlib.suppress(OSError, ValueError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+        with contextlib.suppress(OSError, ValueError):
+            self._stream.flush()  # what the buffer still held goes to /dev/null now
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def _pipe_safe() -> Iterator[None]:
+    """stdout and stderr as ``PipeSafe`` while a command runs (the TUI keeps the real ones)."""
+    out, err = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = PipeSafe(out), PipeSafe(err)
+    try:
+        yield
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush()  # a closed pipe shows here at the latest, not at exit
+        sys.stdout, sys.stderr = out, err
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("RERUN_ANALYTICS", "0")
+    os.environ.setdefault("RUST_LOG", RUST_LOG)
     argv = sys.argv[1:] if argv is None else list(argv)
     module = {name.replace("_", "-"): name for name in COMMANDS}.get(argv[0]) if argv else None
-    parser = build_parser(module)
-    args = parser.parse_args(argv)
-    try:
-        if args.command is None:
-            from console.commands import tui
+    with _pipe_safe():
+        parser = build_parser(module)
+        args = parser.parse_args(argv)
+    if args.command is None:
+        from console.commands import tui
 
-            return tui.main(args)
-        return int(args.func(args))
+        return _run(lambda: tui.main(args))
+    with _pipe_safe():
+        return _run(lambda: int(args.func(args)))
+
+
+def _run(command: Callable[[], int]) -> int:
+    try:
+        return int(command())
     except XilbenchError as err:
         print(f"xilbench: error: {err}", file=sys.stderr)
         return 2

@@ -16,6 +16,7 @@ the run; ``console.viewer`` serves one on 127.0.0.1 if asked.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable
@@ -35,6 +36,7 @@ from console.overlay import (
     load_baseline,
 )
 from console.recording_names import APP_ID, TIMELINE
+from console.recording_space import MIB, RecordingSpace
 from console.viewer import check_viewer_url
 from link.run import RunRequest, SampleBatch
 from sim.errors import RunStoreError, XilbenchError
@@ -299,6 +301,14 @@ class _Stream:
             if held.samples >= chunk:
                 self.send_held(held)
 
+    def held_values(self) -> int:
+        """Samples × columns held, all kinds."""
+        return sum(
+            h.samples * len(h.batches[0].columns)
+            for h in (self.signals, *self.other.values())
+            if h.batches
+        )
+
     def send_all(self) -> None:
         self.send_signals()
         for held in self.other.values():
@@ -379,6 +389,7 @@ class RerunRecorder:
         config: object = None,
         baseline: Baseline | None = None,
         baseline_note: str | None = None,
+        verify: bool = False,
     ) -> None:
         if viewer_url and check_viewer:
             check_viewer_url(viewer_url)
@@ -400,26 +411,37 @@ class RerunRecorder:
         """The run's ``TestConfiguration``: bench views and the Table 9 reference."""
         self.baseline = baseline
         self._baseline_note = baseline_note
+        self.verify = verify
+        """Check the recording when it is closed (``console.rrd_check``): a rebuilt one."""
+        self.dropped: str | None = None
+        """Why the run folder has no recording (one line), or None."""
+        self._space: RecordingSpace | None = None
+        self._run_id = ""
 
     def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
-        rec = rr.RecordingStream(APP_ID, recording_id=run_id)
+        self._run_id = run_id
         self.path = run_dir / RECORDING
-        sinks = [rr.FileSink(str(self.path))]
-        if self.extra_rrd is not None:
-            sinks.append(rr.FileSink(str(self.extra_rrd)))
+        self._space = RecordingSpace(run_dir, duration_s)
         views = blueprint(
             self.window_s, bench=_is_bench(self.config), baseline=self.baseline is not None
         )
-        rec.set_sinks(*sinks, default_blueprint=views)
-        rec.send_recording_name(run_id)
         reference = reference_rtt_s(self.config)
-        self._file = _Stream(
-            rec,
-            at_most=None,
-            overlay_every=OVERLAY_EVERY,
-            reference=reference,
-            baseline=self.baseline,
-        )
+        self.dropped = self._space.lacks(0.0, 0)
+        if self.dropped is None:  # the run's tables first: no recording without their room
+            rec = rr.RecordingStream(APP_ID, recording_id=run_id)
+            sinks = [rr.FileSink(str(self.path))]
+            if self.extra_rrd is not None:
+                sinks.append(rr.FileSink(str(self.extra_rrd)))
+            rec.set_sinks(*sinks, default_blueprint=views)
+            rec.send_recording_name(run_id)
+            self.rec = rec
+            self._file = _Stream(
+                rec,
+                at_most=None,
+                overlay_every=OVERLAY_EVERY,
+                reference=reference,
+                baseline=self.baseline,
+            )
         if self.viewer_url:
             live = rr.RecordingStream(APP_ID, recording_id=run_id)
             live.set_sinks(rr.GrpcSink(self.viewer_url), default_blueprint=views)
@@ -432,8 +454,7 @@ class RerunRecorder:
                 reference=reference,
                 baseline=self.baseline,
             )
-        self.rec = rec
-        for stream in (rec, self.live):
+        for stream in (self.rec, self.live):
             if stream is not None and reference is not None:
                 style_reference(stream)
             if stream is not None and self.baseline is not None:
@@ -443,12 +464,14 @@ class RerunRecorder:
             self.on_event("info", self._baseline_note)
 
     def on_samples(self, batch: SampleBatch) -> None:
-        if self._file is None or len(batch.time_s) == 0:
+        if (self._file is None and self._viewer is None) or len(batch.time_s) == 0:
             return
         self._last_time = float(batch.time_s[-1])
-        self._file.signals.add(batch)
-        if self._file.signals.samples >= self._chunk:
-            self._file.send_full(self._chunk)
+        if self._file is not None:
+            self._file.signals.add(batch)
+            held = self._file.signals
+            if held.samples >= self._chunk and self._room(batch, held.samples):
+                self._file.send_full(self._chunk)
         if self._viewer is not None:
             self._viewer.signals.add(batch)
             self._feed_viewer()
@@ -456,14 +479,44 @@ class RerunRecorder:
     def on_link(self, batch: SampleBatch) -> None:
         """Roundtrips (``/link/rtt_s``, ``/link/late``) and loop health (``/health/...``):
         held like the signals, per kind."""
-        if self._file is None or not len(batch.time_s):
+        if (self._file is None and self._viewer is None) or not len(batch.time_s):
             return
-        held = self._file.hold(batch)
-        if held.samples >= self._chunk:
-            self._file.send_held(held)
+        if self._file is not None:
+            held = self._file.hold(batch)
+            if held.samples >= self._chunk and self._room(batch, held.samples):
+                self._file.send_held(held)
         if self._viewer is not None:
             self._viewer.hold(batch)
             self._feed_viewer()
+
+    def _room(self, batch: SampleBatch, samples: int) -> bool:
+        """Whether the disk has room for ``samples`` more of ``batch``'s kind beside what the
+        run's tables still need; if not, the recording stops (``_drop``)."""
+        assert self._space is not None
+        self._space.saw(tuple(batch.columns))
+        return self._fits(samples * len(batch.columns))
+
+    def _fits(self, values: int) -> bool:
+        assert self._space is not None
+        why = self._space.lacks(self._last_time, values)
+        if why is not None:
+            self._drop(f"{why} (stopped at {self._last_time:.0f} s)")
+        return why is None
+
+    def _drop(self, why: str) -> None:
+        """No recording in the run folder (nor its ``--rrd`` copy): what was written of it is
+        removed, for the tables' sake and because a recording cut short is not one."""
+        rec, self.rec, self._file = self.rec, None, None
+        if rec is not None:
+            with contextlib.suppress(RuntimeError):
+                rec.disconnect()
+        for path in (self.path, self.extra_rrd):
+            if path is not None:
+                with contextlib.suppress(OSError):
+                    Path(path).unlink(missing_ok=True)
+        self.dropped = self.dropped or why
+        if self.live is not None:
+            send_events(self.live, [self._last_time], [why], ["warning"])
 
     def _feed_viewer(self) -> None:
         assert self._viewer is not None
@@ -482,18 +535,45 @@ class RerunRecorder:
                 send_events(rec, [sim_time_s], [text], [level])
 
     def on_finish(self, status: str, reason: str | None) -> None:
-        if self.rec is None:
-            return
-        for stream in (self._file, self._viewer):
-            if stream is not None:
-                stream.send_all()
+        """Send what is held, close the streams. Raises ``RunStoreError`` (one line) if the
+        run's folder is kept but its recording is not whole — stopped for room, or Rerun's
+        file writer failed — having removed it; a failed run with no ``reason`` is discarded
+        anyway."""
+        if self._file is not None and self._fits(self._file.held_values()):
+            self._file.send_all()
+        if self._viewer is not None:
+            self._viewer.send_all()
         self.on_event("info", f"run {status}" + (f": {reason}" if reason else ""))
-        for rec in (self.rec, self.live):
-            if rec is not None:
-                rec.flush()
-                rec.disconnect()
+        if self.live is not None:
+            with contextlib.suppress(RuntimeError):  # a viewer gone is not the run's fault
+                self.live.flush()
+                self.live.disconnect()
+        if self.rec is not None:
+            try:
+                self.rec.flush()
+                self.rec.disconnect()
+                if self.verify and self.path is not None:
+                    from console.rrd_check import verify_rrd
+
+                    verify_rrd(self.path, [self._run_id])
+            except (RuntimeError, RunStoreError) as err:
+                self._drop(f"recording.rrd not written: {_first_line(err)}{self._free_note()}")
         self.rec = self.live = None
         self._file = self._viewer = None
+        if self.dropped is not None and (status != "failed" or reason is not None):
+            raise RunStoreError(self.dropped)
+
+    def _free_note(self) -> str:
+        try:
+            free = self._space.free() if self._space is not None else None
+        except OSError:
+            free = None
+        return "" if free is None else f" ({free / MIB:.1f} MiB free)"
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err)
+    return text.splitlines()[0] if text else type(err).__name__
 
 
 def send_batch(rec: rr.RecordingStream, time_s: np.ndarray, columns: dict[str, np.ndarray]) -> None:

@@ -4,7 +4,10 @@ An aborted run is committed like a complete one, with status ``aborted``, its re
 data up to the fault; then ``RunAbortedError`` carries the folder's path. A run folder that
 cannot be written (a full disk, during the run or now) is a one-line ``RunStoreError``; the
 folder stays partial with the rows its journal holds, for ``xilbench runs recover``
-(``link.recover``, which ends through here too).
+(``link.recover``, which ends through here too). An observer whose own file in the folder
+(the console's recording) could not be written whole says so from ``on_finish``
+(``RunStoreError``): that is added to the failure's line, or, for a run whose files are all
+written, to run.json (``recording``) and as a warning.
 """
 
 from __future__ import annotations
@@ -54,7 +57,10 @@ def finish_run(
             writer.write_table("health", outcome.health)
     except RunStoreError as err:
         text = _kept(err, writer)
-        observer.on_finish("failed", text)  # the error itself is the caller's to show
+        try:
+            observer.on_finish("failed", text)  # the error itself is the caller's to show
+        except RunStoreError as also:  # the recording's fate, in the same line
+            text = f"{text}; {also}"
         raise RunStoreError(text) from err
     simulated = float(signals["time_s"].iloc[-1]) if len(signals) else 0.0
     summary = link_summary(outcome.link)
@@ -91,7 +97,13 @@ def finish_run(
         "info" if complete else "error",
         f"run {outcome.status}" + (f": {outcome.reason}" if outcome.reason else ""),
     )
-    observer.on_finish(outcome.status, outcome.reason)
+    try:
+        observer.on_finish(outcome.status, outcome.reason)
+    except RunStoreError as err:
+        # The run's own files are whole; only the observer's (the recording) is not: the run
+        # keeps its status and run.json says why its recording is missing.
+        meta.extra["recording"] = {"written": False, "reason": str(err)}
+        observer.on_event("warning", str(err))
     try:
         writer.write_meta(meta)
         path = writer.commit()

@@ -13,6 +13,8 @@ from typing import Literal, Protocol
 
 import numpy as np
 
+from sim.errors import RunStoreError
+
 Level = Literal["info", "warning", "error"]
 
 BATCH_SAMPLES = 200
@@ -44,7 +46,10 @@ class RunObserver(Protocol):
     def on_event(self, level: Level, text: str) -> None: ...
 
     def on_finish(self, status: str, reason: str | None) -> None:
-        """Called before the run folder is committed: flush and close files written into it."""
+        """Called before the run folder is committed: flush and close files written into it.
+        May raise ``RunStoreError`` (one line) when such a file could not be written whole
+        and was removed (``link.finish``); status ``failed`` with no reason: the folder is
+        discarded."""
         ...
 
 
@@ -88,8 +93,15 @@ class FanOut:
             obs.on_event(level, text)
 
     def on_finish(self, status: str, reason: str | None) -> None:
+        """Every observer is finished; the first ``RunStoreError`` is raised after all."""
+        failed: RunStoreError | None = None
         for obs in self.observers:
-            obs.on_finish(status, reason)
+            try:
+                obs.on_finish(status, reason)
+            except RunStoreError as err:
+                failed = failed or err
+        if failed is not None:
+            raise failed
 
 
 class StopRequest(threading.Event):

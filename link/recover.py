@@ -15,26 +15,39 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
+from pandas.api.types import is_numeric_dtype
 
 from link import wire as w
 from link.collector import Collector, health_frame, merge_signals
 from link.finish import RunOutcome, finish_run
-from link.observer import NullObserver
+from link.observer import NullObserver, RunObserver, SampleBatch
 from link.record import now_iso
 from link.summary import link_table
 from sim.errors import RunAbortedError, RunStoreError
-from store import RUN_JSON, RunMeta, RunWriter
+from sim.units import EXCHANGE_DT
+from store import RECORDING, RUN_JSON, RunMeta, RunWriter
 from store.journal import JOURNAL_DIR, JournalRead, read_journal
 
 REASON = "recovered after a crash"
+REPLAY_ROWS = 6000
+"""Rows per batch handed to the observer (a recording's chunk)."""
 
 
-def recover_run(partial: Path) -> Path:
-    """Commit the partial folder ``partial`` as an aborted run; returns the run folder."""
+def recover_run(
+    partial: Path, observer_for: Callable[[RunMeta], RunObserver] | None = None
+) -> Path:
+    """Commit the partial folder ``partial`` as an aborted run; returns the run folder.
+
+    A crash's ``recording.rrd`` has no footer (the writer never closed it): it is removed, and
+    ``observer_for(meta)``, if given, gets the recovered rows as a live run's observer would
+    (``on_start``, the signals, the roundtrips and loop health, ``on_finish``) — the console's
+    recorder rebuilds the recording from them."""
     partial = Path(partial)
     writer = RunWriter.resume(partial)  # refuses a folder a live process is writing
     try:
@@ -43,10 +56,8 @@ def recover_run(partial: Path) -> Path:
             # It died after the final run.json, before the rename: the run is all there.
             return writer.commit()
         journal = read_journal(partial / JOURNAL_DIR)
-        if meta.config.get("coupling") == "network":
-            outcome = _network_outcome(meta, journal)
-        else:
-            outcome = _direct_outcome(journal)
+        network = meta.config.get("coupling") == "network"
+        outcome = _network_outcome(meta, journal) if network else _direct_outcome(journal)
         outcome.wall_s = _wall_s(meta, partial)
         meta.extra["recovered"] = {
             "at": now_iso(),
@@ -54,7 +65,13 @@ def recover_run(partial: Path) -> Path:
             "cut_short": journal.cut,
         }
         try:
-            return finish_run(writer, meta, outcome, NullObserver())
+            (partial / RECORDING).unlink(missing_ok=True)
+        except OSError as err:
+            raise RunStoreError(f"cannot write run folder {partial}: {err.strerror}") from err
+        observer = observer_for(meta) if observer_for is not None else NullObserver()
+        _replay(observer, meta.run_id, partial, outcome, network)
+        try:
+            return finish_run(writer, meta, outcome, observer)
         except RunAbortedError as err:
             return Path(str(err.run_dir))
     except BaseException:
@@ -118,6 +135,45 @@ def _network_outcome(meta: RunMeta, journal: JournalRead) -> RunOutcome:
         health=health_frame(col),
         link_model=str(plan.get("link")) if plan.get("emulate", True) else "real network",
     )
+
+
+def _replay(
+    observer: RunObserver, run_id: str, folder: Path, outcome: RunOutcome, network: bool
+) -> None:
+    """The recovered rows to ``observer`` in a live run's batches: the signals (a networked
+    run's roundtrips apart, at their send times, as its controller passes them), loop health."""
+    signals = outcome.signals
+    t = signals["time_s"].to_numpy(dtype=float) if "time_s" in signals else np.zeros(0)
+    observer.on_start(run_id, folder, float(t[-1]) if len(t) else 0.0)
+    skip = {"time_s", "rtt_s"} if network else {"time_s"}
+    cols = {
+        str(c): signals[c].to_numpy(dtype=float)
+        for c in signals.columns
+        if c not in skip and is_numeric_dtype(signals[c])
+    }
+    for at in range(0, len(t), REPLAY_ROWS):
+        end = at + REPLAY_ROWS
+        observer.on_samples(SampleBatch(t[at:end], {n: v[at:end] for n, v in cols.items()}))
+    link = outcome.link
+    if network and {"sent_s", "rtt_s", "late", "lost"} <= set(link) and len(link):
+        got = link[~link["lost"].to_numpy(dtype=bool)]
+        observer.on_link(
+            SampleBatch(
+                got["sent_s"].to_numpy(dtype=float),
+                {"rtt_s": got["rtt_s"].to_numpy(dtype=float),
+                 "link_late": got["late"].to_numpy(dtype=float)},
+            )
+        )  # fmt: skip
+    health = outcome.health
+    if health is not None and len(health):
+        for node, df in health.groupby("node"):
+            observer.on_link(
+                SampleBatch(
+                    df["step"].to_numpy(dtype=float) * EXCHANGE_DT,
+                    {f"health_{node}_lateness_s": df["lateness_s"].to_numpy(dtype=float),
+                     f"health_{node}_compute_s": df["compute_s"].to_numpy(dtype=float)},
+                )
+            )  # fmt: skip
 
 
 def _wall_s(meta: RunMeta, partial: Path) -> float:

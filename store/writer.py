@@ -28,6 +28,7 @@ from sim.errors import RunStoreError
 from store.files import write_atomic, write_bytes_atomic
 from store.journal import JOURNAL_DIR, Journal, Opener
 from store.layout import RECORDING, RUN_JSON, TABLES, WRITER_LOCK, partial_name
+from store.modes import apply_modes, file_mode, make_private_dir
 from store.schema import RunMeta
 
 if TYPE_CHECKING:  # pandas loads only when a table is written
@@ -74,7 +75,7 @@ class RunWriter:
             self.runs_dir.mkdir(parents=True, exist_ok=True)
             if self.final_dir.exists():
                 raise RunStoreError(f"run folder {self.final_dir} already exists")
-            self.dir.mkdir()
+            make_private_dir(self.dir)  # 0700 at once: what is made inside stays private
             self._lock = _hold_lock(self.dir)
         except OSError as err:
             raise RunStoreError(
@@ -145,6 +146,7 @@ class RunWriter:
         if self.journal is not None:
             self.journal.close()
         try:
+            apply_modes(self.dir)  # files by libraries and node processes too (store.modes)
             os.replace(self.dir, self.final_dir)
         except OSError as err:
             raise RunStoreError(f"cannot write folder {self.final_dir}: {err.strerror}") from err
@@ -175,7 +177,7 @@ class RunWriter:
 def _hold_lock(folder: Path) -> int:
     """An exclusive lock on ``folder/.writer.lock`` (with this process's id in it), held until
     the descriptor is closed or the process dies. Raises ``BlockingIOError`` if it is held."""
-    fd = os.open(folder / WRITER_LOCK, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    fd = os.open(folder / WRITER_LOCK, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, file_mode())
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         os.ftruncate(fd, 0)

@@ -6,11 +6,15 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from console.baselines import load_baselines
 from console.run_summary import list_runs, summarize
 from sim.errors import ConfigError
-from store import TABLES, iter_partials, load_run
+from store import TABLES, RunMeta, iter_partials, load_run
+
+if TYPE_CHECKING:
+    from link.observer import RunObserver
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -67,14 +71,22 @@ def _recover(runs_dir: Path, ref: str | None) -> int:
     from store import find_partial
 
     if ref is not None:
-        print(recover_run(find_partial(ref, runs_dir)))
+        print(recover_run(find_partial(ref, runs_dir), _rebuilt_recording))
         return 0
     left = [p for p in iter_partials(runs_dir) if not p.writing]
     if not left:
         print(f"no partial runs to recover in {runs_dir}")
     for partial in left:
-        print(recover_run(partial.path))
+        print(recover_run(partial.path, _rebuilt_recording))
     return 0
+
+
+def _rebuilt_recording(meta: RunMeta) -> RunObserver:
+    """A recovered run's recording.rrd, rebuilt from its recovered rows and verified before the
+    folder is committed (a crash's own has no footer)."""
+    from console.recording import RerunRecorder
+
+    return RerunRecorder(config=meta.config, verify=True)
 
 
 def _list(runs_dir: Path) -> int:
