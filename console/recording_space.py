@@ -22,8 +22,6 @@ from sim.units import EXCHANGE_DT
 
 MIB = 1 << 20
 FIXED_RESERVE = 8 * MIB
-DEFAULT_COLUMNS = 64
-"""Columns of the run's tables assumed until its first batch tells (a direct run has ~40)."""
 RRD_BYTES_PER_VALUE = 24
 """What a sample of one entity costs in the recording at most (time, value, offsets)."""
 
@@ -34,7 +32,9 @@ class RecordingSpace:
     def __init__(self, folder: Path, duration_s: float) -> None:
         self.folder = Path(folder)
         self.rows_total = max(0.0, duration_s) / EXCHANGE_DT + 1
-        self.columns = DEFAULT_COLUMNS
+        self.columns = 0
+        """The tables' width, from the batches seen: until the first, only ``FIXED_RESERVE``
+        is kept (the recording's file then holds a few kilobytes of header and views)."""
         self._kinds: dict[tuple[str, ...], int] = {}
 
     def saw(self, names: tuple[str, ...]) -> None:

@@ -25,7 +25,10 @@ import numpy as np
 import pytest
 
 from console.cli import main
-from store import iter_partials, load_run
+from console.viewer import rerun_binary
+from store import RECORDING, iter_partials, load_run
+from tests.console.console_helpers import read_scalars
+from tests.link.modes_help import assert_private
 
 pytestmark = pytest.mark.slow
 PROGRESS = re.compile(rb"\]\s+[\d.]+%\s+([\d.]+) s")
@@ -153,7 +156,21 @@ def recovered(
     assert run.meta["samples"] == len(signals) and run.meta["link"]["packets"] == len(run.link)
     lost = progress.lost_s(t[-1], killed)
     assert lost <= 1.0
+    assert_rebuilt_recording(run.path)
+    assert_private(run.path)
     return path, lost
+
+
+def assert_rebuilt_recording(run_dir: Path) -> None:
+    """The crash's recording.rrd (no footer) was rebuilt from the recovered rows: the rerun
+    CLI verifies it, and it holds the run's signals to their last row."""
+    rrd = run_dir / RECORDING
+    verify = subprocess.run([str(rerun_binary()), "rrd", "verify", str(rrd)], check=False)
+    assert verify.returncode == 0
+    t, v = read_scalars(rrd, "/signals/vehicle_speed_mps")
+    signals = load_run(run_dir).signals
+    np.testing.assert_allclose(t, signals["time_s"].to_numpy(), atol=1e-9)
+    np.testing.assert_array_equal(v, signals["vehicle_speed_mps"].to_numpy())
 
 
 def long_cycle(tmp: Path) -> Path:
@@ -263,6 +280,8 @@ def test_a_full_disk_is_one_line_and_the_rows_stay_recoverable(
     assert run.status == "aborted" and run.meta["reason"] == "recovered after a crash"
     assert least <= len(run.signals) < int(float(args[2]) * 100)  # what fitted, not all
     assert run.table_columns("signals")[0] == "time_s"
+    assert_rebuilt_recording(run.path)
+    assert_private(run.path)
     if "realtime" in args:
         assert set(run.health["node"]) == {"I", "II"}
         assert run.meta["health"]["I"]["steps"] > 0
