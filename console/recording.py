@@ -469,6 +469,7 @@ class RerunRecorder:
         self._last_time = float(batch.time_s[-1])
         if self._file is not None:
             self._file.signals.add(batch)
+            self._saw(batch)
             held = self._file.signals
             if held.samples >= self._chunk and self._room(batch, held.samples):
                 self._file.send_full(self._chunk)
@@ -483,17 +484,21 @@ class RerunRecorder:
             return
         if self._file is not None:
             held = self._file.hold(batch)
+            self._saw(batch)
             if held.samples >= self._chunk and self._room(batch, held.samples):
                 self._file.send_held(held)
         if self._viewer is not None:
             self._viewer.hold(batch)
             self._feed_viewer()
 
+    def _saw(self, batch: SampleBatch) -> None:
+        """Each kind of batch widens the run's tables (what ``RecordingSpace`` keeps room for)."""
+        if self._space is not None:
+            self._space.saw(tuple(batch.columns))
+
     def _room(self, batch: SampleBatch, samples: int) -> bool:
         """Whether the disk has room for ``samples`` more of ``batch``'s kind beside what the
         run's tables still need; if not, the recording stops (``_drop``)."""
-        assert self._space is not None
-        self._space.saw(tuple(batch.columns))
         return self._fits(samples * len(batch.columns))
 
     def _fits(self, values: int) -> bool:
@@ -539,6 +544,8 @@ class RerunRecorder:
         run's folder is kept but its recording is not whole — stopped for room, or Rerun's
         file writer failed — having removed it; a failed run with no ``reason`` is discarded
         anyway."""
+        if self._space is None:
+            return  # never started, or finished already
         if self._file is not None and self._fits(self._file.held_values()):
             self._file.send_all()
         if self._viewer is not None:
@@ -557,18 +564,19 @@ class RerunRecorder:
 
                     verify_rrd(self.path, [self._run_id])
             except (RuntimeError, RunStoreError) as err:
-                self._drop(f"recording.rrd not written: {_first_line(err)}{self._free_note()}")
+                note = _free_note(self._space)
+                self._drop(f"recording.rrd not written: {_first_line(err)}{note}")
         self.rec = self.live = None
-        self._file = self._viewer = None
+        self._file = self._viewer = self._space = None
         if self.dropped is not None and (status != "failed" or reason is not None):
             raise RunStoreError(self.dropped)
 
-    def _free_note(self) -> str:
-        try:
-            free = self._space.free() if self._space is not None else None
-        except OSError:
-            free = None
-        return "" if free is None else f" ({free / MIB:.1f} MiB free)"
+
+def _free_note(space: RecordingSpace) -> str:
+    try:
+        return f" ({space.free() / MIB:.1f} MiB free)"
+    except OSError:
+        return ""
 
 
 def _first_line(err: BaseException) -> str:
