@@ -51,7 +51,7 @@ import pandas, pyarrow.parquet
 mark("import pandas, pyarrow")
 import rerun, rerun.blueprint
 mark("import rerun")
-import console.recording, link.run, link.direct, link.directrun, link.finish
+import console.rerun.recorder, link.run, link.direct, link.directrun, link.finish
 mark("import xilbench's run modules")
 from sim.cycles import load_cycle
 from sim.presets import load_preset
@@ -81,7 +81,7 @@ def run_direct(*a, on_batch, **k):
     return out
 link.directrun.run_direct = run_direct
 link.finish.trace_check = timed("WLTP trace check", link.finish.trace_check)
-R = console.recording.RerunRecorder
+R = console.rerun.recorder.RerunRecorder
 R.on_samples = timed("recording: send samples", R.on_samples)
 R.on_start = timed("recording: open", R.on_start)
 R.on_finish = timed("recording: flush and close", R.on_finish)

@@ -31,7 +31,7 @@ import json, sys, time
 T0 = time.time()
 t = time.perf_counter
 start = t()
-import console.cli, console.recording, link.run, link.netrun, link.controller, link.finish
+import console.cli, console.rerun.recorder, link.run, link.netrun, link.controller, link.finish
 import link.local_nodes
 import store.writer as W
 imported = t()
@@ -61,7 +61,7 @@ N = link.local_nodes.LocalNodes
 N.reap = timed("stop the nodes, wait for them to exit", N.reap)
 orig_open = link.controller.open_session
 link.controller.open_session = timed("open the controller's session", orig_open)
-R = console.recording.RerunRecorder
+R = console.rerun.recorder.RerunRecorder
 R.on_samples = timed("recording: send samples (Zenoh callback thread)", R.on_samples)
 R.on_finish = timed("recording: flush and close", R.on_finish)
 link.finish.trace_check = timed("WLTP trace check", link.finish.trace_check)

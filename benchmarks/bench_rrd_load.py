@@ -3,7 +3,7 @@
 
 A real-time run hands the recorder its rows as they come: the merged signals, each echoed
 roundtrip and each node's loop health in batches of 10 rows (0.1 s). This feeds
-``console.recording.RerunRecorder`` exactly that for a whole WLTC class 3b (180,001
+``console.rerun.recorder.RerunRecorder`` exactly that for a whole WLTC class 3b (180,001
 exchanges, the signals of the paper's modules) without waiting 30 minutes, and loads the file
 into a chunk store as a viewer does (``rr.chunk.RrdReader(...).store().stream().collect()``,
 the Rust store the viewer fills) with one signal's query as a view makes it. The web viewer
@@ -12,7 +12,7 @@ there): the chunk count is the figure to watch.
 
 Baselines in the same run: the same batches sent one ``send_columns`` per batch and entity,
 as they came (what a recorder with a viewer wrote into the file in real time); with
-``--against REV``, that revision's ``console/recording.py`` fed the same way.
+``--against REV``, that revision's ``console/rerun/recorder.py`` fed the same way.
 
     uv run python benchmarks/bench_rrd_load.py [--exchanges 180001] [--against REV]
 """
@@ -31,7 +31,9 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from console.recording import APP_ID, RerunRecorder, send_batch
+from console.rerun.names import APP_ID
+from console.rerun.recorder import RerunRecorder
+from console.rerun.streams import send_batch
 from link.direct import SIGNALS
 from link.run import SampleBatch
 from sim.units import EXCHANGE_DT
@@ -59,12 +61,18 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def recorder_at(rev: str) -> type:
-    """``RerunRecorder`` as ``console/recording.py`` of revision ``rev`` defines it."""
-    source = subprocess.run(
-        ["git", "show", f"{rev}:console/recording.py"], cwd=ROOT, capture_output=True, check=True
-    ).stdout.decode()
+    """``RerunRecorder`` as revision ``rev`` defines it (``console/rerun/recorder.py``, or
+    ``console/recording.py`` in revisions before the recording was split by job)."""
+    for path in ("console/rerun/recorder.py", "console/recording.py"):
+        shown = subprocess.run(
+            ["git", "show", f"{rev}:{path}"], check=False, cwd=ROOT, capture_output=True
+        )
+        if shown.returncode == 0:
+            break
+    else:
+        raise SystemExit(f"{rev}: has no RerunRecorder")
     module = types.ModuleType(f"recording_{rev}")
-    exec(compile(source, f"{rev}:console/recording.py", "exec"), module.__dict__)
+    exec(compile(shown.stdout.decode(), f"{rev}:{path}", "exec"), module.__dict__)
     return module.RerunRecorder  # type: ignore[no-any-return]
 
 

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from console.baselines import set_baseline
-from console.recording import RerunRecorder
+from console.rerun.recorder import RerunRecorder
 from console.tui.app import XilbenchApp
 from console.viewer import ViewerServer
 from link.run import RunObserver, RunRequest, SampleBatch, execute_run

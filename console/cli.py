@@ -69,7 +69,7 @@ RUST_LOG = (
     "re_sdk::recording_stream=off"
 )
 """Rerun's own log lines about its file writer (a full disk) are off: the recorder reports
-what became of ``recording.rrd`` itself, in the run's one line (``console.recording``)."""
+what became of ``recording.rrd`` itself, in the run's one line (``console.rerun.recorder``)."""
 
 
 class PipeSafe:

@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
-from console.recording_names import APP_ID, TIMELINE
-from console.rerun_cells import bar_chart, f64, utf8
-from console.rrd_check import verify_rrd
+from console.rerun.cells import bar_chart, f64, utf8
+from console.rerun.names import APP_ID, TIMELINE
+from console.rerun.verify import verify_rrd
 from console.viewer import rerun_binary
 from sim.errors import RunStoreError
 from store.files import publish_dir
@@ -46,7 +46,7 @@ def _write_recording(path: Path, run_id: str, end_s: float, report: Any) -> None
     rec.save(str(path))
     rec.send_recording_name(f"{run_id} vs baseline {report.baseline.run_id}")
     rec.set_time(TIMELINE, duration=end_s)
-    # Values as Arrow arrays (console.rerun_cells): Rerun's own conversion would import pandas.
+    # Values as Arrow arrays (console.rerun.cells): Rerun's own conversion would import pandas.
     rec.log("/comparison/summary", rr.TextDocument(utf8(report.summary_text())))
     rec.log("/events", rr.TextLog(utf8(report.verdict), level=utf8("INFO")))
     for name, value in report.scalars().items():

@@ -168,7 +168,7 @@ def _repeats(
         )
         observers: list[RunObserver] = [_Progress(f"{label} test {k + 1}/{req.repeat}", say)]
         if req.recording:
-            from console.recording import RerunRecorder
+            from console.rerun.recorder import RerunRecorder
 
             observers.append(RerunRecorder(viewer_url=None, extra_rrd=None))
         try:

@@ -92,7 +92,7 @@ def main(args: argparse.Namespace) -> int:
     # collection afterwards, cost about half a second of a run. They are frozen instead.
     gc.disable()
     try:
-        from console.recording import recorder_for
+        from console.rerun.recorder import recorder_for
         from link.run import FanOut, RunRequest, StopRequest, execute_run
     finally:
         gc.enable()

@@ -52,7 +52,7 @@ def main(args: argparse.Namespace) -> int:
     if action == "show":
         return _show(run, args.runs_dir)
     if args.rrd:
-        from console.recording import export_run
+        from console.rerun.export import export_run
 
         print(export_run(run, args.rrd))
     if args.mf4:
@@ -84,7 +84,7 @@ def _recover(runs_dir: Path, ref: str | None) -> int:
 def _rebuilt_recording(meta: RunMeta) -> RunObserver:
     """A recovered run's recording.rrd, rebuilt from its recovered rows and verified before the
     folder is committed (a crash's own has no footer)."""
-    from console.recording import RerunRecorder
+    from console.rerun.recorder import RerunRecorder
 
     return RerunRecorder(config=meta.config, verify=True)
 

@@ -47,7 +47,7 @@ first accelerated run (often over in about a second) then redraws no sooner than
 
 def default_recorder(request: RunRequest) -> RunObserver | None:
     """The Rerun recorder: the run's ``recording.rrd`` and, if asked, a live viewer."""
-    from console.recording import recorder_for
+    from console.rerun.recorder import recorder_for
 
     return recorder_for(request)
 

@@ -88,7 +88,7 @@ class RunsActions(ConsoleBase):
     @work(thread=True, exit_on_error=False, group="export", exclusive=True)
     def _export(self, run_id: str, path: Path) -> None:
         try:
-            from console.recording import export_run
+            from console.rerun.export import export_run
             from store import load_run
 
             export_run(load_run(run_id, self.runs_dir), path)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import rerun.blueprint as rrb
 
-from console.recording import TABLE9_ENTITY, RerunRecorder, blueprint, reference_rtt_s
+from console.rerun.blueprint import TABLE9_ENTITY, blueprint, reference_rtt_s
+from console.rerun.recorder import RerunRecorder
 from link.configs import load_configurations
 from link.run import RunRequest, execute_run
 from store import RECORDING, load_run

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 import rerun as rr
 
-from console.recording import export_run
-from console.rrd_check import verify_rrd
+from console.rerun.export import export_run
+from console.rerun.verify import verify_rrd
 from console.tui.app import XilbenchApp
 from console.tui.compare_screen import CompareScreen
 from console.viewer import rerun_binary
@@ -138,7 +138,7 @@ def test_failed_export_leaves_no_file(
     two_runs: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     base, _ = two_runs
-    import console.rrd_check as check
+    import console.rerun.verify as check
 
     def corrupt(path: Path, ids: object = ()) -> None:
         raise RunStoreError(f"{path}: the recording does not verify: test")

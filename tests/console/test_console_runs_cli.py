@@ -72,7 +72,7 @@ def test_export_rebuilds_recording_from_tables(
 
 
 def test_export_without_signals_fails_cleanly(tmp_path: Path) -> None:
-    from console.recording import export_run
+    from console.rerun.export import export_run
     from store import RunWriter, load_run
 
     w = RunWriter(tmp_path, "r1")

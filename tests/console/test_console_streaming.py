@@ -186,7 +186,7 @@ def test_link_and_health_reach_a_viewer_while_a_networked_run_goes(
     """A real-time A2 (two node processes) streams to the stand-in viewer (``rerun --save``, a
     gRPC server on 127.0.0.1): its roundtrips and both nodes' loop health are read back from
     what the viewer received before the run has ended, and they are the run's own values."""
-    from console.recording import RerunRecorder
+    from console.rerun.recorder import RerunRecorder
     from link.run import FanOut, RunRequest, execute_run
     from store import load_run
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from console.recording import RerunRecorder
+from console.rerun.recorder import RerunRecorder
 from console.tui.live import LiveModel
 from link.run import FanOut, RunRequest, SampleBatch, execute_run
 from store import RECORDING, load_run

@@ -11,7 +11,7 @@ from textual.widgets import Input
 
 from console.baselines import set_baseline
 from console.overlay import Baseline, DeviationTracker, load_baseline
-from console.recording import OVERLAY_EVERY
+from console.rerun.streams import OVERLAY_EVERY
 from console.tui.app import XilbenchApp
 from link.configs import load_configurations
 from store import RECORDING, iter_runs, load_run

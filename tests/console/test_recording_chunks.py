@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from console.recording import FILE_CHUNK_SAMPLES, RerunRecorder
+from console.rerun.recorder import RerunRecorder
+from console.rerun.streams import FILE_CHUNK_SAMPLES
 from link.run import SampleBatch
 from store import RECORDING
 from tests.console.console_helpers import read_scalars

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from console.rerun_cells import bar_chart, f64, utf8
+from console.rerun.cells import bar_chart, f64, utf8
 
 
 def test_cells_read_back_as_rerun_would_have_logged_them(tmp_path: Path) -> None:

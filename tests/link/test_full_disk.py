@@ -1,6 +1,6 @@
 """A full disk, for real: the runs folder on a small tmpfs (root only; skipped otherwise).
 
-The run's rows come first: the recording keeps their room free (``console.recording_space``),
+The run's rows come first: the recording keeps their room free (``console.rerun.space``),
 the journal holds what fitted, the failure is one line with exit status 2 and no traceback,
 and ``runs recover`` makes a run of it — with a recording rebuilt and verified — once there
 is room again.
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from console.cli import main
-from console.rrd_check import verify_rrd
+from console.rerun.verify import verify_rrd
 from console.viewer import rerun_binary
 from sim.errors import RunStoreError
 from store import RECORDING, iter_partials, load_run
@@ -108,9 +108,9 @@ def test_the_recording_stops_for_the_tables_and_the_run_completes(
 ) -> None:
     """On a 64 MiB disk a 20-minute A1 run's tables fit, its recording beside them not: the
     recording stops where it would eat into the tables' room, the run completes."""
-    import console.recording_space
+    import console.rerun.space
 
-    monkeypatch.setattr(console.recording_space, "FIXED_RESERVE", 1 << 20)  # a smaller disk
+    monkeypatch.setattr(console.rerun.space, "FIXED_RESERVE", 1 << 20)  # a smaller disk
     resize(disk, "64m")
     code = main(["run", "A1", "--duration", "1200", "--runs-dir", str(disk), "--quiet"])
     out, err = capsys.readouterr()
@@ -146,8 +146,8 @@ def test_rerun_writer_failing_on_a_full_disk_is_one_line_and_no_half_file(
 ) -> None:
     """Something else fills the disk after the recorder measured it: Rerun's own writer
     fails; the recording is removed and its failure is one ``RunStoreError`` line."""
-    from console.recording import RerunRecorder
-    from console.recording_space import RecordingSpace
+    from console.rerun.recorder import RerunRecorder
+    from console.rerun.space import RecordingSpace
 
     control = tmp_path / "control"  # the same feed on a disk with room: a whole recording
     control.mkdir()
