@@ -33,6 +33,7 @@ from hw.protocol import (
     CMD,
     STATUS_ELEC,
     STATUS_MECH,
+    STATUS_THERM,
     BenchState,
     Decoded,
     Fault,
@@ -40,6 +41,8 @@ from hw.protocol import (
     FrameEncoder,
     cycle_time_s,
     describe_faults,
+    frame_checksum,
+    load_database,
     reported_faults,
 )
 from hw.telemetry import BenchTelemetry
@@ -104,6 +107,7 @@ class _CanSide:
         self._owns_bus = owns_bus
         self._clock = clock
         self.cycle_s = cycle_time_s(CMD)
+        self._command_id = load_database().get_message_by_name(CMD).frame_id
         self._encoder = FrameEncoder()
         self._send_lock = threading.Lock()
         """The encoder's counters are not thread-safe: one frame is encoded and sent at a time."""
@@ -170,7 +174,10 @@ class _CanSide:
         faults = reported_faults(elec) if elec else Fault.NONE
         if faults or (mech is not None and mech.signals["BenchState"] == BenchState.FAULT):
             self.setpoint = Setpoint(time_s=self._clock())
-            cause = describe_faults(faults) if faults else "fault, cause not reported yet"
+            therm = self.latest.get(STATUS_THERM)
+            # A flood trip sends its count (the thermal frame) just before its fault bit.
+            rejected = int(therm.signals.get("CmdRejectedPerS", 0)) if therm else None
+            cause = describe_faults(faults, rejected) if faults else "fault, cause not reported yet"
             if faults & Fault.WATCHDOG:
                 cause += self._command_gap_note()
             raise BenchError(
@@ -230,6 +237,10 @@ class _CanSide:
                     "(the bus keeps destroying frames)"
                 )
             return None
+        if self._is_foreign_command(msg):
+            self._telemetry.foreign_command(
+                msg.dlc == 8 and msg.data[7] == frame_checksum(msg.arbitration_id, bytes(msg.data))
+            )
         decoded = self._decoder.decode(msg, now)
         if decoded is None:
             return None
@@ -242,6 +253,16 @@ class _CanSide:
                 self.mech_seq += 1
                 self.fresh.notify_all()
         return decoded
+
+    def _is_foreign_command(self, msg: can.Message) -> bool:
+        """A frame on the bench's command ID that this host did not send: on the bench's own
+        bus, someone else commanding the motors (or a flood on that ID)."""
+        return (
+            msg.arbitration_id == self._command_id
+            and not msg.is_extended_id
+            and not msg.is_remote_frame
+            and msg.is_rx
+        )
 
 
 class BenchLink(_CanSide):

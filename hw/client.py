@@ -38,8 +38,10 @@ from hw.bench_link import LOCKSTEP_ANSWER_TIMEOUT_S, BenchLink, LockstepLink, Se
 from hw.bench_physics import DEFAULT_BENCH, BenchParams
 from hw.bus import BusSpec, TrafficLog, open_bus
 from hw.load_law import target_acceleration_radps2, torque_setpoints
+from hw.plausibility import StatusLimits
 from hw.protocol import (
     CMD,
+    STATUS_COUNTER_STEP,
     STATUS_ELEC,
     STATUS_FRAMES,
     STATUS_MECH,
@@ -110,7 +112,12 @@ class BenchDrivetrain:
         self._bench = bench
         self._clock = clock
         self.cycle_s = cycle_time_s(CMD)
-        decoder = FrameDecoder(STATUS_FRAMES)
+        # A status frame counts only if its ID, checksum, counter (the next, or one missed)
+        # and physics are right; the rest is counted, never recorded.
+        self.limits = StatusLimits.from_bench(bench)
+        decoder = FrameDecoder(
+            STATUS_FRAMES, max_counter_step=STATUS_COUNTER_STEP, check=self.limits.check
+        )
         self._telemetry = BenchTelemetry(decoder, self.cycle_s)
         self._link: BenchLink | LockstepLink
         if config.lockstep:

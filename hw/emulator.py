@@ -24,7 +24,10 @@ Safe state: both torque setpoints zero, ``BenchState.FAULT`` and the cause's fau
 * a command has the e-stop bit set,
 * a setpoint is beyond Table 7 (|torque| > 10.3 N·m, |speed| > 6000 r/min),
 * the shaft over-speeds or a winding over-heats,
-* five command frames in a row were malformed while enabled.
+* five command frames in a row were malformed while enabled (``FaultBadFrames``; with
+  ``FaultBusFlood`` if they came within ``FLOOD_WITHIN_S``, faster than the host sends: someone
+  flooded the command ID). The thermal frame carries the rejected command frames of the last second
+  (``CmdRejectedPerS``), and a flood trip sends it at once, before the fault bits.
 In real time a trip sends the electrical and mechanical status at once rather than at their
 next 10 ms slot, so the host sees it one transport delay later. Faults latch; only a command
 with the reset bit (and enable off) clears them, and only once
@@ -33,6 +36,7 @@ their cause is gone.
 
 from __future__ import annotations
 
+import collections
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -53,6 +57,7 @@ from hw.protocol import (
     FrameDecoder,
     FrameEncoder,
     cycle_time_s,
+    describe_faults,
 )
 
 PHYSICS_DT_S = 0.001
@@ -61,6 +66,13 @@ DEFAULT_WATCHDOG_S = 0.05
 """Command timeout after which the bench goes to the safe state [s]."""
 BAD_FRAMES_IN_A_ROW = 5
 """Consecutive malformed command frames (while enabled) that trip the bench."""
+FLOOD_WITHIN_S = 0.5 * (BAD_FRAMES_IN_A_ROW - 1) * cycle_time_s(CMD)
+"""Malformed commands in a row that came within this time (20 ms) are not the host's own: it
+sends one every 10 ms, so five of its own take 40 ms. The bus was flooded."""
+REJECT_WINDOW_S = 1.0
+"""The rejected command frames of this last stretch are reported (``CmdRejectedPerS``)."""
+MAX_REPORTED_REJECTS = 65535
+"""``CmdRejectedPerS`` saturates here (16 bits)."""
 SEND_ORDER = (STATUS_ELEC, STATUS_THERM, STATUS_MECH)
 """Frames due at the same instant go out in this order: the mechanical frame last, so that a
 receiver that acts on it already has the fault bits of the same instant."""
@@ -97,6 +109,10 @@ class BenchEmulator:
         self.faults = Fault.NONE
         self._last_command_s: float | None = None
         self._bad_in_a_row = 0
+        self._bad_run_start_s = 0.0
+        self._reject_times: collections.deque[float] = collections.deque()
+        self.flood_rejected_per_s: int | None = None
+        """Rejected command frames in the last second when a flood tripped the bench."""
         self.decoder = FrameDecoder((CMD,))
         self.encoder = FrameEncoder()
         self._periods = {name: round(cycle_time_s(name) / PHYSICS_DT_S) for name in STATUS_FRAMES}
@@ -168,10 +184,13 @@ class BenchEmulator:
         restarts from here. Lock step never sends them: one exchange, one answer."""
         if len(self.fault_log) == self._trips_sent:
             return []
+        flood = any(bits & Fault.BUS_FLOOD for _, bits in self.fault_log[self._trips_sent :])
         self._trips_sent = len(self.fault_log)
         measurement = phys.measure(self.shaft, self.params, self._rng)
         out = []
-        for name in (STATUS_ELEC, STATUS_MECH):
+        # A flood's count goes first, so the host has it when it reads the fault bit.
+        names = (STATUS_THERM, STATUS_ELEC, STATUS_MECH) if flood else (STATUS_ELEC, STATUS_MECH)
+        for name in names:
             self._next_due[name] = self._step + self._periods[name]
             out.append(self._status_frame(name, measurement))
         return out
@@ -233,8 +252,20 @@ class BenchEmulator:
             {
                 "DriveWindingTemp": measurement.drive_winding_c,
                 "LoadWindingTemp": measurement.load_winding_c,
+                "CmdRejectedPerS": min(self.rejected_last_s(self.time_s), MAX_REPORTED_REJECTS),
             },
         )
+
+    def rejected_last_s(self, now: float) -> int:
+        """Command frames rejected within ``REJECT_WINDOW_S`` before ``now``."""
+        times = self._reject_times
+        while times and now - times[0] > REJECT_WINDOW_S:
+            times.popleft()
+        return len(times)
+
+    def describe(self, bits: Fault) -> str:
+        """A trip's faults in plain words, a flood's with its count."""
+        return describe_faults(bits, self.flood_rejected_per_s)
 
     # -- commands -----------------------------------------------------------------------
 
@@ -292,12 +323,24 @@ class BenchEmulator:
             return None
         decoded = self.decoder.decode(msg, now)
         if decoded is None:
-            self._bad_in_a_row += 1
-            if self.state is BenchState.RUNNING and self._bad_in_a_row >= BAD_FRAMES_IN_A_ROW:
-                self._trip(Fault.BAD_FRAMES, now)
+            self._rejected(now)
             return None
         self._bad_in_a_row = 0
         return decoded.signals
+
+    def _rejected(self, now: float) -> None:
+        """A malformed command: counted; five in a row while running trip the bench."""
+        self._reject_times.append(now)
+        if self._bad_in_a_row == 0:
+            self._bad_run_start_s = now
+        self._bad_in_a_row += 1
+        if self.state is not BenchState.RUNNING or self._bad_in_a_row < BAD_FRAMES_IN_A_ROW:
+            return
+        bits = Fault.BAD_FRAMES
+        if now - self._bad_run_start_s < FLOOD_WITHIN_S:
+            self.flood_rejected_per_s = self.rejected_last_s(now)
+            bits |= Fault.BUS_FLOOD  # and says so: a flood, not the host's own frames
+        self._trip(bits, now)
 
     def _apply(self, signals: dict[str, float], now: float) -> None:
         enable = bool(signals["CmdEnable"])

@@ -5,14 +5,20 @@ package; this module adds what a DBC cannot say: the rolling counter (4 bits, +1
 ID), the CRC-8/SAE-J1850 checksum over the arbitration ID and payload bytes 0..6, and the rules
 by which a receiver rejects a malformed frame (wrong DLC, bad checksum, stale counter) and counts
 it. Both ends — the bench client and the software bench — use the same ``FrameEncoder`` and
-``FrameDecoder``.
+``FrameDecoder``; the host's decoder is stricter (``STATUS_COUNTER_STEP``) and checks each
+status frame's physics before it is accepted (``hw.plausibility``).
+
+The checksum and counter guard against faults, not against a sender who knows this file: a
+CRC-8 is no secret. A random frame on a status ID passes the checksum 1 time in 256 and the
+host's counter rule 2 times in 16 (1 in 2,048 for both); one forged with a valid checksum and
+a random counter passes 1 time in 8, and then meets the plausibility checks.
 """
 
 from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
@@ -37,7 +43,14 @@ COUNTER_MODULO = 16
 # A counter step of 1..MAX_COUNTER_STEP is accepted (step-1 frames were missed); 0 is a repeat
 # and MAX_COUNTER_STEP+1..15 is a frame from the past: both are stale.
 MAX_COUNTER_STEP = 7
-# After this many stale frames in a row the sender has evidently restarted: resynchronise.
+STATUS_COUNTER_STEP = 2
+"""The host accepts a status frame whose counter is the next one or the one after it (one
+frame missed). Its receive path (python-can's queue, a loopback socket, an adapter's FIFO) does
+not lose frames in normal operation; one lost in an overrun costs nothing, and a random
+counter passes 2 times in 16 instead of 7."""
+# After this many stale frames in a row whose counters continue each other (c, c+1, c+2) the
+# sender has evidently restarted: resynchronise. Stale frames with unrelated counters (junk)
+# never make a chain; a live sender also comes round to the expected counter within 16 frames.
 RESYNC_AFTER_STALE = 3
 FRAME_LENGTH = 8
 
@@ -60,6 +73,7 @@ class Fault(enum.IntFlag):
     SETPOINT_LIMIT = 8
     OVERTEMP = 16
     BAD_FRAMES = 32
+    BUS_FLOOD = 64
 
 
 FAULT_SIGNALS: dict[Fault, str] = {
@@ -69,6 +83,7 @@ FAULT_SIGNALS: dict[Fault, str] = {
     Fault.SETPOINT_LIMIT: "FaultSetpointLimit",
     Fault.OVERTEMP: "FaultOverTemp",
     Fault.BAD_FRAMES: "FaultBadFrames",
+    Fault.BUS_FLOOD: "FaultBusFlood",
 }
 
 FAULT_WORDS: dict[Fault, str] = {
@@ -78,12 +93,19 @@ FAULT_WORDS: dict[Fault, str] = {
     Fault.SETPOINT_LIMIT: "setpoint beyond the motor limits (10.3 Nm, 6000 r/min)",
     Fault.OVERTEMP: "motor winding over-temperature",
     Fault.BAD_FRAMES: "too many malformed command frames",
+    Fault.BUS_FLOOD: "CAN bus flooded: malformed command frames came faster than the host sends",
 }
 
 
-def describe_faults(faults: Fault) -> str:
-    """The fault bits in plain words, e.g. ``"emergency stop pressed or commanded"``."""
+def describe_faults(faults: Fault, rejected_per_s: int | None = None) -> str:
+    """The fault bits in plain words, e.g. ``"emergency stop pressed or commanded"``;
+    ``rejected_per_s``: the bench's rejected command frames in the last second (a flood's)."""
     words = [text for bit, text in FAULT_WORDS.items() if faults & bit]
+    if faults & Fault.BUS_FLOOD and rejected_per_s:
+        flood = FAULT_WORDS[Fault.BUS_FLOOD]
+        words[words.index(flood)] = (
+            f"CAN bus flooded: {rejected_per_s} rejected command frames in the last second"
+        )
     return "; ".join(words) if words else "no fault"
 
 
@@ -251,6 +273,17 @@ class Reject(enum.Enum):
     DLC = "wrong_dlc"
     CHECKSUM = "bad_checksum"
     COUNTER = "stale_counter"
+    ENVELOPE = "out_of_envelope"
+    """A value beyond what the bench can measure (``hw.plausibility``)."""
+    RATE = "rate_limit"
+    """A value changed faster since the last accepted frame than the bench's physics allows."""
+
+
+Check = Callable[
+    [str, Mapping[str, Any], Mapping[str, Any] | None, float], tuple[Reject, str] | None
+]
+"""A receiver's plausibility check: (frame, signals, last accepted signals of that frame or
+None, time since it [s]) -> (why, signal) if the frame is implausible, else None."""
 
 
 @dataclass
@@ -261,6 +294,8 @@ class FrameStats:
     missed: int = 0
     """Frames inferred lost from counter gaps."""
     rejected: dict[str, int] = field(default_factory=dict)
+    implausible: dict[str, int] = field(default_factory=dict)
+    """Frames rejected by the plausibility check, by the signal that failed it."""
     first_time_s: float | None = None
     last_time_s: float | None = None
     max_gap_s: float = 0.0
@@ -271,6 +306,7 @@ class FrameStats:
             "accepted": self.accepted,
             "missed": self.missed,
             "rejected": dict(self.rejected),
+            "implausible": dict(self.implausible),
             "max_gap_s": self.max_gap_s,
         }
 
@@ -285,15 +321,32 @@ class Decoded:
 
 
 class FrameDecoder:
-    """Validates and decodes the frames of ``frames``; rejects and counts malformed ones."""
+    """Validates and decodes the frames of ``frames``; rejects and counts malformed ones.
 
-    def __init__(self, frames: tuple[str, ...]) -> None:
+    A frame of a known ID is checked in this order and counted under the first check it
+    fails: DLC, checksum, ``check`` (plausibility against the last accepted frame of its ID,
+    if given), rolling counter (a step of 1..``max_counter_step``). Only an accepted frame
+    moves the counter and becomes the reference of the next plausibility check.
+    """
+
+    def __init__(
+        self,
+        frames: tuple[str, ...],
+        *,
+        max_counter_step: int = MAX_COUNTER_STEP,
+        check: Check | None = None,
+    ) -> None:
         db = load_database()
         self._messages = {
             db.get_message_by_name(f).frame_id: db.get_message_by_name(f) for f in frames
         }
+        self._cycle_s = {m.frame_id: (m.cycle_time or 0) / 1000.0 for m in self._messages.values()}
+        self._max_step = max_counter_step
+        self._check = check
         self._last_counter: dict[int, int] = {}
-        self._stale_run: dict[int, int] = {}
+        self._last_good: dict[int, Decoded] = {}
+        self._chain: dict[int, tuple[int, int]] = {}
+        """Per ID: (counter, length) of the run of stale frames whose counters continue."""
         self.stats: dict[str, FrameStats] = {m.name: FrameStats() for m in self._messages.values()}
         self.ignored: dict[str, int] = {kind.value: 0 for kind in Ignored}
         """Frames ignored by kind (``Ignored``): other traffic on the bus, not an error."""
@@ -322,11 +375,19 @@ class FrameDecoder:
     def reset_counters(self) -> None:
         """Forget the last counters (the peer restarted): the next frame of each ID is accepted."""
         self._last_counter.clear()
-        self._stale_run.clear()
+        self._chain.clear()
 
     def rejected_total(self) -> int:
         """All frames of known IDs rejected so far."""
         return sum(sum(s.rejected.values()) for s in self.stats.values())
+
+    def rejected_by_reason(self) -> dict[str, int]:
+        """Rejected frames of all IDs by reason (``Reject`` values)."""
+        out: dict[str, int] = {}
+        for stats in list(self.stats.values()):
+            for why, n in list(stats.rejected.items()):
+                out[why] = out.get(why, 0) + n
+        return out
 
     def _reject(self, message: Message, why: Reject) -> None:
         stats = self.stats[message.name]
@@ -350,27 +411,61 @@ class FrameDecoder:
         if int(signals[_checksum_signal(message)]) != frame_checksum(message.frame_id, data):
             self._reject(message, Reject.CHECKSUM)
             return None
+        fid = message.frame_id
         counter = int(signals[_counter_signal(message)])
-        last = self._last_counter.get(message.frame_id)
+        last = self._last_counter.get(fid)
+        step = 1 if last is None else (counter - last) % COUNTER_MODULO
+        in_order = 1 <= step <= self._max_step
+        if self._check is not None and not self._plausible(message, signals, time_s, step):
+            return None
         stats = self.stats[message.name]
-        if last is not None:
-            step = (counter - last) % COUNTER_MODULO
-            if step == 0 or step > MAX_COUNTER_STEP:
-                run = self._stale_run.get(message.frame_id, 0) + 1
-                self._stale_run[message.frame_id] = run
-                self._reject(message, Reject.COUNTER)
-                if run >= RESYNC_AFTER_STALE:
-                    # The sender restarted its counter: follow it from the next frame on.
-                    self._last_counter[message.frame_id] = counter
-                    self._stale_run[message.frame_id] = 0
-                return None
-            stats.missed += step - 1
-        self._last_counter[message.frame_id] = counter
-        self._stale_run[message.frame_id] = 0
+        if not in_order:
+            self._stale(message, counter)
+            return None
+        stats.missed += step - 1
+        self._last_counter[fid] = counter
+        self._chain.pop(fid, None)
         stats.accepted += 1
         if stats.last_time_s is not None:
             stats.max_gap_s = max(stats.max_gap_s, time_s - stats.last_time_s)
         else:
             stats.first_time_s = time_s
         stats.last_time_s = time_s
-        return Decoded(message.name, signals, time_s)
+        decoded = Decoded(message.name, signals, time_s)
+        self._last_good[fid] = decoded
+        return decoded
+
+    def _plausible(
+        self, message: Message, signals: dict[str, Any], time_s: float, step: int
+    ) -> bool:
+        """Run ``check`` against the last accepted frame; count a failure (by signal)."""
+        assert self._check is not None
+        prev = self._last_good.get(message.frame_id)
+        # At least the frames' nominal spacing: a transport that delivers two frames together
+        # does not make the bench's measurements closer in time.
+        cycles = step if 1 <= step <= self._max_step else 1
+        elapsed = 0.0 if prev is None else time_s - prev.time_s
+        elapsed = max(elapsed, cycles * self._cycle_s[message.frame_id])
+        verdict = self._check(
+            message.name, signals, None if prev is None else prev.signals, elapsed
+        )
+        if verdict is None:
+            return True
+        why, signal = verdict
+        stats = self.stats[message.name]
+        stats.implausible[signal] = stats.implausible.get(signal, 0) + 1
+        self._reject(message, why)
+        return False
+
+    def _stale(self, message: Message, counter: int) -> None:
+        """A repeated or old counter: rejected; a run of them that continue each other is a
+        restarted sender, followed from the next frame on."""
+        fid = message.frame_id
+        self._reject(message, Reject.COUNTER)
+        chain = self._chain.get(fid)
+        length = chain[1] + 1 if chain and counter == (chain[0] + 1) % COUNTER_MODULO else 1
+        if length >= RESYNC_AFTER_STALE:
+            self._last_counter[fid] = counter
+            self._chain.pop(fid, None)
+        else:
+            self._chain[fid] = (counter, length)

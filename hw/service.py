@@ -32,7 +32,7 @@ import can
 
 from hw.bus import DEFAULT_BITRATE, BusSpec, TrafficLog, open_bus
 from hw.emulator import DEFAULT_WATCHDOG_S, PHYSICS_DT_S, BenchEmulator, EmulatorConfig
-from hw.protocol import CMD, describe_faults, load_database
+from hw.protocol import CMD, load_database
 from sim.errors import BenchError
 
 READY_LINE = "bench-emulator ready"
@@ -133,7 +133,7 @@ def serve(
             for at_s, bits in emulator.fault_log[reported:]:
                 print(
                     f"bench-emulator: safe state at t={at_s - emulator.start_s:.3f} s "
-                    f"(clock {at_s:.6f}): {describe_faults(bits)}",
+                    f"(clock {at_s:.6f}): {emulator.describe(bits)}",
                     file=sys.stderr,
                     flush=True,
                 )

@@ -28,6 +28,51 @@ from hw.protocol import (
     reported_faults,
 )
 
+SUSPECT_BAD_FRAMES = 10
+"""More status frames rejected (and frames on the command ID this host did not send) than this
+in one run make it suspect. CAN's own CRC-15 and retransmission deliver a frame whole or not at
+all, so on a healthy bench bus there are none: each one was sent so, by a faulty bench or by
+another sender. Ten leave room for a bench restart (the counter resynchronises within three
+frames) without excusing a flood, which gives hundreds a second. The threshold is per run, as
+``link.guard.SUSPECT_BAD_MESSAGES`` is for the wire: a healthy run of any length has none.
+One command frame with a valid checksum from another sender makes the run suspect at once:
+someone else may have commanded the motors."""
+
+
+def suspect_reasons(bench: Mapping[str, Any] | None) -> list[str]:
+    """Why the bench's traffic makes a run suspect (empty: it does not), from its health."""
+    if not isinstance(bench, Mapping):
+        return []
+    rejected = _count(bench.get("rejected_frames"))
+    bad_frames = bench.get("bad_frames")
+    bad_frames = bad_frames if isinstance(bad_frames, Mapping) else {}
+    foreign = bad_frames.get("foreign_commands")
+    foreign = foreign if isinstance(foreign, Mapping) else {}
+    valid, others = _count(foreign.get("valid_checksum")), _count(foreign.get("bad"))
+    reasons = []
+    if valid:
+        reasons.append(
+            f"MiniHiL bench: {valid} command frame(s) with a valid checksum from another sender "
+            "on the bench's bus"
+        )
+    bad = rejected + valid + others
+    if bad > SUSPECT_BAD_FRAMES:
+        by_reason = bad_frames.get("rejected_by_reason")
+        detail = ", ".join(
+            f"{n} {why}" for why, n in (by_reason.items() if isinstance(by_reason, Mapping) else ())
+        )
+        reasons.append(
+            f"MiniHiL bench: {bad} bad CAN frames (more than {SUSPECT_BAD_FRAMES}): "
+            f"{rejected} status frames rejected"
+            + (f" ({detail})" if detail else "")
+            + f", {valid + others} foreign command frames"
+        )
+    return reasons
+
+
+def _count(value: object) -> int:
+    return value if isinstance(value, int) and not isinstance(value, bool) and value > 0 else 0
+
 
 def percentiles(values: Sequence[float]) -> tuple[float | None, float | None]:
     """(p50, p99) with linear interpolation, as numpy's default; (None, None) when empty.
@@ -109,6 +154,7 @@ class BenchTelemetry:
         self._limited = 0
         self._status = {name: PeriodLog() for name in decoder.stats}
         self._error_frames = 0
+        self._foreign = {"valid_checksum": 0, "bad": 0}
         self._faults_seen = Fault.NONE
         self._fault_events: list[tuple[float, Fault]] = []
         self._safe_stops: dict[str, int] = {}
@@ -158,6 +204,11 @@ class BenchTelemetry:
         with self._lock:
             self._error_frames += 1
 
+    def foreign_command(self, valid_checksum: bool) -> None:
+        """A frame on the command ID that this host did not send."""
+        with self._lock:
+            self._foreign["valid_checksum" if valid_checksum else "bad"] += 1
+
     def status_received(self, frame: str, now_s: float) -> None:
         """An accepted status frame ``frame`` arrived at ``now_s``."""
         with self._lock:
@@ -197,6 +248,7 @@ class BenchTelemetry:
             faults_seen = self._faults_seen
             fault_events = list(self._fault_events)
             safe_stops = dict(self._safe_stops)
+            foreign = dict(self._foreign)
         # The receiver thread updates the decoder's counts without a lock; a copy is at worst
         # one frame behind.
         frame_stats = {name: self._decoder.stats[name].as_dict() for name in status_logs}
@@ -233,4 +285,19 @@ class BenchTelemetry:
             "safe_stops": safe_stops,
             "errors": errors,
             "scaling": scaling,
+            "bad_frames": self._bad_frames(foreign),
+        }
+
+    def _bad_frames(self, foreign: dict[str, int]) -> dict[str, Any]:
+        """What the receiver refused, by reason, and what it ignored, by kind."""
+        implausible: dict[str, int] = {}
+        for stats in list(self._decoder.stats.values()):
+            for signal, n in list(stats.implausible.items()):
+                implausible[signal] = implausible.get(signal, 0) + n
+        return {
+            "rejected_by_reason": self._decoder.rejected_by_reason(),
+            "implausible": implausible,
+            "foreign_commands": foreign,
+            "ignored": dict(self._decoder.ignored),
+            "suspect_above": SUSPECT_BAD_FRAMES,
         }

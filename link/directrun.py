@@ -57,6 +57,7 @@ def _run_with_bench(
 ) -> RunOutcome:
     from hw.client import BENCH_COLUMNS, ClientConfig
     from hw.launch import BenchSession
+    from hw.telemetry import suspect_reasons as bench_suspect_reasons
     from link.steppers import plain_bench_error
     from sim.errors import BenchError
 
@@ -70,6 +71,8 @@ def _run_with_bench(
     if outcome.reason is not None and not stop.is_set():  # a bench fault or CAN error
         outcome.reason = plain_bench_error(BenchError(outcome.reason))
     outcome.meta["bench"] = bench
+    if reasons := bench_suspect_reasons(bench):  # CAN junk, counted by the bench client
+        outcome.meta["suspect"] = {"reasons": reasons, "counts": bench.get("bad_frames", {})}
     return outcome
 
 

@@ -107,6 +107,10 @@ class NetworkRun:
         )
         counts = result.bad_input
         reasons = suspect_reasons(counts)
+        if cfg.drivetrain == "bench":
+            from hw.telemetry import suspect_reasons as bench_suspect_reasons
+
+            reasons += bench_suspect_reasons(bench)  # CAN junk, counted by the bench client
         meta: dict[str, Any] = {
             "sites": self._sites(result.nodes),
             "bad_input": counts,

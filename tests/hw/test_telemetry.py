@@ -94,7 +94,7 @@ def test_health_reports_counters_faults_and_the_decoders_counts() -> None:
     assert list(health) == [
         "bus", "elapsed_s", "command", "status", "missed_frames", "rejected_frames",
         "error_frames", "bench_state", "faults_now", "faults_seen", "fault_text",
-        "fault_events", "safe_stops", "errors", "scaling",
+        "fault_events", "safe_stops", "errors", "scaling", "bad_frames",
     ]  # fmt: skip
 
     telemetry.forget_faults()
