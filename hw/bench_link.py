@@ -118,6 +118,8 @@ class _CanSide:
         """Mechanical status frames received so far (a waiter compares it with its last)."""
         self.errors: list[str] = []
         self.estop_latched = False
+        self.on_sent: Callable[[float, float], None] | None = None
+        """Told the torque setpoints of every command frame sent (the host's status check)."""
         self._error_times: collections.deque[float] = collections.deque()
 
     def send(self, setpoint: Setpoint, *, lock_timeout_s: float = -1) -> None:
@@ -147,6 +149,8 @@ class _CanSide:
         finally:
             self._send_lock.release()
         self._telemetry.command_sent()
+        if self.on_sent is not None:
+            self.on_sent(setpoint.drive_torque_nm, setpoint.load_torque_nm)
         if self._log is not None:
             self._log.log(msg)
 

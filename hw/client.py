@@ -38,7 +38,7 @@ from hw.bench_link import LOCKSTEP_ANSWER_TIMEOUT_S, BenchLink, LockstepLink, Se
 from hw.bench_physics import DEFAULT_BENCH, BenchParams
 from hw.bus import BusSpec, TrafficLog, open_bus
 from hw.load_law import target_acceleration_radps2, torque_setpoints
-from hw.plausibility import StatusLimits
+from hw.plausibility import StatusCheck, StatusLimits
 from hw.protocol import (
     CMD,
     STATUS_COUNTER_STEP,
@@ -114,9 +114,9 @@ class BenchDrivetrain:
         self.cycle_s = cycle_time_s(CMD)
         # A status frame counts only if its ID, checksum, counter (the next, or one missed)
         # and physics are right; the rest is counted, never recorded.
-        self.limits = StatusLimits.from_bench(bench)
+        self.check = StatusCheck(StatusLimits.from_bench(bench), bench)
         decoder = FrameDecoder(
-            STATUS_FRAMES, max_counter_step=STATUS_COUNTER_STEP, check=self.limits.check
+            STATUS_FRAMES, max_counter_step=STATUS_COUNTER_STEP, check=self.check.check
         )
         self._telemetry = BenchTelemetry(decoder, self.cycle_s)
         self._link: BenchLink | LockstepLink
@@ -142,6 +142,7 @@ class BenchDrivetrain:
                 owns_bus=owns_bus,
                 clock=clock,
             )
+        self._link.on_sent = self.check.command_sent
         self._started = False
         self._closed = False
         self._returned_seq = 0

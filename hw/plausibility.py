@@ -18,12 +18,20 @@ bound with a stated margin so that a genuine frame never fails it:
   than its full losses at the trip temperature allow, ``R_th·P_max / τ_th`` (≈ 0.6 K/s), so
   ``|ΔT| ≤ 2·rate·dt`` plus two 1 °C quanta. Torque has no rate limit of its own: the current
   loop (τ ≈ 0.8 ms) moves it across the whole envelope within one 10 ms frame, so its bound
-  is the envelope.
+  is the envelope;
+* torque follows the command (``StatusCheck``, the host's own): in torque control each motor's
+  torque is its setpoint through a 0.8 ms lag, clipped towards zero by the envelope, and zero
+  when the bench is off or in fault; so a measured torque lies between zero and the setpoints
+  of the last ``FOLLOW_FRAMES`` command frames this host sent (50 ms: the way to the bench and
+  back, with room), widened by ``FOLLOW_MARGIN`` of the rating. This takes the DBC's torques
+  as the motors' own (as the software bench reports them); a bench whose flange sits between
+  the rotors would also read a rotor's inertial torque, and would need that added here.
 
 An implausible frame is rejected and counted by the signal that failed; the receiver keeps the
 last good value. What a random frame that reached this point passes: the speed window
 (≈ 1,500 of 16,384 r/min), both torques (≈ 23 of 65.5 N·m each) and the state (3 of 16) —
-about 2 in 1,000 mechanical frames.
+about 2 in 1,000 mechanical frames; with the torques held to the commands (≈ 2 N·m of 65.5
+each in steady driving), about 2 in 1,000,000.
 """
 
 from __future__ import annotations
@@ -51,6 +59,10 @@ TEMPERATURE_MARGIN_C = 25.0
 """Above the over-temperature trip: the winding keeps heating briefly after a trip."""
 DBC_MIN_TEMPERATURE_C = -40.0
 """Lowest winding temperature the DBC can carry (offset −40)."""
+FOLLOW_FRAMES = 5
+"""Command frames whose setpoints a measured torque may still show (50 ms)."""
+FOLLOW_MARGIN = 0.1
+"""Of the torque rating: transducer calibration and noise (5 mN·m) beyond the setpoints."""
 
 
 @dataclass(frozen=True)
@@ -87,9 +99,7 @@ class StatusLimits:
             max_power_w=ELECTRICAL_MARGIN * (motor.peak_power_w + loss_max),
             min_temperature_c=DBC_MIN_TEMPERATURE_C,
             max_temperature_c=params.overtemp_c + TEMPERATURE_MARGIN_C,
-            max_heating_c_per_s=THERMAL_RATE_MARGIN
-            * (heat_eq_c - DBC_MIN_TEMPERATURE_C)
-            / tau_th,
+            max_heating_c_per_s=THERMAL_RATE_MARGIN * (heat_eq_c - DBC_MIN_TEMPERATURE_C) / tau_th,
             temperature_quantum_c=params.temperature_quantum_c,
         )
 
@@ -158,3 +168,38 @@ def _within(
         if not (math.isfinite(value) and lo <= value <= hi):
             return Reject.ENVELOPE, name
     return None
+
+
+class StatusCheck:
+    """The host's check of its bench's status frames: ``StatusLimits`` and the torques it
+    commanded (``command_sent`` from the sender, ``check`` from the receiver: the history is a
+    tuple replaced whole, so neither thread sees it half updated)."""
+
+    def __init__(self, limits: StatusLimits, params: BenchParams) -> None:
+        self.limits = limits
+        self._margin_nm = FOLLOW_MARGIN * params.motor.max_torque_nm
+        self._sent: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+
+    def command_sent(self, drive_torque_nm: float, load_torque_nm: float) -> None:
+        """A command frame with these setpoints went out."""
+        self._sent = (*self._sent[-(FOLLOW_FRAMES - 1) :], (drive_torque_nm, load_torque_nm))
+
+    def check(
+        self,
+        frame: str,
+        signals: Mapping[str, Any],
+        prev: Mapping[str, Any] | None,
+        dt_s: float,
+    ) -> tuple[Reject, str] | None:
+        """``StatusLimits.check``, then (mechanical frames) the torques against the commands."""
+        bad = self.limits.check(frame, signals, prev, dt_s)
+        if bad is not None or frame != STATUS_MECH:
+            return bad
+        slack = self._margin_nm
+        sent = self._sent
+        for index, name in ((0, "DriveTorque"), (1, "LoadTorque")):
+            values = [s[index] for s in sent]
+            lo, hi = min(0.0, *values) - slack, max(0.0, *values) + slack
+            if not lo <= float(signals[name]) <= hi:
+                return Reject.COMMAND, name
+        return None

@@ -277,6 +277,8 @@ class Reject(enum.Enum):
     """A value beyond what the bench can measure (``hw.plausibility``)."""
     RATE = "rate_limit"
     """A value changed faster since the last accepted frame than the bench's physics allows."""
+    COMMAND = "not_commanded"
+    """A torque the bench was not commanded (``hw.plausibility.StatusCheck``)."""
 
 
 Check = Callable[
