@@ -12,6 +12,9 @@ trips when they stop.
 
 from __future__ import annotations
 
+import contextlib
+import itertools
+import math
 import re
 import subprocess
 import sys
@@ -20,22 +23,34 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from uuid import uuid4
 
 import can
+import numpy as np
 import pytest
 
-from hw.bus import open_bus
-from hw.emulator import DEFAULT_WATCHDOG_S, PHYSICS_DT_S
+from hw.bench_physics import DEFAULT_BENCH
+from hw.bus import BusSpec, open_bus
+from hw.client import BenchDrivetrain, ClientConfig
+from hw.emulator import DEFAULT_WATCHDOG_S, PHYSICS_DT_S, EmulatorConfig
 from hw.launch import EmbeddedBench, embedded_bench
+from hw.plausibility import StatusLimits
 from hw.protocol import (
     CMD,
     STATUS_ELEC,
     STATUS_FRAMES,
     STATUS_MECH,
+    STATUS_THERM,
     BenchState,
     FrameDecoder,
     FrameEncoder,
+    frame_checksum,
 )
+from hw.scaling import VehicleMotorRating, derive_scaling
+from hw.service import serve
+from hw.telemetry import SUSPECT_BAD_FRAMES, suspect_reasons
+from sim.coupling import DrivetrainCommand
+from sim.errors import BenchError
 
 pytestmark = pytest.mark.slow
 
@@ -211,3 +226,210 @@ def test_estop_and_watchdog_under_a_junk_flood(bench: EmbeddedBench, tmp_path: P
         flood.kill()
         flood.communicate()
         bus.shutdown()
+
+
+# -- junk on the status IDs must never reach the results (issue 20, item 3) ------------------
+
+SCALING = derive_scaling(VehicleMotorRating())
+CLIENT = ClientConfig(status_timeout_s=2.0, stale_command_s=0.5)
+LIMITS = StatusLimits.from_bench(DEFAULT_BENCH)
+WATCHDOG_S = 0.5
+"""In-process flood tests: the junk sender shares the GIL with the client's sender, so a loaded
+machine can hold it up for 0.1 s; these tests are not about the watchdog."""
+STATUS_IDS = {0x200: STATUS_MECH, 0x201: STATUS_ELEC, 0x202: STATUS_THERM}
+
+
+@dataclass
+class Junk:
+    """What a junk sender put on the bus, by kind, and the forged mechanical values."""
+
+    sent: dict[str, int] = field(default_factory=dict)
+    forged: set[tuple[float, float, float]] = field(default_factory=set)
+
+    def add(self, kind: str) -> None:
+        self.sent[kind] = self.sent.get(kind, 0) + 1
+
+
+def forge_mech(rng: np.random.Generator, enc: FrameEncoder) -> tuple[can.Message, tuple]:
+    """A BENCH_STATUS_MECH frame encoded by cantools with a valid checksum, a random counter
+    and random values over the DBC's ranges: what a sender who has the .dbc can make."""
+    values = (
+        float(rng.integers(-32768, 32768)) * 0.25,
+        float(rng.integers(-32768, 32768)) * 0.001,
+        float(rng.integers(-32768, 32768)) * 0.001,
+    )
+    signals = dict(zip(("ShaftSpeed", "DriveTorque", "LoadTorque"), values, strict=True))
+    msg = enc.encode_raw(
+        STATUS_MECH,
+        {"BenchState": int(rng.integers(0, 3)), **signals},
+        counter=int(rng.integers(0, 16)),
+    )
+    return msg, values
+
+
+def junk_frames(rng: np.random.Generator, enc: FrameEncoder, junk: Junk) -> Iterator[can.Message]:
+    """Forged mechanical frames, random payloads on the other status IDs, other IDs."""
+    while True:
+        msg, values = forge_mech(rng, enc)
+        junk.forged.add(values)
+        junk.add("forged_mech")
+        yield msg
+        for frame_id in (0x201, 0x202):
+            junk.add(STATUS_IDS[frame_id])
+            yield can.Message(arbitration_id=frame_id, data=rng.bytes(8), is_extended_id=False)
+        other = int(rng.integers(0x300, 0x800))  # not the bench's IDs
+        junk.add("other_id")
+        yield can.Message(arbitration_id=other, data=rng.bytes(8), is_extended_id=False)
+
+
+@contextlib.contextmanager
+def virtual_bench() -> Iterator[BusSpec]:
+    """The software bench in real time on a ``virtual`` channel of this process."""
+    spec = BusSpec(interface="virtual", channel=f"flood-{uuid4()}")
+    stop, ready = threading.Event(), threading.Event()
+    thread = threading.Thread(
+        target=serve, args=(spec, EmulatorConfig(watchdog_s=WATCHDOG_S), stop),
+        kwargs={"on_ready": ready.set}, daemon=True,
+    )  # fmt: skip
+    thread.start()
+    assert ready.wait(10)
+    try:
+        yield spec
+    finally:
+        stop.set()
+        thread.join(5)
+
+
+def _drive(client: BenchDrivetrain, n: int, rows: list[dict[str, float]]) -> None:
+    for k in range(n):
+        client.exchange(DrivetrainCommand(60.0 + 40.0 * math.sin(k / 20), 0.0, 0.0, 0.01))
+        rows.append(client.latest_signals())
+
+
+def _assert_within_the_bench(rows: list[dict[str, float]]) -> None:
+    """Every recorded value inside the envelope, every speed step inside its rate limit."""
+    speeds = [r["bench_shaft_speed_rpm"] for r in rows if "bench_shaft_speed_rpm" in r]
+    assert speeds and max(map(abs, speeds)) <= LIMITS.max_speed_rpm
+    for name in ("bench_drive_torque_nm", "bench_load_torque_nm"):
+        assert max(abs(r[name]) for r in rows if name in r) <= LIMITS.max_torque_nm
+    # Rows are 10 ms apart at least (an exchange waits for a fresh frame).
+    steps = [abs(b - a) for a, b in itertools.pairwise(speeds)]
+    assert max(steps) <= LIMITS.max_speed_step_rpm(0.01)
+
+
+def test_forged_and_junk_status_frames_never_reach_the_signals_and_make_it_suspect() -> None:
+    """A sender on the bench's bus forges BENCH_STATUS_MECH with valid checksums (cantools,
+    random counters and values), random payloads on the other status IDs and frames on other
+    IDs, about as often as the bench sends. None reaches a recorded row; every one is counted
+    by reason; the run is suspect."""
+    junk, rng, enc = Junk(), np.random.default_rng(20), FrameEncoder()
+    rows: list[dict[str, float]] = []
+    with virtual_bench() as spec, BenchDrivetrain.open(spec, SCALING, CLIENT) as client:
+        _drive(client, 20, rows)  # positive control: the genuine stream is accepted
+        assert client.health()["rejected_frames"] == 0 and not suspect_reasons(client.health())
+        intruder = open_bus(spec)
+        frames = junk_frames(rng, enc, junk)
+        stop = threading.Event()
+
+        def flood() -> None:  # about 1,000 frames/s, as the issue's 880
+            while not stop.is_set():
+                for _ in range(4):
+                    intruder.send(next(frames))
+                stop.wait(0.004)
+
+        thread = threading.Thread(target=flood, daemon=True)
+        thread.start()
+        try:
+            for _ in range(40):  # at least 1.5 s, and until 250 forged frames went out
+                _drive(client, 10, rows)
+                if len(rows) > 170 and junk.sent.get("forged_mech", 0) >= 250:
+                    break
+        finally:
+            stop.set()
+            thread.join(2)
+            intruder.shutdown()
+        _drive(client, 10, rows)
+        health = client.health()
+    recorded = {
+        (r["bench_shaft_speed_rpm"], r["bench_drive_torque_nm"], r["bench_load_torque_nm"])
+        for r in rows
+    }
+    print(f"junk sent: {junk.sent}; bad frames: {health['bad_frames']}")
+    assert junk.sent["forged_mech"] >= 250
+    assert not recorded & junk.forged, "a forged frame reached the signals"
+    _assert_within_the_bench(rows)
+    bad, status = health["bad_frames"], health["status"]
+    # Each junk frame counted once, under the reason that refused it; no genuine one lost.
+    assert bad["ignored"]["unknown_id"] == junk.sent["other_id"]
+    assert sum(status[STATUS_MECH]["rejected"].values()) == junk.sent["forged_mech"]
+    for name in (STATUS_ELEC, STATUS_THERM):
+        assert sum(status[name]["rejected"].values()) == junk.sent[name]
+    assert status[STATUS_MECH]["missed"] == 0
+    assert set(bad["rejected_by_reason"]) >= {"bad_checksum", "out_of_envelope", "rate_limit"}
+    assert health["rejected_frames"] == sum(bad["rejected_by_reason"].values())
+    reasons = suspect_reasons(health)
+    assert len(reasons) == 1 and f"{health['rejected_frames']} bad CAN frames" in reasons[0]
+
+
+def test_the_run_is_suspect_above_ten_bad_frames_and_not_at_ten() -> None:
+    """Both sides of the threshold: ten rejected status frames are counted and told, not
+    suspect; the eleventh makes it suspect."""
+    enc = FrameEncoder()
+    with virtual_bench() as spec, BenchDrivetrain.open(spec, SCALING, CLIENT) as client:
+        rows: list[dict[str, float]] = []
+        _drive(client, 10, rows)
+        intruder = open_bus(spec)
+        try:
+            for k in range(SUSPECT_BAD_FRAMES + 1):
+                if k == SUSPECT_BAD_FRAMES:
+                    health = client.health()
+                    assert health["rejected_frames"] == SUSPECT_BAD_FRAMES
+                    assert suspect_reasons(health) == []
+                msg = enc.encode_raw(STATUS_MECH, {"ShaftSpeed": 7922.0}, counter=k % 16)
+                intruder.send(msg)  # a valid checksum and a value beyond the envelope
+                _drive(client, 1, rows)
+        finally:
+            intruder.shutdown()
+        _drive(client, 2, rows)
+        health = client.health()
+    assert health["bad_frames"]["rejected_by_reason"].get("out_of_envelope", 0) >= 1
+    assert health["rejected_frames"] == SUSPECT_BAD_FRAMES + 1
+    assert health["bad_frames"]["implausible"].get("ShaftSpeed", 0) >= 1
+    assert suspect_reasons(health) != []
+    _assert_within_the_bench(rows)
+
+
+def test_a_bad_checksum_flood_on_the_command_id_trips_the_bench_saying_so() -> None:
+    """Frames on 0x100 with a wrong checksum, faster than the host commands: the bench goes
+    to its safe state, and the host's error says the bus was flooded and how much."""
+    enc = FrameEncoder()
+    with virtual_bench() as spec, BenchDrivetrain.open(spec, SCALING, CLIENT) as client:
+        rows: list[dict[str, float]] = []
+        _drive(client, 20, rows)  # positive control: running, no fault
+        assert client.health()["faults_seen"] == []
+        intruder = open_bus(spec)
+        stop = threading.Event()
+        bad = enc.encode_raw(CMD, {"CmdEnable": 1}, counter=0, checksum=0)
+        assert bad.data[7] != frame_checksum(0x100, bytes(bad.data))
+
+        def flood() -> None:
+            while not stop.is_set():
+                for _ in range(10):
+                    intruder.send(bad)
+                stop.wait(0.001)
+
+        thread = threading.Thread(target=flood, daemon=True)
+        thread.start()
+        try:
+            with pytest.raises(BenchError) as err:
+                _drive(client, 300, rows)
+        finally:
+            stop.set()
+            thread.join(2)
+            intruder.shutdown()
+        health = client.health()
+    text = str(err.value)
+    assert re.search(r"CAN bus flooded: \d+ rejected command frames in the last second", text)
+    assert "bus_flood" in health["faults_seen"] and "bad_frames" in health["faults_seen"]
+    # This host sees the flood too: frames on the command ID that it did not send.
+    assert health["bad_frames"]["foreign_commands"]["bad"] > 0
