@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import json
 import math
 import re
+import signal
 import subprocess
 import sys
 import threading
@@ -433,3 +435,116 @@ def test_a_bad_checksum_flood_on_the_command_id_trips_the_bench_saying_so() -> N
     assert "bus_flood" in health["faults_seen"] and "bad_frames" in health["faults_seen"]
     # This host sees the flood too: frames on the command ID that it did not send.
     assert health["bad_frames"]["foreign_commands"]["bad"] > 0
+
+
+# -- end to end: a real B1 run on the embedded bench's bus, with a junk sender on it ----------
+
+JUNK_SENDER = """
+import json, sys, time
+import numpy as np, can
+from hw.bus import BusSpec, open_bus
+from hw.protocol import CMD, FrameEncoder
+from tests.hw.test_can_flood import Junk, junk_frames
+
+spec, rate = BusSpec(**json.loads(sys.argv[1])), float(sys.argv[2])
+mode, out = sys.argv[3], sys.argv[4]
+bus, enc, junk = open_bus(spec), FrameEncoder(), Junk()
+if mode == "status":
+    frames = junk_frames(np.random.default_rng(11), enc, junk)
+else:  # the command ID with a wrong checksum
+    bad = enc.encode_raw(CMD, {"CmdEnable": 1}, counter=0, checksum=0)
+    frames = iter(lambda: bad, None)
+print("flooding", flush=True)
+t0, n = time.perf_counter(), 0
+try:
+    while True:
+        now = time.perf_counter()
+        while n < int((now - t0) * rate):
+            bus.send(next(frames))
+            n += 1
+        time.sleep(0.002)
+        if n % 200 == 0:
+            with open(out, "w") as f:
+                json.dump({"sent": junk.sent, "forged": sorted(junk.forged)}, f)
+except KeyboardInterrupt:
+    pass
+finally:
+    with open(out, "w") as f:
+        json.dump({"sent": junk.sent, "forged": sorted(junk.forged), "n": n}, f)
+    bus.shutdown()
+"""
+
+
+@contextlib.contextmanager
+def junk_sender(bench: EmbeddedBench, mode: str, out: Path, rate: float = 880.0) -> Iterator[None]:
+    """A process that floods the bench's bus (``status``: junk_frames; ``command``: bad 0x100)."""
+    spec = json.dumps({**bench.spec.as_dict(), "options": bench.spec.options})
+    proc = subprocess.Popen(
+        [sys.executable, "-c", JUNK_SENDER, spec, str(rate), mode, str(out)],
+        stdout=subprocess.PIPE, text=True, cwd=Path(__file__).parents[2],
+    )  # fmt: skip
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "flooding"
+        yield
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        assert proc.stdout is not None
+        proc.stdout.close()
+
+
+def _run_client(bench: EmbeddedBench, n: int) -> tuple[list[dict[str, float]], dict]:
+    """The real bench client in real time against the embedded bench: ``n`` exchanges."""
+    rows: list[dict[str, float]] = []
+    with BenchDrivetrain.open(bench.spec, SCALING, CLIENT) as client:
+        try:
+            _drive(client, n, rows)
+        finally:
+            health = client.health()
+    return rows, health
+
+
+def test_forged_status_frames_from_another_process_never_reach_the_signals(
+    tmp_path: Path,
+) -> None:
+    """The issue's finding, between processes: the embedded bench (python-can-remote server
+    and emulator), a junk sender process on its bus, the real client here. No forged value is
+    in a recorded row, every value is within the bench's envelope, the junk is counted and
+    the health makes the run suspect."""
+    with embedded_bench(emulator_log=tmp_path / "emulator.log", timeout_ms=500) as bench:
+        clean, health = _run_client(bench, 50)  # positive control: a clean bus
+        assert health["rejected_frames"] == 0 and suspect_reasons(health) == []
+        with junk_sender(bench, "status", tmp_path / "junk.json"):
+            rows, health = _run_client(bench, 300)
+    junk = json.loads((tmp_path / "junk.json").read_text())
+    print(f"junk sent: {junk['sent']}; bad frames: {health['bad_frames']}")
+    assert junk["sent"]["forged_mech"] > 100
+    recorded = {
+        (r["bench_shaft_speed_rpm"], r["bench_drive_torque_nm"], r["bench_load_torque_nm"])
+        for r in rows
+    }
+    assert not recorded & {tuple(v) for v in junk["forged"]}
+    _assert_within_the_bench(clean + rows)
+    bad = health["bad_frames"]
+    assert bad["ignored"]["unknown_id"] > 100  # the junk on other IDs, counted
+    assert health["rejected_frames"] > SUSPECT_BAD_FRAMES
+    assert sum(health["status"][STATUS_MECH]["rejected"].values()) > 100
+    assert any("bad CAN frames" in r for r in suspect_reasons(health))
+
+
+def test_a_bad_checksum_flood_from_another_process_trips_the_bench_saying_so(
+    tmp_path: Path,
+) -> None:
+    with embedded_bench(emulator_log=tmp_path / "emulator.log", timeout_ms=500) as bench:
+        _run_client(bench, 20)  # positive control: no trip without the flood
+        with junk_sender(bench, "command", tmp_path / "junk.json"):
+            with pytest.raises(BenchError) as err:
+                _run_client(bench, 500)
+        time.sleep(0.2)  # the emulator's report reaches its log
+    flooded = r"CAN bus flooded: \d+ rejected command frames in the last second"
+    assert re.search(flooded, str(err.value)), str(err.value)
+    assert re.search(flooded, (tmp_path / "emulator.log").read_text())
