@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from link.direct import SIGNALS, run_direct
-from link.finish import RunOutcome
+from link.finish import RunOutcome, run_suspect
 from link.observer import BATCH_SAMPLES, RunObserver, SampleBatch
 from link.plan import RunPlan
 from sim.units import EXCHANGE_DT, KMH_PER_MPS
@@ -57,7 +57,6 @@ def _run_with_bench(
 ) -> RunOutcome:
     from hw.client import BENCH_COLUMNS, ClientConfig
     from hw.launch import BenchSession
-    from hw.telemetry import suspect_reasons as bench_suspect_reasons
     from link.steppers import plain_bench_error
     from sim.errors import BenchError
 
@@ -71,8 +70,8 @@ def _run_with_bench(
     if outcome.reason is not None and not stop.is_set():  # a bench fault or CAN error
         outcome.reason = plain_bench_error(BenchError(outcome.reason))
     outcome.meta["bench"] = bench
-    if reasons := bench_suspect_reasons(bench):  # CAN junk, counted by the bench client
-        outcome.meta["suspect"] = {"reasons": reasons, "counts": bench.get("bad_frames", {})}
+    if suspect := run_suspect([], None, bench):  # CAN junk, counted by the bench client
+        outcome.meta["suspect"] = suspect
     return outcome
 
 

@@ -41,6 +41,22 @@ class RunOutcome:
     """Further run.json fields of this kind of run (energy, sites, bench)."""
 
 
+def run_suspect(
+    reasons: list[str], counts: dict[str, Any] | None, bench: dict[str, Any] | None
+) -> dict[str, Any] | None:
+    """run.json's ``suspect``: ``reasons`` (the wire's refused messages, with their
+    ``counts``) and, for a bench run, its bad CAN frames (``hw.telemetry.suspect_reasons``,
+    with the bench's ``bad_frames``); None when there is no reason."""
+    out: dict[str, Any] = {"reasons": list(reasons), "counts": counts or {}}
+    if bench is not None:
+        from hw.telemetry import suspect_reasons as bench_reasons
+
+        if more := bench_reasons(bench):
+            out["reasons"] += more
+            out["bad_frames"] = bench.get("bad_frames")
+    return out if out["reasons"] else None
+
+
 def finish_run(
     writer: RunWriter, meta: RunMeta, outcome: RunOutcome, observer: RunObserver
 ) -> Path:

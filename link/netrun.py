@@ -16,7 +16,7 @@ import numpy as np
 
 from link import wire as w
 from link.controller import Controller
-from link.finish import RunOutcome
+from link.finish import RunOutcome, run_suspect
 from link.guard import suspect_reasons
 from link.observer import RunObserver, SampleBatch
 from link.options import placement_from_options
@@ -107,14 +107,11 @@ class NetworkRun:
         )
         counts = result.bad_input
         reasons = suspect_reasons(counts)
-        if cfg.drivetrain == "bench":
-            from hw.telemetry import suspect_reasons as bench_suspect_reasons
-
-            reasons += bench_suspect_reasons(bench)  # CAN junk, counted by the bench client
         meta: dict[str, Any] = {
             "sites": self._sites(result.nodes),
             "bad_input": counts,
-            "suspect": {"reasons": reasons, "counts": counts} if reasons else None,
+            # A bench run: its CAN junk, counted by the bench client, too.
+            "suspect": run_suspect(reasons, counts, bench if cfg.drivetrain == "bench" else None),
         }
         if cfg.drivetrain == "bench":
             meta["bench"] = bench

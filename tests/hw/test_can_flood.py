@@ -51,6 +51,7 @@ from hw.protocol import (
 from hw.scaling import VehicleMotorRating, derive_scaling
 from hw.service import serve
 from hw.telemetry import SUSPECT_BAD_FRAMES, suspect_reasons
+from link.finish import run_suspect
 from sim.coupling import DrivetrainCommand
 from sim.errors import BenchError
 
@@ -371,6 +372,10 @@ def test_forged_and_junk_status_frames_never_reach_the_signals_and_make_it_suspe
     assert health["rejected_frames"] == sum(bad["rejected_by_reason"].values())
     reasons = suspect_reasons(health)
     assert len(reasons) == 1 and f"{health['rejected_frames']} bad CAN frames" in reasons[0]
+    # run.json's ``suspect`` of a run with this bench health (direct and networked runs).
+    suspect = run_suspect([], None, health)
+    assert suspect is not None and suspect["reasons"] == reasons
+    assert suspect["bad_frames"]["rejected_by_reason"] == bad["rejected_by_reason"]
 
 
 def test_the_run_is_suspect_above_ten_bad_frames_and_not_at_ten() -> None:
@@ -387,6 +392,7 @@ def test_the_run_is_suspect_above_ten_bad_frames_and_not_at_ten() -> None:
                     health = client.health()
                     assert health["rejected_frames"] == SUSPECT_BAD_FRAMES
                     assert suspect_reasons(health) == []
+                    assert run_suspect([], None, health) is None
                 msg = enc.encode_raw(STATUS_MECH, {"ShaftSpeed": 7922.0}, counter=k % 16)
                 intruder.send(msg)  # a valid checksum and a value beyond the envelope
                 _drive(client, 1, rows)
