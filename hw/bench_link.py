@@ -176,7 +176,10 @@ class _CanSide:
         mech = self.latest.get(STATUS_MECH)
         elec = self.latest.get(STATUS_ELEC)
         faults = reported_faults(elec) if elec else Fault.NONE
-        if faults or (mech is not None and mech.signals["BenchState"] == BenchState.FAULT):
+        # The bench sets its fault bits and its FAULT state together and sends the mechanical
+        # frame right after the electrical one: bits without that state are not the bench's
+        # (an electrical frame from another sender), or its state is a frame away.
+        if mech is not None and mech.signals["BenchState"] == BenchState.FAULT:
             self.setpoint = Setpoint(time_s=self._clock())
             therm = self.latest.get(STATUS_THERM)
             # A flood trip sends its count (the thermal frame) just before its fault bit.
@@ -251,8 +254,10 @@ class _CanSide:
         self._telemetry.status_received(decoded.frame, now)
         with self.fresh:
             self.latest[decoded.frame] = decoded
-            if decoded.frame == STATUS_ELEC:
-                self._telemetry.faults_reported(reported_faults(decoded), now)
+            elec = self.latest.get(STATUS_ELEC)
+            if decoded.frame == STATUS_MECH and elec is not None:
+                if decoded.signals["BenchState"] == BenchState.FAULT:  # (see raise_on_fault)
+                    self._telemetry.faults_reported(reported_faults(elec), now)
             if decoded.frame == STATUS_MECH:
                 self.mech_seq += 1
                 self.fresh.notify_all()

@@ -19,7 +19,13 @@ second) or a bench fault and on ``close()``, and the bench's own watchdog covers
 this process dies. In lock step (``ClientConfig.lockstep``, the software bench in virtual time)
 each ``exchange`` sends one command frame and returns the bench's answer to it: no threads, no
 clock, the same run for the same seed. Faults and bus errors reach the caller as
-``BenchError`` in plain words. Frame rates, counters and the faults seen are
+``BenchError`` in plain words.
+
+A status frame is taken only from the bench's ID with the right checksum, the next counter
+(or the one after: one frame missed) and plausible physics (``hw.plausibility``: envelope, speed
+rate, torques between zero and what this host commanded); every other frame is counted by
+reason in ``health()["bad_frames"]`` and the last good value is held. Fault bits count only with
+the FAULT state the bench sends with them. Frame rates, counters and the faults seen are
 ``hw.telemetry``; ``health()`` is its report.
 """
 

@@ -25,7 +25,9 @@ bound with a stated margin so that a genuine frame never fails it:
   of the last ``FOLLOW_FRAMES`` command frames this host sent (50 ms: the way to the bench and
   back, with room), widened by ``FOLLOW_MARGIN`` of the rating. This takes the DBC's torques
   as the motors' own (as the software bench reports them); a bench whose flange sits between
-  the rotors would also read a rotor's inertial torque, and would need that added here.
+  the rotors would also read a rotor's inertial torque, and would need that added here. The
+  drive motor's phase current is its torque's, ``|T| / k_t``: at most 1.25 × the largest of
+  those setpoints (with the margin) over k_t, plus ten σ of current noise.
 
 An implausible frame is rejected and counted by the signal that failed; the receiver keeps the
 last good value. What a random frame that reached this point passes: the speed window
@@ -178,6 +180,7 @@ class StatusCheck:
     def __init__(self, limits: StatusLimits, params: BenchParams) -> None:
         self.limits = limits
         self._margin_nm = FOLLOW_MARGIN * params.motor.max_torque_nm
+        self._params = params
         self._sent: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
 
     def command_sent(self, drive_torque_nm: float, load_torque_nm: float) -> None:
@@ -193,10 +196,17 @@ class StatusCheck:
     ) -> tuple[Reject, str] | None:
         """``StatusLimits.check``, then (mechanical frames) the torques against the commands."""
         bad = self.limits.check(frame, signals, prev, dt_s)
-        if bad is not None or frame != STATUS_MECH:
+        if bad is not None or frame not in (STATUS_MECH, STATUS_ELEC):
             return bad
         slack = self._margin_nm
         sent = self._sent
+        if frame == STATUS_ELEC:  # the phase current is the drive torque's, |T| / k_t
+            torque = max(abs(s[0]) for s in sent) + slack
+            p = self._params
+            most = ELECTRICAL_MARGIN * torque / p.torque_constant_nm_per_a + 10 * p.current_noise_a
+            return (
+                None if float(signals["PhaseCurrent"]) <= most else (Reject.COMMAND, "PhaseCurrent")
+            )
         for index, name in ((0, "DriveTorque"), (1, "LoadTorque")):
             values = [s[index] for s in sent]
             lo, hi = min(0.0, *values) - slack, max(0.0, *values) + slack

@@ -61,6 +61,10 @@ def test_b1_real_time_with_the_embedded_bench(tmp_path: Path, ramp: Path) -> Non
     bench = meta["bench"]
     assert bench["embedded"] is True and bench["faults_seen"] == []
     assert bench["missed_frames"] == 0 and bench["error_frames"] == 0
+    # A clean bus: nothing rejected, no foreign command frame (the host's own are not
+    # echoed back to it), and so not suspect.
+    assert bench["rejected_frames"] == 0 and meta.get("suspect") is None
+    assert bench["bad_frames"]["foreign_commands"] == {"valid_checksum": 0, "bad": 0}
     assert bench["status"]["BENCH_STATUS_MECH"]["accepted"] > 100  # 3 s at 100 Hz
     assert bench["command"]["sent"] > 100
     assert bench["safe_stops"].get("close") == 1  # zero torque at the end
