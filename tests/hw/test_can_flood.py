@@ -554,3 +554,29 @@ def test_a_bad_checksum_flood_from_another_process_trips_the_bench_saying_so(
     flooded = r"CAN bus flooded: \d+ rejected command frames in the last second"
     assert re.search(flooded, str(err.value)), str(err.value)
     assert re.search(flooded, (tmp_path / "emulator.log").read_text())
+
+
+def test_fault_bits_from_another_sender_neither_abort_nor_count_as_the_benchs() -> None:
+    """Electrical frames with the e-stop bit, a valid checksum and every counter: the few with
+    a next counter get through the decoder (no check can tell them), but without the FAULT
+    state the bench sends with its fault bits they abort nothing and are no fault seen."""
+    enc = FrameEncoder()
+    with virtual_bench() as spec, BenchDrivetrain.open(spec, SCALING, CLIENT) as client:
+        rows: list[dict[str, float]] = []
+        _drive(client, 10, rows)
+        intruder = open_bus(spec)
+        try:
+            forged = [
+                enc.encode_raw(STATUS_ELEC, {"FaultEStop": 1, "DcVoltage": 48}, counter=c % 16)
+                for c in range(0, 80, 5)  # every counter, never one continuing the last
+            ]
+            for msg in forged:
+                intruder.send(msg)
+            _drive(client, 30, rows)  # no BenchError
+        finally:
+            intruder.shutdown()
+        health = client.health()
+    accepted = health["status"][STATUS_ELEC]["accepted"]
+    rejected = sum(health["status"][STATUS_ELEC]["rejected"].values())
+    assert 12 <= rejected <= 15  # at least one forged fault frame got through the decoder
+    assert accepted > 30 and health["faults_seen"] == [] and health["bench_state"] == "running"

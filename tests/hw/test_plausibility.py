@@ -13,6 +13,7 @@ from hw.plausibility import StatusCheck, StatusLimits
 from hw.protocol import (
     CMD,
     STATUS_COUNTER_STEP,
+    STATUS_ELEC,
     STATUS_FRAMES,
     STATUS_MECH,
     FrameDecoder,
@@ -161,3 +162,17 @@ def test_a_random_frame_that_passed_checksum_and_counter_rarely_passes_the_physi
     print(f"pass: limits {limits_only / n:.2e}, with the commands {both / n:.2e}")
     assert 1e-3 < limits_only / n < 4e-3  # ≈ 0.091 × 0.346² × 3/16 = 2.0e-3
     assert both / n < 5e-5
+
+
+def test_the_phase_current_must_be_that_of_a_commanded_drive_torque() -> None:
+    dec, check = host_decoder()
+    check.command_sent(1.0, 0.0)
+    enc = FrameEncoder()
+
+    def elec(counter: int, amps: float) -> can.Message:
+        return enc.encode_raw(STATUS_ELEC, {"PhaseCurrent": amps, "DcVoltage": 48}, counter=counter)
+
+    assert dec.decode(elec(0, 2.7), 0.0) is not None  # 1 N·m / 0.37 N·m/A
+    assert dec.decode(elec(1, 20.0), 0.01) is None  # 7.4 N·m: never commanded
+    assert dec.stats[STATUS_ELEC].rejected == {"not_commanded": 1}
+    assert dec.stats[STATUS_ELEC].implausible == {"PhaseCurrent": 1}
