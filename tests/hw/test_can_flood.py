@@ -577,6 +577,7 @@ def test_fault_bits_from_another_sender_neither_abort_nor_count_as_the_benchs() 
             intruder.shutdown()
         health = client.health()
     accepted = health["status"][STATUS_ELEC]["accepted"]
-    rejected = sum(health["status"][STATUS_ELEC]["rejected"].values())
-    assert 12 <= rejected <= 15  # at least one forged fault frame got through the decoder
+    # Checksum and physics passed: only the counter stopped them, so the ones that had the
+    # next counter were accepted (and the bench's own went stale until theirs came round).
+    assert set(health["status"][STATUS_ELEC]["rejected"]) == {"stale_counter"}
     assert accepted > 30 and health["faults_seen"] == [] and health["bench_state"] == "running"
