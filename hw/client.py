@@ -19,7 +19,13 @@ second) or a bench fault and on ``close()``, and the bench's own watchdog covers
 this process dies. In lock step (``ClientConfig.lockstep``, the software bench in virtual time)
 each ``exchange`` sends one command frame and returns the bench's answer to it: no threads, no
 clock, the same run for the same seed. Faults and bus errors reach the caller as
-``BenchError`` in plain words. Frame rates, counters and the faults seen are
+``BenchError`` in plain words.
+
+A status frame is taken only from the bench's ID with the right checksum, the next counter
+(or the one after: one frame missed) and plausible physics (``hw.plausibility``: envelope, speed
+rate, torques between zero and what this host commanded); every other frame is counted by
+reason in ``health()["bad_frames"]`` and the last good value is held. Fault bits count only with
+the FAULT state the bench sends with them. Frame rates, counters and the faults seen are
 ``hw.telemetry``; ``health()`` is its report.
 """
 
@@ -38,8 +44,10 @@ from hw.bench_link import LOCKSTEP_ANSWER_TIMEOUT_S, BenchLink, LockstepLink, Se
 from hw.bench_physics import DEFAULT_BENCH, BenchParams
 from hw.bus import BusSpec, TrafficLog, open_bus
 from hw.load_law import target_acceleration_radps2, torque_setpoints
+from hw.plausibility import StatusCheck, StatusLimits
 from hw.protocol import (
     CMD,
+    STATUS_COUNTER_STEP,
     STATUS_ELEC,
     STATUS_FRAMES,
     STATUS_MECH,
@@ -110,7 +118,12 @@ class BenchDrivetrain:
         self._bench = bench
         self._clock = clock
         self.cycle_s = cycle_time_s(CMD)
-        decoder = FrameDecoder(STATUS_FRAMES)
+        # A status frame counts only if its ID, checksum, counter (the next, or one missed)
+        # and physics are right; the rest is counted, never recorded.
+        self.check = StatusCheck(StatusLimits.from_bench(bench), bench)
+        decoder = FrameDecoder(
+            STATUS_FRAMES, max_counter_step=STATUS_COUNTER_STEP, check=self.check.check
+        )
         self._telemetry = BenchTelemetry(decoder, self.cycle_s)
         self._link: BenchLink | LockstepLink
         if config.lockstep:
@@ -135,6 +148,7 @@ class BenchDrivetrain:
                 owns_bus=owns_bus,
                 clock=clock,
             )
+        self._link.on_sent = self.check.command_sent
         self._started = False
         self._closed = False
         self._returned_seq = 0

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from link.direct import SIGNALS, run_direct
-from link.finish import RunOutcome
+from link.finish import RunOutcome, run_suspect
 from link.observer import BATCH_SAMPLES, RunObserver, SampleBatch
 from link.plan import RunPlan
 from sim.units import EXCHANGE_DT, KMH_PER_MPS
@@ -70,6 +70,8 @@ def _run_with_bench(
     if outcome.reason is not None and not stop.is_set():  # a bench fault or CAN error
         outcome.reason = plain_bench_error(BenchError(outcome.reason))
     outcome.meta["bench"] = bench
+    if suspect := run_suspect([], None, bench):  # CAN junk, counted by the bench client
+        outcome.meta["suspect"] = suspect
     return outcome
 
 
