@@ -29,15 +29,14 @@ from dataclasses import dataclass
 import can
 
 from hw.bus import BusSpec, TrafficLog
+from hw.decoder import Decoded, FrameDecoder
 from hw.protocol import (
     CMD,
     STATUS_ELEC,
     STATUS_MECH,
     STATUS_THERM,
     BenchState,
-    Decoded,
     Fault,
-    FrameDecoder,
     FrameEncoder,
     cycle_time_s,
     describe_faults,

@@ -43,6 +43,7 @@ import can
 from hw.bench_link import LOCKSTEP_ANSWER_TIMEOUT_S, BenchLink, LockstepLink, Setpoint
 from hw.bench_physics import DEFAULT_BENCH, BenchParams
 from hw.bus import BusSpec, TrafficLog, open_bus
+from hw.decoder import Decoded, FrameDecoder
 from hw.load_law import target_acceleration_radps2, torque_setpoints
 from hw.plausibility import StatusCheck, StatusLimits
 from hw.protocol import (
@@ -53,9 +54,7 @@ from hw.protocol import (
     STATUS_MECH,
     STATUS_THERM,
     BenchState,
-    Decoded,
     Fault,
-    FrameDecoder,
     cycle_time_s,
     describe_faults,
     reported_faults,

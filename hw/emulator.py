@@ -45,6 +45,7 @@ import can
 import numpy as np
 
 from hw import bench_physics as phys
+from hw.decoder import FrameDecoder
 from hw.protocol import (
     CMD,
     FAULT_SIGNALS,
@@ -54,7 +55,6 @@ from hw.protocol import (
     STATUS_THERM,
     BenchState,
     Fault,
-    FrameDecoder,
     FrameEncoder,
     cycle_time_s,
     describe_faults,

@@ -44,7 +44,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from hw.bench_physics import BenchParams, losses_w
-from hw.protocol import STATUS_ELEC, STATUS_MECH, STATUS_THERM, BenchState, Reject
+from hw.decoder import Reject
+from hw.protocol import STATUS_ELEC, STATUS_MECH, STATUS_THERM, BenchState
 from sim.units import RPM_PER_RADPS
 
 ENVELOPE_MARGIN = 1.1
@@ -117,7 +118,7 @@ class StatusLimits:
         dt_s: float,
     ) -> tuple[Reject, str] | None:
         """(why, signal) if ``signals`` of ``frame`` are implausible, else None
-        (``hw.protocol.Check``; ``prev``: the last accepted frame's, ``dt_s`` after it)."""
+        (``hw.decoder.Check``; ``prev``: the last accepted frame's, ``dt_s`` after it)."""
         if frame == STATUS_MECH:
             return self._mechanical(signals, prev, dt_s)
         if frame == STATUS_ELEC:

@@ -15,13 +15,12 @@ from array import array
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from hw.decoder import Decoded, FrameDecoder
 from hw.protocol import (
     STATUS_ELEC,
     STATUS_MECH,
     BenchState,
-    Decoded,
     Fault,
-    FrameDecoder,
     cycle_time_s,
     describe_faults,
     fault_names,

@@ -34,6 +34,7 @@ import pytest
 from hw.bench_physics import DEFAULT_BENCH
 from hw.bus import BusSpec, open_bus
 from hw.client import BenchDrivetrain, ClientConfig
+from hw.decoder import FrameDecoder
 from hw.emulator import DEFAULT_WATCHDOG_S, PHYSICS_DT_S, EmulatorConfig
 from hw.launch import EmbeddedBench, embedded_bench
 from hw.plausibility import StatusLimits
@@ -44,7 +45,6 @@ from hw.protocol import (
     STATUS_MECH,
     STATUS_THERM,
     BenchState,
-    FrameDecoder,
     FrameEncoder,
     frame_checksum,
 )

@@ -16,15 +16,9 @@ import pytest
 
 from hw.bus import BusSpec, open_bus
 from hw.client import BenchDrivetrain, ClientConfig
+from hw.decoder import FrameDecoder
 from hw.emulator import BenchEmulator, EmulatorConfig
-from hw.protocol import (
-    STATUS_ELEC,
-    STATUS_FRAMES,
-    STATUS_MECH,
-    BenchState,
-    FrameDecoder,
-    FrameEncoder,
-)
+from hw.protocol import STATUS_ELEC, STATUS_FRAMES, STATUS_MECH, BenchState, FrameEncoder
 from hw.scaling import VehicleMotorRating, derive_scaling
 from hw.service import serve
 from sim.coupling import DrivetrainCommand

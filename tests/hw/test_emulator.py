@@ -15,6 +15,7 @@ import pytest
 
 from hw.bench_physics import DEFAULT_BENCH, RPM_PER_RADPS
 from hw.bus import TrafficLog, read_log
+from hw.decoder import Decoded, FrameDecoder
 from hw.emulator import BenchEmulator, EmulatorConfig
 from hw.protocol import (
     CMD,
@@ -22,9 +23,7 @@ from hw.protocol import (
     STATUS_FRAMES,
     STATUS_MECH,
     BenchState,
-    Decoded,
     Fault,
-    FrameDecoder,
     FrameEncoder,
 )
 

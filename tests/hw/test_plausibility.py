@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from hw.bench_physics import DEFAULT_BENCH
+from hw.decoder import FrameDecoder
 from hw.emulator import BenchEmulator, EmulatorConfig
 from hw.plausibility import StatusCheck, StatusLimits
 from hw.protocol import (
@@ -16,7 +17,6 @@ from hw.protocol import (
     STATUS_ELEC,
     STATUS_FRAMES,
     STATUS_MECH,
-    FrameDecoder,
     FrameEncoder,
 )
 

@@ -20,6 +20,7 @@ import pytest
 
 from hw.bus import BusSpec, open_bus, read_log
 from hw.client import BenchDrivetrain, ClientConfig
+from hw.decoder import FrameDecoder
 from hw.launch import (
     EmbeddedBench,
     _child_env,
@@ -28,7 +29,7 @@ from hw.launch import (
     embedded_bench,
     stop_process,
 )
-from hw.protocol import CMD, STATUS_ELEC, STATUS_FRAMES, STATUS_MECH, FrameDecoder, FrameEncoder
+from hw.protocol import CMD, STATUS_ELEC, STATUS_FRAMES, STATUS_MECH, FrameEncoder
 from hw.realtime import BENCH_PRIORITY
 from hw.scaling import VehicleMotorRating, derive_scaling
 from sim.coupling import DrivetrainCommand

@@ -3,13 +3,13 @@
 import can
 import pytest
 
+from hw.decoder import FrameDecoder
 from hw.protocol import (
     CMD,
     STATUS_ELEC,
     STATUS_FRAMES,
     STATUS_MECH,
     STATUS_THERM,
-    FrameDecoder,
     FrameEncoder,
     crc8_sae_j1850,
     cycle_time_s,

@@ -2,14 +2,13 @@
 
 import pytest
 
+from hw.decoder import Decoded, FrameDecoder
 from hw.protocol import (
     CMD,
     STATUS_ELEC,
     STATUS_FRAMES,
     STATUS_MECH,
-    Decoded,
     Fault,
-    FrameDecoder,
     FrameEncoder,
     cycle_time_s,
 )
