@@ -35,6 +35,7 @@ import zenoh
 from link import keys
 from link import wire as w
 from link.certs import check_site_certificate
+from link.endpoints import check_listen
 from link.guard import Guard, safe_callback
 from link.node_args import add_node_arguments, session_options
 from link.noderun import NodeRun
@@ -228,6 +229,7 @@ def node_session(args: argparse.Namespace, secret: RunSecret | None) -> SessionO
     to be named for its role; without mutual TLS (``--insecure``) no peer's puts on its own
     keys (``keys.ingress_acl``)."""
     opts = session_options(args)
+    check_listen(f"node {args.role}", opts)  # with the run's credential too
     if secret is not None and secret.passwords:
         opts = replace(opts, auth=secret.usrpwd(args.role))
     elif secret is None:

@@ -178,17 +178,14 @@ def open_session(opts: SessionOptions) -> zenoh.Session:
 def check_trust(what: str, opts: SessionOptions, *, insecure: bool) -> None:
     """A session reachable from other sites needs mutual TLS, unless ``--insecure`` (warned);
     listening on every interface needs it in any case."""
+    from link.endpoints import check_listen
+
     t = opts.tls
     if t is not None:
         t.check()
     if t is not None and t.is_mutual():
         return
-    wildcard = [e for e in opts.listen if any(h in e for h in ("/0.0.0.0:", "/[::]:"))]
-    if wildcard:
-        raise ConfigError(
-            f"{what}: --listen {wildcard[0]} (every interface) needs mutual TLS "
-            "(--tls-root-ca, --tls-cert, --tls-key)"
-        )
+    check_listen(what, opts)
     if not insecure:
         raise ConfigError(
             f"{what}: without mutual TLS anyone who reaches {opts.endpoints()} could drive "
