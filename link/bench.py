@@ -7,8 +7,8 @@ session's ``BenchDrivetrain`` and adds the bench's measurements to each signals 
 Time: a real-time plan has the bench on the wall clock (the client's sender every 10 ms). An
 accelerated plan has the software bench in lock step (virtual time): one command frame per
 exchange, answered with the status frames of that exchange, deterministic for the plan's
-seed. A CAN adapter (the plan's or the node's own ``--can-*``) is refused in an accelerated
-plan with one line (``accelerated_bench_error``): a real bench cannot be sped up.
+seed. A CAN adapter (the node's own ``--can-*``: a plan never carries one) is refused in an
+accelerated plan with one line (``accelerated_bench_error``): a real bench cannot be sped up.
 
 Safety: closing the stepper commands zero torque with enable off, disconnects and stops the
 embedded bench; the node closes it at the end of the loop, on every abort and on any error.
@@ -45,11 +45,13 @@ class BenchOptions:
 
     @classmethod
     def for_plan(cls, plan: RunPlan, local: BenchOptions | None) -> BenchOptions:
-        """The node's own CAN options (``xilbench node II --can-...``) beat the plan's."""
+        """The node's own CAN options (``xilbench node II --can-...``; the controller gives
+        its local node the run's): a plan from the wire carries no bus (refused) and no log
+        path (dropped), so ``plan.can_log`` is only set where the plan was made here."""
         plan_log = Path(plan.can_log) if plan.can_log else None
-        if local is not None and local.bus is not None:
-            return cls(local.bus, local.can_log or plan_log)
-        return cls(plan.can, local.can_log if local is not None and local.can_log else plan_log)
+        if local is None:
+            return cls(None, plan_log)
+        return cls(local.bus, local.can_log or plan_log)
 
 
 def accelerated_bench_error(bus: BusSpec) -> str:

@@ -110,6 +110,7 @@ class Controller:
             python,
             secret=self.secret,
             can_log=plan.can_log,
+            bus=plan.can,
         )
         self.sealer = Sealer(self.secret.key, w.Sender.CTL)
 

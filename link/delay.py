@@ -37,6 +37,9 @@ from sim.errors import ConfigError
 from sim.units import EXCHANGE_DT
 
 NS = 1_000_000_000
+MAX_REPLAY_RTT_S = 3600.0
+"""A replayed roundtrip longer than an hour is no recording of a link; a far larger one would
+not even fit the int64 nanoseconds it is kept in."""
 
 
 @dataclass(frozen=True)
@@ -172,7 +175,8 @@ class IndependentDelay:
 class ReplayDelay:
     """``replay:<path>``: the recorded roundtrip series (and its losses), from the start."""
 
-    source: Path
+    source: str
+    """Where the series came from (a label: a node never opens it)."""
     rtt_ns: np.ndarray
     lost: np.ndarray
     spec: str = "replay"
@@ -330,11 +334,8 @@ def stream_params(source: str, data: dict[str, Any]) -> StreamParams:
     return StreamParams(floor_s=_targets(source, data)["floor_s"], **vals)
 
 
-def load_profile(ref: str) -> StreamDelay:
-    """``profile:<ref>``: the in-order stream model of a profile. ``<name>@<factor>`` scales
-    every delay of it (floor, queues, stalls; not their rates or time scale), so the roundtrip's
-    mean, SD and max scale by about the factor (a sweep's points; the in-order clipping of the
-    queue's fast changes does not scale exactly: ×2 gives a mean ×2.1, an SD ×2.3)."""
+def split_scale(ref: str) -> tuple[str, float]:
+    """``<name>@<factor>`` → (name, factor); no ``@``: factor 1."""
     name, at, factor_text = ref.rpartition("@") if "@" in ref else (ref, "", "")
     factor = 1.0
     if at:
@@ -344,7 +345,21 @@ def load_profile(ref: str) -> StreamDelay:
             factor = math.nan
         if not (math.isfinite(factor) and factor > 0):
             raise ConfigError(f"profile {ref!r}: the scale after @ must be a number > 0")
+    return name, factor
+
+
+def load_profile(ref: str) -> StreamDelay:
+    """``profile:<ref>``: the in-order stream model of a profile. ``<name>@<factor>`` scales
+    every delay of it (floor, queues, stalls; not their rates or time scale), so the roundtrip's
+    mean, SD and max scale by about the factor (a sweep's points; the in-order clipping of the
+    queue's fast changes does not scale exactly: ×2 gives a mean ×2.1, an SD ×2.3)."""
+    name, factor = split_scale(ref)
     source, data = read_profile(name)
+    return stream_model(ref, factor, source, data)
+
+
+def stream_model(ref: str, factor: float, source: str, data: dict[str, Any]) -> StreamDelay:
+    """The in-order model of a profile's tables (a file's, or the values a plan carries)."""
     target = _targets(source, data)
     p = stream_params(source, data)
     if factor != 1.0:
@@ -369,6 +384,11 @@ def load_profile(ref: str) -> StreamDelay:
 def load_independent(ref: str) -> IndependentDelay:
     """``independent:<ref>``: the profile's roundtrip drawn independently per exchange."""
     source, data = read_profile(ref)
+    return independent_model(ref, source, data)
+
+
+def independent_model(ref: str, source: str, data: dict[str, Any]) -> IndependentDelay:
+    """The independent model of a profile's tables (a file's, or the values a plan carries)."""
     target = _targets(source, data)
     ind = _table(source, data, "independent", _INDEPENDENT_KEYS, _INDEPENDENT_OPTIONAL)
     if ind["spike_prob"] >= 1:
@@ -420,12 +440,21 @@ def load_replay(ref: str) -> ReplayDelay:
     else:
         lost = np.zeros(len(rtt), dtype=bool)
     lost = lost | ~np.isfinite(rtt)
-    if len(rtt) == 0 or lost.all():
-        raise ConfigError(f"{path}: column 'rtt_s' has no roundtrip to replay")
-    if (rtt[~lost] < 0).any():
-        raise ConfigError(f"{path}: column 'rtt_s' has negative roundtrips")
+    if (rtt[~lost] > MAX_REPLAY_RTT_S).any():
+        raise ConfigError(f"{path}: column 'rtt_s' has roundtrips over {MAX_REPLAY_RTT_S:g} s")
     rtt_ns = np.where(lost, 0, np.round(np.nan_to_num(rtt) * NS)).astype(np.int64)
-    return ReplayDelay(source=path, rtt_ns=rtt_ns, lost=lost)
+    return replay_model(str(path), rtt_ns, lost, "column 'rtt_s'")
+
+
+def replay_model(source: str, rtt_ns: np.ndarray, lost: np.ndarray, what: str) -> ReplayDelay:
+    """A recorded series checked (a file's, or the roundtrips a plan carries)."""
+    if len(rtt_ns) == 0 or lost.all():
+        raise ConfigError(f"{source}: {what} has no roundtrip to replay")
+    if (rtt_ns[~lost] < 0).any():
+        raise ConfigError(f"{source}: {what} has negative roundtrips")
+    if (rtt_ns[~lost] > MAX_REPLAY_RTT_S * NS).any():
+        raise ConfigError(f"{source}: {what} has roundtrips over {MAX_REPLAY_RTT_S:g} s")
+    return ReplayDelay(source=source, rtt_ns=rtt_ns, lost=lost)
 
 
 def parse_link_spec(spec: str, where: str = "link") -> DelayModel:

@@ -12,11 +12,14 @@ import subprocess
 import sys
 from collections.abc import Callable, Container
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 from link import wire as w
 from link.options import NodePlacement
 from link.runsecret import RunSecret
+
+if TYPE_CHECKING:
+    from hw.bus import BusSpec
 
 
 class LocalNodes:
@@ -29,12 +32,16 @@ class LocalNodes:
         *,
         secret: RunSecret,
         can_log: str | None = None,
+        bus: BusSpec | None = None,
     ) -> None:
         self.placement = placement
         self.secret = secret
         self.can_log = can_log
         """Module II's CAN log (the run folder's ``can.blf``): given on its command line, as
         a node never takes a path from the wire."""
+        self.bus = bus
+        """The bench's CAN bus (``xilbench run --can-*``): on Module II's command line, as a
+        node never takes a bus from the wire either."""
         self.log_dir = Path(log_dir)
         self.on_event = on_event
         self.python = python
@@ -61,6 +68,9 @@ class LocalNodes:
                 cmd += ["--insecure"]
         if role == w.Role.II and self.can_log is not None:
             cmd += ["--can-log", self.can_log]
+        if role == w.Role.II and self.bus is not None:
+            cmd += ["--can-interface", self.bus.interface, "--can-channel", self.bus.channel]
+            cmd += ["--can-bitrate", str(self.bus.bitrate)]
         return cmd
 
     def spawn(self, role: w.Role, listen: str | None, connect: list[str]) -> None:

@@ -23,7 +23,7 @@ from link.options import placement_from_options
 from link.plan import ResolvedRun
 from link.summary import link_table
 from link.wire import Role
-from sim.errors import LinkError
+from sim.errors import ConfigError, LinkError
 from store import CAN_LOG, RunWriter
 
 
@@ -34,6 +34,12 @@ class NetworkRun:
         self.resolved = resolved
         self.placement = placement_from_options(resolved.request.options)
         remote = self.placement.remote_role is not None
+        if resolved.plan.can is not None and self.placement.remote_role == Role.II:
+            raise ConfigError(
+                f"--can-interface {resolved.plan.can.interface}: Module II runs at the remote "
+                "site, whose bench is that node's own option (xilbench node II "
+                "--can-interface ... --can-channel ...); a plan never carries a bus"
+            )
         self.plan = replace(
             resolved.plan, emulate=not (remote and resolved.plan.mode == "realtime")
         )

@@ -12,8 +12,10 @@ holder of a certificate of the sites' CA gets a session) and takes the run's key
 HELLO; its session takes each participant's keys only from a certificate named for that
 participant (``link.keys.site_acl``), and its own certificate must be named for its role
 (``link.certs``). Without either it refuses to start unless told ``--insecure``. A file path
-is never taken from the wire: the plan's ``can_log`` is replaced by the node's own
-``--can-log``.
+or a bus is never taken from the wire: the plan's ``can_log`` is replaced by the node's own
+``--can-log``, the link model comes as values (``link.delay_values``), and a plan that names a
+CAN bus or a link file is refused (one line, counted as ``malformed``); the bench's bus is
+the node's own ``--can-*``.
 
 Entry point: ``python -m link.node {I,II} --listen ... --connect ...`` (what the controller
 starts and a remote site runs as ``xilbench node``); the options are defined in
@@ -200,6 +202,7 @@ class Node:
         """Say once, here and to the controller, why a run's plan is not run."""
         with self._cond:
             self.bad_hellos += 1
+            self.bad["malformed"] = self.bad.get("malformed", 0) + 1
             if run_id in self._refused:
                 return
             if len(self._refused) >= MAX_REFUSED:  # forged HELLOs must not grow it forever

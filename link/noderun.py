@@ -22,7 +22,7 @@ from hw.realtime import paced
 from link import keys
 from link import wire as w
 from link.channel import CouplingChannel
-from link.delay import NoDelay, parse_link_spec
+from link.delay import NoDelay
 from link.guard import SealedSession, Sealer, safe_callback
 from link.inbox import AcceleratedInbox, RealtimeInbox
 from link.loops import run_accelerated, run_realtime
@@ -73,7 +73,8 @@ class NodeRun:
             clock=clock,
             next_seq=self.next_seq,
         )
-        model = parse_link_spec(plan.link) if plan.emulate else NoDelay()
+        # From the plan's values: a node never opens a file a plan names.
+        model = plan.delay_model() if plan.emulate else NoDelay()
         self.draw = model.draw(plan.n_exchanges + 1, plan.seed)
         self.channel = CouplingChannel(
             self.session,

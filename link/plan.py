@@ -25,6 +25,7 @@ from sim.units import EXCHANGE_DT, n_exchanges
 
 if TYPE_CHECKING:
     from hw.bus import BusSpec
+    from link.delay import DelayModel
 
 Model = Literal["fcev", "toy"]
 
@@ -40,7 +41,8 @@ class RunPlan:
     preset: Preset
     cycle: DriveCycle
     link: str = "none"
-    """Link model spec (``link.delay.parse_link_spec``)."""
+    """Link model spec (``link.delay.parse_link_spec``), as the configuration names it; a
+    label only: what the nodes emulate are ``link_values``."""
     emulate: bool = True
     """Apply ``link`` between the nodes (False with a real remote node: the network is the link)."""
     seed: int = 0
@@ -63,6 +65,21 @@ class RunPlan:
     can_log: str | None = None
     """Where a local Module II node writes the bench's CAN traffic (``can.blf`` in the run
     folder); None for a remote node, whose file system the controller does not know."""
+    link_values: dict[str, Any] | None = None
+    """The link model as values (``link.delay_values``): read from what ``link`` names on the
+    controller's side (None: read when the plan is made), taken from the HELLO by a node."""
+
+    def __post_init__(self) -> None:
+        if self.link_values is None:
+            from link.delay_values import spec_values
+
+            object.__setattr__(self, "link_values", spec_values(self.link, self.n_exchanges + 1))
+
+    def delay_model(self) -> DelayModel:
+        """What the nodes emulate, built from the values (never from a file the plan names)."""
+        from link.delay_values import model_from_values
+
+        return model_from_values(self.link_values)
 
     @property
     def duration_s(self) -> float:
@@ -89,12 +106,25 @@ class RunPlan:
             "peer_timeout_s": self.peer_timeout_s,
             "preset_checksum": self.preset.checksum(),
             "cycle_checksum": self.cycle.checksum(),
+            "link_checksum": self.link_checksum(),
         }
+
+    def link_checksum(self) -> str:
+        from link.delay_values import values_checksum
+
+        assert self.link_values is not None
+        return values_checksum(self.link_values)
 
     # ------------------------------------------------------------ the wire form
 
     def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {f.name: getattr(self, f.name) for f in fields(self)}
+        """The HELLO's body: values only. No CAN bus (a node's own option) and no path: the
+        link travels as its model's values (``link_values``) with their checksum."""
+        out: dict[str, Any] = {
+            f.name: getattr(self, f.name) for f in fields(self) if f.name not in _NOT_SENT
+        }
+        out["link"] = self.link_values
+        out["link_checksum"] = self.link_checksum()
         out["preset"] = self.preset.as_dict()
         out["preset_checksum"] = self.preset.checksum()
         out["cycle"] = {
@@ -104,7 +134,6 @@ class RunPlan:
             "speed_mps": self.cycle.speed_mps.tolist(),
         }
         out["cycle_checksum"] = self.cycle.checksum()
-        out["can"] = self.can.as_dict() if self.can is not None else None
         return out
 
     @classmethod
@@ -112,11 +141,12 @@ class RunPlan:
         """The plan a HELLO carries, checked key by key; checksum mismatches are refused."""
         if not isinstance(obj, dict):
             raise ConfigError("run plan: not an object")
-        known = {f.name for f in fields(cls)} | {"preset_checksum", "cycle_checksum"}
+        known = {f.name for f in fields(cls)} - {"link_values"}
+        known |= {"preset_checksum", "cycle_checksum", "link_checksum"}
         unknown = sorted(set(obj) - known)
         if unknown:
             raise ConfigError(f"run plan: unknown key {unknown[0]!r}")
-        missing = sorted({"run_id", "mode", "n_exchanges", "preset", "cycle"} - set(obj))
+        missing = sorted({"run_id", "mode", "n_exchanges", "preset", "cycle", "link"} - set(obj))
         if missing:
             raise ConfigError(f"run plan: missing key {missing[0]!r}")
         values = dict(obj)
@@ -133,18 +163,17 @@ class RunPlan:
         except KeyError as err:
             raise ConfigError(f"run plan: cycle has no {err.args[0]!r}") from err
         _same_checksum("cycle", cycle.name, values.pop("cycle_checksum", None), cycle.checksum())
-        can = values.pop("can", None)
-        bus = None
-        if can is not None:
-            from hw.bus import spec_from_options
-
-            if not isinstance(can, dict):
-                raise ConfigError("run plan: can must be an object")
-            bus = spec_from_options(
-                can.get("interface"), can.get("channel"), can.get("bitrate"), where="run plan"
+        if values.pop("can", None) is not None:
+            raise ConfigError(
+                "run plan: a CAN bus is never taken from the wire; the bench's bus is node "
+                "II's own option (xilbench node II --can-interface ... --can-channel ...)"
             )
+        link = _link_values(values.pop("link"), values.pop("link_checksum", None))
+        from link.delay_values import values_label
+
+        values["link"] = values_label(link)
         try:
-            plan = cls(preset=preset, cycle=cycle, can=bus, **values)
+            plan = cls(preset=preset, cycle=cycle, link_values=link, **values)
         except TypeError as err:
             raise ConfigError(f"run plan: {err}") from err
         plan.check()
@@ -192,6 +221,17 @@ class RunPlan:
             )
 
 
+def _link_values(values: object, sent: object) -> dict[str, Any]:
+    """The link model's values of a HELLO, checked (``link.delay_values``), and their checksum
+    compared; a name or a path instead of values is refused."""
+    from link.delay_values import model_from_values, values_checksum
+
+    model_from_values(values)  # a string (a name, a path) is refused here
+    assert isinstance(values, dict)
+    _same_checksum("link", str(values.get("kind")), sent, values_checksum(values))
+    return values
+
+
 def _same_checksum(what: str, name: str, sent: object, own: str) -> None:
     if sent != own:
         raise ConfigError(
@@ -207,6 +247,10 @@ class ResolvedRun:
     request: RunRequest
     config: TestConfiguration
     plan: RunPlan
+
+
+_NOT_SENT = ("can", "link_values")
+"""Fields a HELLO never carries: the bus is the node's own option, the link goes as values."""
 
 
 def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedRun:
@@ -235,7 +279,6 @@ def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedR
     peer_timeout = 10.0
     scheduling: Literal["realtime", "normal"] = "realtime"
     if cfg.coupling == "network":
-        from link.delay import parse_link_spec
         from link.options import bench_bus, check_known, seconds_option
 
         check_known(request.options)
@@ -248,7 +291,6 @@ def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedR
             from link.bench import accelerated_bench_error
 
             raise ConfigError(f"xilbench run {cfg.name}: {accelerated_bench_error(bus)}")
-        parse_link_spec(cfg.link, where=f"configuration {cfg.name}: link")
         peer_timeout = seconds_option(request.options, "peer_timeout_s", 10.0)
         sched_opt = request.options.get("scheduling", "realtime")
         if sched_opt not in ("realtime", "normal"):
@@ -267,10 +309,15 @@ def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedR
             f"configuration {cfg.name} has no link: --compensation {request.compensation} "
             "does not apply"
         )
+    from link.delay_values import spec_values
+
+    n = n_exchanges(duration)
     plan = RunPlan(
         run_id=make_run_id(cfg.name),
         mode=request.mode,
-        n_exchanges=n_exchanges(duration),
+        n_exchanges=n,
+        # The one place a profile or a replayed run named by the configuration is read.
+        link_values=spec_values(cfg.link, n + 1, where=f"configuration {cfg.name}: link"),
         preset=preset,
         cycle=cycle,
         link=cfg.link,

@@ -17,8 +17,11 @@ import zenoh
 
 from link import keys
 from link import wire as w
+from link.local_nodes import LocalNodes
+from link.options import NodePlacement
 from link.plan import RunPlan, resolve
 from link.request import RunRequest
+from link.runsecret import RunSecret
 from link.session import SessionOptions, free_port, open_session
 from sim.errors import ConfigError
 from sim.units import EXCHANGE_DT
@@ -47,13 +50,24 @@ def test_round_trip_through_json_keeps_every_value() -> None:
     assert (back.n_exchanges, back.seed, back.link, back.mode) == (1201, 7, plan.link, plan.mode)
 
 
-def test_typed_can_bus_travels_in_the_plan() -> None:
+def test_the_can_bus_stays_with_the_controller_and_its_local_node() -> None:
     plan = _resolve(
         config="B1", mode="realtime", duration_s=2.0, can_interface="virtual", can_channel="x"
     )
     assert plan.can is not None and (plan.can.interface, plan.can.bitrate) == ("virtual", 500000)
-    back = RunPlan.from_json(json.loads(json.dumps(plan.to_json())))
-    assert back.can is not None and back.can.channel == "x"
+    assert plan.summary()["can"]["channel"] == "x"  # run.json still says which bus
+    body = plan.to_json()
+    assert "can" not in body  # the HELLO carries no bus ...
+    back = RunPlan.from_json(json.loads(json.dumps(body)))
+    assert back.can is None
+    # ... and the local node II gets it on its command line, as a remote site types it
+    nodes = LocalNodes(NodePlacement(), Path("."), print, secret=RunSecret.fresh(), bus=plan.can)
+    cmd = nodes.command(w.Role.II, "tcp/127.0.0.1:1", [], 3)
+    at = cmd.index("--can-interface")
+    assert cmd[at : at + 6] == [
+        "--can-interface", "virtual", "--can-channel", "x", "--can-bitrate", "500000",
+    ]  # fmt: skip
+    assert "--can-interface" not in nodes.command(w.Role.I, "tcp/127.0.0.1:2", [], 3)
     # --option can_bitrate is parsed once, as the flag would be
     with pytest.raises(ConfigError, match="can-bitrate 'fast'"):
         _resolve(
@@ -92,11 +106,18 @@ def test_a_value_changed_after_the_checksum_is_refused(
         ({"mode": "warp"}, "mode 'warp'"),
         (
             {"drivetrain": "bench", "can": {"interface": "pcan", "channel": "PCAN_USBBUS1"}},
-            "real time only",
+            "a CAN bus is never taken from the wire",
         ),
         ({"surprise": 1}, "unknown key 'surprise'"),
         ({"peer_timeout_s": -1}, "peer_timeout_s"),
-        ({"can": {"interface": "udp_multicast", "channel": "x"}}, "udp_multicast"),
+        ({"can": {"interface": "remote", "channel": "ws://127.0.0.1:1/"}}, "node II's own"),
+        ({"link": "replay:/etc/shadow"}, "never a file or a name"),
+        ({"link": "profile:/tmp/x.toml"}, "never a file or a name"),
+        ({"link": "fixed:0.2"}, "never a file or a name"),  # values only, even without a file
+        ({"link": {"kind": "replay", "path": "/etc/shadow"}}, "unknown key 'path'"),
+        ({"link": {"kind": "profile", "name": "campus-ethernet"}}, "has no 'scale'"),
+        ({"link": {"kind": "fixed", "forward_s": 0.3, "backward_s": 0.2}}, "checksum mismatch"),
+        ({"link_checksum": "0" * 64}, "link 'fixed' checksum mismatch"),
         ({"scheduling": "max"}, "scheduling 'max'"),
     ],
 )
