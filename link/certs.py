@@ -8,19 +8,33 @@ a TLS session and then nothing through, which a run would only show as a node th
 appears. So each side checks its own certificate's name before it opens a session, and a
 wrong one is one line naming the file and the name it needs.
 
-The certificate is read with ``cryptography``'s X.509 parser.
+The same goes for what a TLS handshake would refuse later with nothing more than a peer that
+never appears: ``check_tls_files`` (run by ``link.session.TlsOptions.check``, so by the
+controller, a node and a router before they open a session) refuses, in one line naming the
+file, a certificate that has expired or is not yet valid, a site certificate the root CA did
+not issue, and a private key that is not the certificate's.
+
+The certificates are read with ``cryptography``'s X.509 parser.
 """
 
 from __future__ import annotations
 
+import datetime as dt
+import itertools
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from cryptography import x509
+from cryptography.exceptions import InvalidSignature
+from cryptography.hazmat.primitives import serialization
 from cryptography.x509.oid import NameOID
 
 from link import keys
 from sim.errors import ConfigError
+
+if TYPE_CHECKING:
+    from link.session import TlsOptions
 
 
 def common_name(path: Path) -> str | None:
@@ -62,3 +76,93 @@ def check_site_certificate(certificate: Path, roles: Iterable[str], what: str) -
             f"site's must be {keys.cert_name(wanted)!r} (the other sites take "
             f"{' and '.join(wanted)}'s keys only from that name)"
         )
+
+
+def check_tls_files(tls: TlsOptions, now: dt.datetime | None = None) -> None:
+    """Refuse, in one line naming the file, what the TLS handshake would refuse: a certificate
+    out of its validity period, a site certificate not issued by the root CA, a private key
+    that is not the certificate's."""
+    now = now or dt.datetime.now(dt.UTC)
+    roots = _certificates(tls.root_ca, "TLS root CA") if tls.root_ca is not None else []
+    if tls.certificate is None:
+        if roots and not any(_valid_at(c, now) for c in roots):
+            _check_dates(roots[0], tls.root_ca, "TLS root CA", now)
+        return
+    chain = _certificates(tls.certificate, "TLS certificate")
+    for cert in chain:
+        _check_dates(cert, tls.certificate, "TLS certificate", now)
+    if roots:
+        root = _issuer(chain, roots)
+        if root is None:
+            raise ConfigError(
+                f"TLS certificate {tls.certificate}: not issued by the root CA {tls.root_ca} "
+                f"(its issuer is {chain[-1].issuer.rfc4514_string()!r}): the other sites, "
+                "which trust that CA, would refuse it"
+            )
+        _check_dates(root, tls.root_ca, "TLS root CA", now)
+    if tls.private_key is not None:
+        _check_key(tls.private_key, tls.certificate, chain[0])
+
+
+def _certificates(path: Path, what: str) -> list[x509.Certificate]:
+    try:
+        data = Path(path).read_bytes()
+    except OSError as err:
+        raise ConfigError(f"{what} {path}: {err.strerror}") from None
+    try:
+        certs = x509.load_pem_x509_certificates(data)
+    except ValueError:
+        certs = []
+    if not certs:
+        raise ConfigError(f"{what} {path}: not a readable PEM X.509 certificate")
+    return certs
+
+
+def _valid_at(cert: x509.Certificate, now: dt.datetime) -> bool:
+    return cert.not_valid_before_utc <= now <= cert.not_valid_after_utc
+
+
+def _check_dates(cert: x509.Certificate, path: Path | None, what: str, now: dt.datetime) -> None:
+    if now > cert.not_valid_after_utc:
+        when = f"expired on {cert.not_valid_after_utc:%Y-%m-%d %H:%M} UTC"
+    elif now < cert.not_valid_before_utc:
+        when = f"not valid before {cert.not_valid_before_utc:%Y-%m-%d %H:%M} UTC"
+    else:
+        return
+    name = cert.subject.rfc4514_string()
+    raise ConfigError(f"{what} {path}: {name!r} {when}; a TLS peer would refuse it")
+
+
+def _issuer(
+    chain: list[x509.Certificate], roots: list[x509.Certificate]
+) -> x509.Certificate | None:
+    """The root CA that issued the chain (its certificates in order, each issued by the next)."""
+    for child, parent in itertools.pairwise(chain):
+        if not _issued_by(child, parent):
+            return None
+    return next((r for r in roots if _issued_by(chain[-1], r)), None)
+
+
+def _issued_by(child: x509.Certificate, parent: x509.Certificate) -> bool:
+    try:
+        child.verify_directly_issued_by(parent)
+    except (ValueError, TypeError, InvalidSignature):
+        return False
+    return True
+
+
+def _check_key(key_path: Path, cert_path: Path, cert: x509.Certificate) -> None:
+    try:
+        data = Path(key_path).read_bytes()
+    except OSError as err:
+        raise ConfigError(f"TLS private key {key_path}: {err.strerror}") from None
+    try:
+        key = serialization.load_pem_private_key(data, password=None)
+    except (ValueError, TypeError):
+        raise ConfigError(
+            f"TLS private key {key_path}: not a readable unencrypted PEM private key"
+        ) from None
+    der = serialization.Encoding.DER
+    spki = serialization.PublicFormat.SubjectPublicKeyInfo
+    if key.public_key().public_bytes(der, spki) != cert.public_key().public_bytes(der, spki):
+        raise ConfigError(f"TLS private key {key_path}: not the key of certificate {cert_path}")

@@ -53,6 +53,9 @@ from sim.errors import LinkError
 
 EventCallback = Callable[[Level, str], None]
 LOCAL_START_S = 30.0
+EXIT_WAIT_S = 0.5
+"""A killed node's connections close before the kernel reaps its process: how long to wait for
+its exit status once its token went (a hung one is not waited for longer)."""
 LOST_REASON_GRACE_S = 1.0
 """After a node's token went: how long its ABORT (the reason it gave up) may still arrive."""
 
@@ -161,7 +164,10 @@ class Controller:
             opts = replace(opts, acl=keys.ingress_acl("ctl"))
         else:
             opts = replace(opts, auth=self.secret.usrpwd("ctl"))
-        raw = open_session(opts)
+        try:
+            raw = open_session(opts)
+        except LinkError as err:  # a router that refuses our TLS, or this side its
+            raise LinkError(f"{err}{self._tls_hint(pl.router)}") from err
         session = SealedSession(raw, self.sealer)
         t0 = time.perf_counter()
         status, reason = "complete", None
@@ -234,6 +240,18 @@ class Controller:
             status, reason, signals, link, health, nodes, bad, time.perf_counter() - t0, counts
         )
 
+    def _explain_loss(self) -> None:
+        """A lost node this controller started: say how its process ended (``signal 9``)
+        rather than that its token went, if it did end."""
+        with self.watch.cond:
+            who = self.watch.lost_node
+        if who is None:
+            return
+        ended = self.nodes.exit_description(who, wait_s=EXIT_WAIT_S)
+        if ended is not None:
+            with self.watch.cond:
+                self.watch.abort_reason = f"lost node {who} ({ended})"
+
     def _log_once(self, text: str) -> None:
         self.on_event("warning", f"controller: {text}")
 
@@ -278,7 +296,19 @@ class Controller:
                 raise LinkError(
                     self.watch.abort_reason
                     or f"node {role.name} did not appear at {where} within {timeout:g} s"
+                    + self._tls_hint(where if role == pl.remote_role else None)
                 )
+
+    def _tls_hint(self, endpoint: str | None) -> str:
+        """Why a remote TLS peer is missing, if a handshake with it tells (``link.tls_probe``):
+        Zenoh keeps a refused TLS link to itself."""
+        tls = self.placement.tls
+        if endpoint is None or tls is None or not endpoint.startswith("tls/"):
+            return ""
+        from link.tls_probe import tls_refusal
+
+        refusal = tls_refusal(endpoint, tls)
+        return f": {refusal}" if refusal else ""
 
     def _is_present(self, name: str) -> bool:
         return name in self.watch.present
@@ -323,6 +353,7 @@ class Controller:
             if self._wait(lambda: len(self.watch.done) == 2, 0.2):
                 break
             if self.watch.abort_reason is not None:
+                self._explain_loss()
                 self.on_event("error", f"fault: {self.watch.abort_reason}; stopping the run")
                 return
             if self.stop_event.is_set() and not stop_sent:

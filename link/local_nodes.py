@@ -101,15 +101,32 @@ class LocalNodes:
 
     def failure(self, done: Container[str]) -> str | None:
         """A node that exited without having said DONE, with the last line of its log."""
-        for name, proc in self.procs.items():
-            code = proc.poll()
-            if code is not None and name not in done:
-                tail = (self.log_dir / f"node-{name}.log").read_bytes().decode(errors="replace")
-                last = tail.strip().splitlines()[-1] if tail.strip() else "no output"
+        for name in self.procs:
+            ended = self.exit_description(name) if name not in done else None
+            if ended is not None:
                 # Worded as the loss of its liveliness token, which races with this: one
                 # reason whichever is seen first, with what only the process can tell.
-                return f"lost node {name} (its process exited with status {code}: {last})"
+                return f"lost node {name} ({ended})"
         return None
+
+    def exit_description(self, name: str, wait_s: float = 0.0) -> str | None:
+        """How node ``name``'s process ended (``its process exited (signal 9)``, or its status
+        and the last line of its log), waiting up to ``wait_s``; None: it runs, or it is not
+        one this controller started."""
+        proc = self.procs.get(name)
+        if proc is None:
+            return None
+        try:
+            code = proc.wait(timeout=wait_s) if wait_s > 0 else proc.poll()
+        except subprocess.TimeoutExpired:
+            return None
+        if code is None:
+            return None
+        if code < 0:  # killed: its log's last line says nothing about why
+            return f"its process exited (signal {-code})"
+        tail = (self.log_dir / f"node-{name}.log").read_bytes().decode(errors="replace")
+        last = tail.strip().splitlines()[-1] if tail.strip() else "no output"
+        return f"its process exited with status {code}: {last}"
 
     def reap(self, *, started: bool, aborted: bool) -> None:
         """Wait for the nodes to leave; terminate ones never started, kill hung ones."""

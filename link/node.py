@@ -254,6 +254,10 @@ def run_node(args: argparse.Namespace) -> int:
         raise ConfigError("node: give --listen and/or --connect endpoints")
     secret = read_secret_fd(args.secret_fd) if args.secret_fd is not None else None
     opts = node_session(args, secret)
+    if opts.tls is not None:
+        from link.tls_probe import log_tls_refusals
+
+        log_tls_refusals()  # a peer this node's TLS refuses is told in its log
     bench = None
     if args.can_interface or args.can_channel or args.can_bitrate or args.can_log:
         from hw.bus import spec_from_options

@@ -50,6 +50,10 @@ def run_router(args: argparse.Namespace) -> int:
     from link.session import open_session
 
     opts = router_session(args)
+    if opts.tls is not None:
+        from link.tls_probe import log_tls_refusals
+
+        log_tls_refusals()  # a peer this router's TLS refuses is told in its log
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())

@@ -36,6 +36,9 @@ class RunWatch:
         self.abort_reason: str | None = None
         self.lost_first: str | None = None
         """The node whose loss is the abort's reason (until its own ABORT says better)."""
+        self.lost_node: str | None = None
+        """The node whose loss is the abort's reason, as this watch or its peer saw it
+        (its own ABORT clears it: then it said why)."""
         self.bad_messages = 0
         self.running = False
         """START was sent: from now on a node that leaves before DONE is lost."""
@@ -93,6 +96,8 @@ class RunWatch:
                     lost_peer = str(msg.body).startswith("lost node ")
                     self.abort_reason = str(msg.body) if lost_peer else f"node {who}: {msg.body}"
                     self.lost_first = None
+                    named = str(msg.body).split(" ")[2:3] if lost_peer else []
+                    self.lost_node = named[0] if named and named[0] in ("I", "II") else None
             else:
                 self.bad_messages += 1
                 self.bad.add("unexpected")
@@ -115,7 +120,7 @@ class RunWatch:
                     and not self.stop_event.is_set()
                 ):
                     self.abort_reason = f"lost node {who} (it stopped answering)"
-                    self.lost_first = who
+                    self.lost_first = self.lost_node = who
             self.cond.notify_all()
 
     def settled(self) -> bool:

@@ -72,6 +72,9 @@ class TlsOptions:
                 raise ConfigError(f"TLS {name.replace('_', ' ')} {path}: no such file")
         if (self.certificate is None) != (self.private_key is None):
             raise ConfigError("TLS needs both a certificate and its private key")
+        from link.certs import check_tls_files
+
+        check_tls_files(self)  # dates, issuer, key: refused here, not by a silent peer
 
 
 @dataclass(frozen=True)

@@ -148,3 +148,56 @@ def make_test_ca(d: Path, names: dict[str, str] = SITE_CERTS) -> SiteCA:
             "-CAcreateserial", "-days", "2", "-out", f"{stem}.pem", "-extfile", "ext.cnf",
         )  # fmt: skip
     return SiteCA(d)
+
+
+def make_cert(
+    d: Path,
+    stem: str,
+    name: str,
+    issuer: Path | None,
+    *,
+    days: tuple[float, float] = (-1.0, 2.0),
+) -> None:
+    """``<stem>.pem``/``.key`` made with cryptography: a certificate for localhost and
+    127.0.0.1 named ``name``, valid from ``days[0]`` to ``days[1]`` days from now (one in the
+    past: expired), signed by ``<issuer>.pem`` with ``<issuer>.key`` (a CA, as
+    ``make_test_ca``'s ``ca``), or a CA of its own if ``issuer`` is None."""
+    import datetime as dt
+    import ipaddress
+
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import NameOID
+
+    key = ec.generate_private_key(ec.SECP256R1())
+    subject = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, name)])
+    if issuer is None:
+        ca_name, ca_key = subject, key
+    else:
+        ca_cert = x509.load_pem_x509_certificate(issuer.with_suffix(".pem").read_bytes())
+        loaded = serialization.load_pem_private_key(issuer.with_suffix(".key").read_bytes(), None)
+        ca_name, ca_key = ca_cert.subject, loaded  # type: ignore[assignment]
+    now = dt.datetime.now(dt.UTC)
+    builder = (
+        x509.CertificateBuilder()
+        .subject_name(subject)
+        .issuer_name(ca_name)
+        .public_key(key.public_key())
+        .serial_number(x509.random_serial_number())
+        .not_valid_before(now + dt.timedelta(days=days[0]))
+        .not_valid_after(now + dt.timedelta(days=days[1]))
+        .add_extension(x509.BasicConstraints(ca=issuer is None, path_length=None), critical=True)
+    )
+    if issuer is not None:
+        san = [x509.DNSName("localhost"), x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]
+        builder = builder.add_extension(x509.SubjectAlternativeName(san), critical=False)
+    cert = builder.sign(ca_key, hashes.SHA256())  # type: ignore[arg-type]
+    (d / f"{stem}.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+    (d / f"{stem}.key").write_bytes(
+        key.private_bytes(
+            serialization.Encoding.PEM,
+            serialization.PrivateFormat.PKCS8,
+            serialization.NoEncryption(),
+        )
+    )

@@ -257,3 +257,20 @@ def test_a_waiting_node_process_refuses_them_and_keeps_serving(tmp_path: Path) -
     for rid in attacks:  # one line each, however often it was sent
         assert len([ln for ln in text.splitlines() if f"refused run {rid}:" in ln]) == 1, text
     assert "Traceback" not in text and "TOML" not in text
+
+
+def test_a_bus_for_a_remote_module_ii_is_refused_before_any_folder(tmp_path: Path) -> None:
+    from link.run import execute_run
+
+    req = RunRequest(
+        config="B3",
+        mode="realtime",
+        duration_s=1.0,
+        runs_dir=tmp_path,
+        can_interface="virtual",
+        can_channel="x",
+        options={"endpoint": f"tcp/127.0.0.1:{free_port()}", "insecure": "1"},
+    )
+    with pytest.raises(ConfigError, match="Module II runs at the remote site"):
+        execute_run(req)
+    assert not any(tmp_path.iterdir())
