@@ -289,25 +289,42 @@ class Controller:
                 if role == pl.remote_role
                 else (listen.get(role) or pl.router)
             )
-            # A local node only needs to start (a crash is seen at once); a remote one may be
-            # waited for as long as the operator said.
-            timeout = pl.appear_timeout_s if role == pl.remote_role else LOCAL_START_S
-            if not self._wait(functools.partial(self._is_present, role.name), timeout):
-                raise LinkError(
-                    self.watch.abort_reason
-                    or f"node {role.name} did not appear at {where} within {timeout:g} s"
-                    + self._tls_hint(where if role == pl.remote_role else None)
-                )
+            self._await_node(role, where, e0)
 
-    def _tls_hint(self, endpoint: str | None) -> str:
-        """Why a remote TLS peer is missing, if a handshake with it tells (``link.tls_probe``):
-        Zenoh keeps a refused TLS link to itself."""
+    def _await_node(self, role: w.Role, where: str | None, e0: str) -> None:
+        """Wait for ``role`` to appear. A local node only needs to start (a crash is seen at
+        once; 30 s for a slow start); a remote one as long as the operator said. A TLS
+        refusal (``link.tls_probe``) is told after ``appear_timeout_s`` in either case."""
+        pl = self.placement
+        present = functools.partial(self._is_present, role.name)
+        timeout = pl.appear_timeout_s if role == pl.remote_role else LOCAL_START_S
+        waited = min(timeout, pl.appear_timeout_s)
+        ok = self._wait(present, waited)
+        if not ok and waited < timeout and self.watch.abort_reason is None:
+            # A local node shows this site's certificate and connects to ``e0`` (up since
+            # before it started): a handshake there says what the node's would.
+            hint = self._tls_hint(e0, connect_errors=False)
+            if hint:
+                raise LinkError(
+                    f"node {role.name} did not appear at {where} within {waited:g} s{hint}"
+                )
+            ok, waited = self._wait(present, timeout - waited), timeout
+        if not ok:
+            raise LinkError(
+                self.watch.abort_reason
+                or f"node {role.name} did not appear at {where} within {waited:g} s"
+                + self._tls_hint(where)
+            )
+
+    def _tls_hint(self, endpoint: str | None, *, connect_errors: bool = True) -> str:
+        """Why a TLS peer is missing, if a handshake with it tells (``link.tls_probe``): Zenoh
+        keeps a refused TLS link to itself."""
         tls = self.placement.tls
         if endpoint is None or tls is None or not endpoint.startswith("tls/"):
             return ""
         from link.tls_probe import tls_refusal
 
-        refusal = tls_refusal(endpoint, tls)
+        refusal = tls_refusal(endpoint, tls, connect_errors=connect_errors)
         return f": {refusal}" if refusal else ""
 
     def _is_present(self, name: str) -> bool:

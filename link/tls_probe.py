@@ -20,9 +20,12 @@ ALERT_WAIT_S = 0.5
 (TLS 1.3 sends it after the handshake, as an alert on the first read)."""
 
 
-def tls_refusal(endpoint: str, tls: TlsOptions, timeout_s: float = 3.0) -> str | None:
+def tls_refusal(
+    endpoint: str, tls: TlsOptions, timeout_s: float = 3.0, *, connect_errors: bool = True
+) -> str | None:
     """Why a TLS session with ``endpoint`` (``tls/host:port``) does not form, in words; None
-    if the handshake succeeds both ways (then TLS is not why the peer is missing)."""
+    if the handshake succeeds both ways (then TLS is not why the peer is missing), and, unless
+    ``connect_errors``, if nothing answers there (yet)."""
     host = endpoint_host(endpoint)
     port = endpoint.split("#", 1)[0].split("?", 1)[0].rpartition(":")[2]
     if not endpoint.startswith("tls/") or not host or not port.isdigit():
@@ -45,9 +48,9 @@ def tls_refusal(endpoint: str, tls: TlsOptions, timeout_s: float = 3.0) -> str |
     except ssl.SSLError as err:
         return f"the TLS handshake with {endpoint} failed: {_reason(err)}"
     except ConnectionRefusedError:
-        return f"nothing listens at {endpoint}"
+        return f"nothing listens at {endpoint}" if connect_errors else None
     except OSError as err:
-        return f"cannot connect to {endpoint}: {err.strerror or err}"
+        return f"cannot connect to {endpoint}: {err.strerror or err}" if connect_errors else None
 
 
 def _context(tls: TlsOptions) -> ssl.SSLContext:

@@ -157,9 +157,10 @@ def make_cert(
     issuer: Path | None,
     *,
     days: tuple[float, float] = (-1.0, 2.0),
+    hosts: tuple[str, ...] = ("localhost", "127.0.0.1"),
 ) -> None:
-    """``<stem>.pem``/``.key`` made with cryptography: a certificate for localhost and
-    127.0.0.1 named ``name``, valid from ``days[0]`` to ``days[1]`` days from now (one in the
+    """``<stem>.pem``/``.key`` made with cryptography: a certificate for ``hosts`` named
+    ``name``, valid from ``days[0]`` to ``days[1]`` days from now (one in the
     past: expired), signed by ``<issuer>.pem`` with ``<issuer>.key`` (a CA, as
     ``make_test_ca``'s ``ca``), or a CA of its own if ``issuer`` is None."""
     import datetime as dt
@@ -190,7 +191,12 @@ def make_cert(
         .add_extension(x509.BasicConstraints(ca=issuer is None, path_length=None), critical=True)
     )
     if issuer is not None:
-        san = [x509.DNSName("localhost"), x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]
+        san: list[x509.GeneralName] = []
+        for host in hosts:
+            try:
+                san.append(x509.IPAddress(ipaddress.ip_address(host)))
+            except ValueError:
+                san.append(x509.DNSName(host))
         builder = builder.add_extension(x509.SubjectAlternativeName(san), critical=False)
     cert = builder.sign(ca_key, hashes.SHA256())  # type: ignore[arg-type]
     (d / f"{stem}.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))

@@ -34,6 +34,7 @@ def odd(test_ca: SiteCA, tmp_path_factory: pytest.TempPathFactory) -> Path:
     make_cert(d, "other-ca", "other CA", None)
     make_cert(d, "sitea-other", "ctl I", d / "other-ca")
     make_cert(d, "siteb-other", "II", d / "other-ca")
+    make_cert(d, "sitea-elsewhere", "ctl I", ca, hosts=("sitea.example",))  # not localhost
     return d
 
 
@@ -177,3 +178,45 @@ def test_a_remote_node_of_another_ca_is_reported_by_its_endpoint_in_time(
     assert 3 <= took < 25, took
     site_b = log.read_text()
     assert "zenoh_link_tls" in site_b and ("UnknownCA" in site_b or "UnknownIssuer" in site_b)
+
+
+@pytest.mark.slow
+def test_a_local_node_refused_by_tls_is_told_after_appear_timeout(
+    tmp_path: Path, test_ca: SiteCA, odd: Path
+) -> None:
+    """A site certificate that does not name localhost (where the controller and its local
+    node listen between sites): the local node never appears; the reason comes after
+    ``appear_timeout_s``, not after the 30 s a local node may take to start."""
+    ep = f"tls/localhost:{free_port()}"
+    node = subprocess.Popen(
+        [sys.executable, "-m", "link.node", "II", "--listen", ep, *test_ca.args("siteb"),
+         "--wait", "60"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    cert, key = _files(odd, "sitea-elsewhere")
+    req = RunRequest(
+        config="A4",
+        duration_s=1.0,
+        runs_dir=tmp_path / "runs",
+        options={
+            "model": "toy",
+            "endpoint": ep,
+            "appear_timeout_s": "4",
+            **test_ca.options("sitea"),
+            "tls_cert": str(cert),
+            "tls_key": str(key),
+        },
+    )
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(LinkError) as err:
+            execute_run(req)
+        took = time.monotonic() - t0
+    finally:
+        node.terminate()
+        node.wait(20)
+    text = str(err.value)
+    assert text.startswith("node I did not appear at tls/localhost:") and "within 4 s: " in text
+    assert "this side refused the certificate of tls/localhost:" in text
+    assert "not valid for 'localhost'" in text, text
+    assert took < 25, took
