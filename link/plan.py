@@ -118,8 +118,8 @@ class RunPlan:
     # ------------------------------------------------------------ the wire form
 
     def to_json(self) -> dict[str, Any]:
-        """The HELLO's body: values only. No CAN bus (a node's own option) and no path: the
-        link travels as its model's values (``link_values``) with their checksum."""
+        """The HELLO's body: values only. No CAN bus and no CAN log (a node's own options) and
+        no path: the link travels as its model's values (``link_values``) with their checksum."""
         out: dict[str, Any] = {
             f.name: getattr(self, f.name) for f in fields(self) if f.name not in _NOT_SENT
         }
@@ -249,8 +249,9 @@ class ResolvedRun:
     plan: RunPlan
 
 
-_NOT_SENT = ("can", "link_values")
-"""Fields a HELLO never carries: the bus is the node's own option, the link goes as values."""
+_NOT_SENT = ("can", "can_log", "link_values")
+"""Fields a HELLO never carries: the bus and the CAN log are the node's own options (a local
+node gets them on its command line), the link goes as values."""
 
 
 def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedRun:

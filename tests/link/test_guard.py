@@ -80,7 +80,9 @@ def test_a_started_node_takes_only_a_hello_sealed_with_its_key() -> None:
     plan = replace(_plan(), can_log="/tmp/outsider-chose-this.blf")
     node.take_hello(_hello(w.WireKey.fresh(), plan, 1))
     assert node._plan is None and node.bad == {"forged": 1}
-    node.take_hello(_hello(key, plan, 2))
+    # The plan's own to_json() sends no CAN log path; a forged one is dropped, not taken.
+    assert "can_log" not in plan.to_json()
+    node.take_hello(_hello(key, plan, 2, can_log="/tmp/outsider-chose-this.blf"))
     assert node._plan is not None and node._plan.run_id == RID
     assert node._plan.can_log is None  # never a file path from the wire
     node._plan = None  # the run is over
