@@ -53,6 +53,9 @@ from sim.errors import LinkError
 
 EventCallback = Callable[[Level, str], None]
 LOCAL_START_S = 30.0
+EXIT_WAIT_S = 0.5
+"""A killed node's connections close before the kernel reaps its process: how long to wait for
+its exit status once its token went (a hung one is not waited for longer)."""
 LOST_REASON_GRACE_S = 1.0
 """After a node's token went: how long its ABORT (the reason it gave up) may still arrive."""
 
@@ -110,6 +113,7 @@ class Controller:
             python,
             secret=self.secret,
             can_log=plan.can_log,
+            bus=plan.can,
         )
         self.sealer = Sealer(self.secret.key, w.Sender.CTL)
 
@@ -160,7 +164,10 @@ class Controller:
             opts = replace(opts, acl=keys.ingress_acl("ctl"))
         else:
             opts = replace(opts, auth=self.secret.usrpwd("ctl"))
-        raw = open_session(opts)
+        try:
+            raw = open_session(opts)
+        except LinkError as err:  # a router that refuses our TLS, or this side its
+            raise LinkError(f"{err}{self._tls_hint(pl.router)}") from err
         session = SealedSession(raw, self.sealer)
         t0 = time.perf_counter()
         status, reason = "complete", None
@@ -233,6 +240,18 @@ class Controller:
             status, reason, signals, link, health, nodes, bad, time.perf_counter() - t0, counts
         )
 
+    def _explain_loss(self) -> None:
+        """A lost node this controller started: say how its process ended (``signal 9``)
+        rather than that its token went, if it did end."""
+        with self.watch.cond:
+            who = self.watch.lost_node
+        if who is None:
+            return
+        ended = self.nodes.exit_description(who, wait_s=EXIT_WAIT_S)
+        if ended is not None:
+            with self.watch.cond:
+                self.watch.abort_reason = f"lost node {who} ({ended})"
+
     def _log_once(self, text: str) -> None:
         self.on_event("warning", f"controller: {text}")
 
@@ -270,14 +289,43 @@ class Controller:
                 if role == pl.remote_role
                 else (listen.get(role) or pl.router)
             )
-            # A local node only needs to start (a crash is seen at once); a remote one may be
-            # waited for as long as the operator said.
-            timeout = pl.appear_timeout_s if role == pl.remote_role else LOCAL_START_S
-            if not self._wait(functools.partial(self._is_present, role.name), timeout):
+            self._await_node(role, where, e0)
+
+    def _await_node(self, role: w.Role, where: str | None, e0: str) -> None:
+        """Wait for ``role`` to appear. A local node only needs to start (a crash is seen at
+        once; 30 s for a slow start); a remote one as long as the operator said. A TLS
+        refusal (``link.tls_probe``) is told after ``appear_timeout_s`` in either case."""
+        pl = self.placement
+        present = functools.partial(self._is_present, role.name)
+        timeout = pl.appear_timeout_s if role == pl.remote_role else LOCAL_START_S
+        waited = min(timeout, pl.appear_timeout_s)
+        ok = self._wait(present, waited)
+        if not ok and waited < timeout and self.watch.abort_reason is None:
+            # A local node shows this site's certificate and connects to ``e0`` (up since
+            # before it started): a handshake there says what the node's would.
+            hint = self._tls_hint(e0, connect_errors=False)
+            if hint:
                 raise LinkError(
-                    self.watch.abort_reason
-                    or f"node {role.name} did not appear at {where} within {timeout:g} s"
+                    f"node {role.name} did not appear at {where} within {waited:g} s{hint}"
                 )
+            ok, waited = self._wait(present, timeout - waited), timeout
+        if not ok:
+            raise LinkError(
+                self.watch.abort_reason
+                or f"node {role.name} did not appear at {where} within {waited:g} s"
+                + self._tls_hint(where)
+            )
+
+    def _tls_hint(self, endpoint: str | None, *, connect_errors: bool = True) -> str:
+        """Why a TLS peer is missing, if a handshake with it tells (``link.tls_probe``): Zenoh
+        keeps a refused TLS link to itself."""
+        tls = self.placement.tls
+        if endpoint is None or tls is None or not endpoint.startswith("tls/"):
+            return ""
+        from link.tls_probe import tls_refusal
+
+        refusal = tls_refusal(endpoint, tls, connect_errors=connect_errors)
+        return f": {refusal}" if refusal else ""
 
     def _is_present(self, name: str) -> bool:
         return name in self.watch.present
@@ -322,6 +370,7 @@ class Controller:
             if self._wait(lambda: len(self.watch.done) == 2, 0.2):
                 break
             if self.watch.abort_reason is not None:
+                self._explain_loss()
                 self.on_event("error", f"fault: {self.watch.abort_reason}; stopping the run")
                 return
             if self.stop_event.is_set() and not stop_sent:

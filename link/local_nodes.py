@@ -12,11 +12,14 @@ import subprocess
 import sys
 from collections.abc import Callable, Container
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 from link import wire as w
 from link.options import NodePlacement
 from link.runsecret import RunSecret
+
+if TYPE_CHECKING:
+    from hw.bus import BusSpec
 
 
 class LocalNodes:
@@ -29,12 +32,16 @@ class LocalNodes:
         *,
         secret: RunSecret,
         can_log: str | None = None,
+        bus: BusSpec | None = None,
     ) -> None:
         self.placement = placement
         self.secret = secret
         self.can_log = can_log
         """Module II's CAN log (the run folder's ``can.blf``): given on its command line, as
         a node never takes a path from the wire."""
+        self.bus = bus
+        """The bench's CAN bus (``xilbench run --can-*``): on Module II's command line, as a
+        node never takes a bus from the wire either."""
         self.log_dir = Path(log_dir)
         self.on_event = on_event
         self.python = python
@@ -61,6 +68,9 @@ class LocalNodes:
                 cmd += ["--insecure"]
         if role == w.Role.II and self.can_log is not None:
             cmd += ["--can-log", self.can_log]
+        if role == w.Role.II and self.bus is not None:
+            cmd += ["--can-interface", self.bus.interface, "--can-channel", self.bus.channel]
+            cmd += ["--can-bitrate", str(self.bus.bitrate)]
         return cmd
 
     def spawn(self, role: w.Role, listen: str | None, connect: list[str]) -> None:
@@ -91,15 +101,32 @@ class LocalNodes:
 
     def failure(self, done: Container[str]) -> str | None:
         """A node that exited without having said DONE, with the last line of its log."""
-        for name, proc in self.procs.items():
-            code = proc.poll()
-            if code is not None and name not in done:
-                tail = (self.log_dir / f"node-{name}.log").read_bytes().decode(errors="replace")
-                last = tail.strip().splitlines()[-1] if tail.strip() else "no output"
+        for name in self.procs:
+            ended = self.exit_description(name) if name not in done else None
+            if ended is not None:
                 # Worded as the loss of its liveliness token, which races with this: one
                 # reason whichever is seen first, with what only the process can tell.
-                return f"lost node {name} (its process exited with status {code}: {last})"
+                return f"lost node {name} ({ended})"
         return None
+
+    def exit_description(self, name: str, wait_s: float = 0.0) -> str | None:
+        """How node ``name``'s process ended (``its process exited (signal 9)``, or its status
+        and the last line of its log), waiting up to ``wait_s``; None: it runs, or it is not
+        one this controller started."""
+        proc = self.procs.get(name)
+        if proc is None:
+            return None
+        try:
+            code = proc.wait(timeout=wait_s) if wait_s > 0 else proc.poll()
+        except subprocess.TimeoutExpired:
+            return None
+        if code is None:
+            return None
+        if code < 0:  # killed: its log's last line says nothing about why
+            return f"its process exited (signal {-code})"
+        tail = (self.log_dir / f"node-{name}.log").read_bytes().decode(errors="replace")
+        last = tail.strip().splitlines()[-1] if tail.strip() else "no output"
+        return f"its process exited with status {code}: {last}"
 
     def reap(self, *, started: bool, aborted: bool) -> None:
         """Wait for the nodes to leave; terminate ones never started, kill hung ones."""

@@ -12,8 +12,10 @@ holder of a certificate of the sites' CA gets a session) and takes the run's key
 HELLO; its session takes each participant's keys only from a certificate named for that
 participant (``link.keys.site_acl``), and its own certificate must be named for its role
 (``link.certs``). Without either it refuses to start unless told ``--insecure``. A file path
-is never taken from the wire: the plan's ``can_log`` is replaced by the node's own
-``--can-log``.
+or a bus is never taken from the wire: the plan's ``can_log`` is replaced by the node's own
+``--can-log``, the link model comes as values (``link.delay_values``), and a plan that names a
+CAN bus or a link file is refused (one line, counted as ``malformed``); the bench's bus is
+the node's own ``--can-*``.
 
 Entry point: ``python -m link.node {I,II} --listen ... --connect ...`` (what the controller
 starts and a remote site runs as ``xilbench node``); the options are defined in
@@ -35,6 +37,7 @@ import zenoh
 from link import keys
 from link import wire as w
 from link.certs import check_site_certificate
+from link.endpoints import check_listen
 from link.guard import Guard, safe_callback
 from link.node_args import add_node_arguments, session_options
 from link.noderun import NodeRun
@@ -199,6 +202,7 @@ class Node:
         """Say once, here and to the controller, why a run's plan is not run."""
         with self._cond:
             self.bad_hellos += 1
+            self.bad["malformed"] = self.bad.get("malformed", 0) + 1
             if run_id in self._refused:
                 return
             if len(self._refused) >= MAX_REFUSED:  # forged HELLOs must not grow it forever
@@ -228,6 +232,7 @@ def node_session(args: argparse.Namespace, secret: RunSecret | None) -> SessionO
     to be named for its role; without mutual TLS (``--insecure``) no peer's puts on its own
     keys (``keys.ingress_acl``)."""
     opts = session_options(args)
+    check_listen(f"node {args.role}", opts)  # with the run's credential too
     if secret is not None and secret.passwords:
         opts = replace(opts, auth=secret.usrpwd(args.role))
     elif secret is None:
@@ -249,6 +254,10 @@ def run_node(args: argparse.Namespace) -> int:
         raise ConfigError("node: give --listen and/or --connect endpoints")
     secret = read_secret_fd(args.secret_fd) if args.secret_fd is not None else None
     opts = node_session(args, secret)
+    if opts.tls is not None:
+        from link.tls_probe import log_tls_refusals
+
+        log_tls_refusals()  # a peer this node's TLS refuses is told in its log
     bench = None
     if args.can_interface or args.can_channel or args.can_bitrate or args.can_log:
         from hw.bus import spec_from_options
