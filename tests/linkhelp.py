@@ -148,3 +148,44 @@ def make_test_ca(d: Path, names: dict[str, str] = SITE_CERTS) -> SiteCA:
             "-CAcreateserial", "-days", "2", "-out", f"{stem}.pem", "-extfile", "ext.cnf",
         )  # fmt: skip
     return SiteCA(d)
+
+
+class SampleTap:
+    """Real ``zenoh.Sample`` objects for driving callbacks by hand: a session with no
+    endpoints (nothing leaves the process) that delivers its own puts and liveliness tokens to
+    its own subscribers, and hands back each sample (``zenoh.Sample`` has no constructor)."""
+
+    def __init__(self) -> None:
+        from link.session import SessionOptions, open_session
+
+        self.session = open_session(SessionOptions())
+        self._got: list[Any] = []
+        self._cond = threading.Condition()
+        self.session.declare_subscriber("xil/**", self._add)
+        self.session.liveliness().declare_subscriber("xil/**", self._add)
+
+    def _add(self, sample: Any) -> None:
+        with self._cond:
+            self._got.append(sample)
+            self._cond.notify_all()
+
+    def _next(self, timeout_s: float = 5.0) -> Any:
+        with self._cond:
+            if not self._cond.wait_for(lambda: self._got, timeout_s):
+                raise AssertionError(f"no sample within {timeout_s} s")
+            return self._got.pop(0)
+
+    def put(self, key_expr: str, data: bytes) -> Any:
+        """The sample a subscriber of ``key_expr`` gets for ``data``."""
+        self.session.put(key_expr, data)
+        return self._next()
+
+    def token(self, key_expr: str) -> tuple[Any, Any]:
+        """The liveliness samples of a token that appears and then goes (PUT, DELETE)."""
+        token = self.session.liveliness().declare_token(key_expr)
+        appeared = self._next()
+        token.undeclare()
+        return appeared, self._next()
+
+    def close(self) -> None:
+        self.session.close()
