@@ -5,8 +5,8 @@ package; this module adds what a DBC cannot say: the rolling counter (4 bits, +1
 ID), the CRC-8/SAE-J1850 checksum over the arbitration ID and payload bytes 0..6, and the rules
 by which a receiver rejects a malformed frame (wrong DLC, bad checksum, stale counter) and counts
 it. Both ends — the bench client and the software bench — use the same ``FrameEncoder`` and
-``hw.decoder.FrameDecoder``; the host's decoder is stricter (``STATUS_COUNTER_STEP``) and checks each
-status frame's physics before it is accepted (``hw.plausibility``).
+``hw.decoder.FrameDecoder``; the host's decoder is stricter (``STATUS_COUNTER_STEP``) and checks
+each status frame's physics before it is accepted (``hw.plausibility``).
 
 The checksum and counter guard against faults, not against a sender who knows this file: a
 CRC-8 is no secret. A random frame on a status ID passes the checksum 1 time in 256 and the
