@@ -51,11 +51,11 @@ import pandas, pyarrow.parquet
 mark("import pandas, pyarrow")
 import rerun, rerun.blueprint
 mark("import rerun")
-import console.rerun.recorder, link.run, link.direct, link.directrun, link.finish
+import console.rerun.recorder, link.run, link.runs.direct, link.runs.direct_run, link.runs.finish
 mark("import xilbench's run modules")
 from sim.cycles import load_cycle
 from sim.presets import load_preset
-link.direct.run_direct(load_preset("default"), load_cycle("wltc-class3b"), 0.02, batch=10,
+link.runs.direct.run_direct(load_preset("default"), load_cycle("wltc-class3b"), 0.02, batch=10,
                        on_batch=lambda *a: True)
 mark("numba: load compiled models from cache")
 
@@ -73,14 +73,14 @@ def timed(key, fn):
     return wrapper
 
 stamps = {}
-orig_run_direct = link.directrun.run_direct
+orig_run_direct = link.runs.direct_run.run_direct
 def run_direct(*a, on_batch, **k):
     stamps["loop_start"] = t()
     out = orig_run_direct(*a, on_batch=timed("loop: per-batch callbacks", on_batch), **k)
     stamps["loop_end"] = t()
     return out
-link.directrun.run_direct = run_direct
-link.finish.trace_check = timed("WLTP trace check", link.finish.trace_check)
+link.runs.direct_run.run_direct = run_direct
+link.runs.finish.trace_check = timed("WLTP trace check", link.runs.finish.trace_check)
 R = console.rerun.recorder.RerunRecorder
 R.on_samples = timed("recording: send samples", R.on_samples)
 R.on_start = timed("recording: open", R.on_start)

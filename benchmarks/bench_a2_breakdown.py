@@ -31,8 +31,9 @@ import json, sys, time
 T0 = time.time()
 t = time.perf_counter
 start = t()
-import console.cli, console.rerun.recorder, link.run, link.netrun, link.controller, link.finish
-import link.local_nodes
+import console.cli, console.rerun.recorder, link.run, link.runs.networked_run,
+link.controller.controller, link.runs.finish
+import link.controller.local_nodes
 import store.writer as W
 imported = t()
 acc = {}
@@ -44,7 +45,7 @@ def timed(key, fn):
         finally:
             acc[key] = acc.get(key, 0.0) + t() - t0
     return wrapper
-C = link.controller.Controller
+C = link.controller.controller.Controller
 stamps = {}
 orig_run = C.run
 def run(self):
@@ -57,14 +58,14 @@ C.run = run
 C._start_nodes = timed("start the node processes until both are present", C._start_nodes)
 C._handshake = timed("handshake: HELLO until both READY (modules built)", C._handshake)
 C._follow = timed("exchange loop: START until both DONE, all rows in", C._follow)
-N = link.local_nodes.LocalNodes
+N = link.controller.local_nodes.LocalNodes
 N.reap = timed("stop the nodes, wait for them to exit", N.reap)
-orig_open = link.controller.open_session
-link.controller.open_session = timed("open the controller's session", orig_open)
+orig_open = link.controller.controller.open_session
+link.controller.controller.open_session = timed("open the controller's session", orig_open)
 R = console.rerun.recorder.RerunRecorder
 R.on_samples = timed("recording: send samples (Zenoh callback thread)", R.on_samples)
 R.on_finish = timed("recording: flush and close", R.on_finish)
-link.finish.trace_check = timed("WLTP trace check", link.finish.trace_check)
+link.runs.finish.trace_check = timed("WLTP trace check", link.runs.finish.trace_check)
 orig_table = W.RunWriter.write_table
 def write_table(self, name, frame):
     t0 = t()

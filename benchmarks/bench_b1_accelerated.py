@@ -26,7 +26,7 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from link.request import Mode
+from link.plan.request import Mode
 from link.run import RunRequest, execute_run
 
 GOAL_B1 = 20.0

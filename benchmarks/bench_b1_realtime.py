@@ -62,7 +62,7 @@ def cpu_load(n: int) -> Iterator[None]:
 
 WITNESS = """
 import json, os, signal, sys, time
-from hw.realtime import claim
+from host.realtime import claim
 claim(priority=30)
 stalls = []
 signal.signal(signal.SIGTERM, lambda *_: (print(json.dumps(stalls), flush=True), os._exit(0)))

@@ -4,7 +4,7 @@ paced by the wall clock, with A2's 0.4 s roundtrip emulated in wall time.
 Prints each node's loop health — fraction of late exchanges (started > 1 ms after due), p99
 and worst lateness, overruns, mean loop period, and the scheduling class its loop got — and the
 roundtrip statistics. Baseline in the same run: the pacing alone (sleep to each 10 ms deadline,
-no module, no link) in this process, with the same scheduling claim (``hw.realtime``). Beside
+no module, no link) in this process, with the same scheduling claim (``host.realtime``). Beside
 both, the hypervisor's steal time (``machine.Steal``): on a shared host it, not the loop, is
 often what is late.
 ``--scheduling normal`` runs the loops (and the baseline) without the real-time class.
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from machine import Steal
 
-from hw.realtime import paced
+from host.realtime import paced
 from link.run import RunRequest, execute_run
 from store import load_run
 

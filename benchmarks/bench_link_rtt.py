@@ -28,9 +28,9 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from link import wire as w
+from link.protocol import wire as w
+from link.protocol.sessions import SessionOptions, local_endpoint, open_session
 from link.run import RunRequest, execute_run
-from link.session import SessionOptions, local_endpoint, open_session
 from store import load_run
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -39,8 +39,8 @@ from machine import Steal
 
 PONG = """
 import sys, time, zenoh
-from link import wire as w
-from link.session import SessionOptions, open_session
+from link.protocol import wire as w
+from link.protocol.sessions import SessionOptions, open_session
 s = open_session(SessionOptions(connect=(sys.argv[1],)))
 pub = s.declare_publisher("bench/pong")
 key = w.WireKey(bytes(32))
@@ -119,7 +119,7 @@ def bare(packets: int, period_s: float) -> tuple[np.ndarray, np.ndarray]:
 # Put first on the nodes' PYTHONPATH: their tag becomes a constant (benchmark only).
 NULL_TAG = """
 import os as _os
-from link import wire as _w
+from link.protocol import wire as _w
 _mark = _os.path.join(_os.path.dirname(__file__), f"patched-{_os.getpid()}")
 _os.close(_os.open(_mark, _os.O_CREAT))
 _ZERO = bytes(_w.TAG_SIZE)

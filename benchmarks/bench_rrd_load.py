@@ -34,8 +34,8 @@ import rerun as rr
 from console.rerun.names import APP_ID
 from console.rerun.recorder import RerunRecorder
 from console.rerun.streams import send_batch
-from link.direct import SIGNALS
 from link.run import SampleBatch
+from link.runs.direct import SIGNALS
 from sim.units import EXCHANGE_DT
 
 ROWS = 10

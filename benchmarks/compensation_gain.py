@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--configs", nargs="+", default=list(CONFIGS))
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
-    from link.compensation import parse_compensation
+    from link.emulation.compensation import parse_compensation
 
     kinds = list(dict.fromkeys(parse_compensation(k).spec for k in args.kinds))
     configs = args.configs

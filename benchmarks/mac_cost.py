@@ -1,12 +1,13 @@
 """What the message seal costs: the CPU time of sealing and checking one message of a given
-size (``link.wire.WireKey``), and over all messages a run's nodes sealed (DONE's ``sealed``)."""
+size (``link.protocol.wire.WireKey``), and over all messages a run's nodes sealed (DONE's
+``sealed``)."""
 
 from __future__ import annotations
 
 import time
 from typing import Any
 
-from link import wire as w
+from link.protocol import wire as w
 
 RID = "20261216-000000-A2-abcd"
 

@@ -23,7 +23,7 @@ from sim.errors import XilbenchError
 from sim.units import EXCHANGE_DT
 
 if TYPE_CHECKING:
-    from link.configs import TestConfiguration
+    from link.plan.configs import TestConfiguration
 
 OVERLAY_SIGNALS = (
     "vehicle_speed_mps",

@@ -102,8 +102,8 @@ def study_configurations(asked: Sequence[str], known: dict[str, Any], say: Say) 
 def run_study(req: StudyRequest, say: Say) -> StudyReport:
     """Run the study's configurations and build its report (not written: ``write_study``)."""
     from analysis.study import build_study, with_compensations
-    from link.configs import load_configurations
-    from link.runnable import runnable_reason
+    from link.plan.configs import load_configurations
+    from link.plan.runnable import runnable_reason
 
     check_request(req)
     known = load_configurations(req.configs_file)

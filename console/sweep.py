@@ -5,7 +5,7 @@ Each grid point becomes a configuration of its own (the swept one with ``link`` 
 the results; the zero-delay point is the baseline (networked without delay: bit-identical to A1
 for the paper's models). Runs go to Dask's distributed scheduler — a ``LocalCluster`` over this
 machine's cores, or an existing cluster's scheduler address; each run starts its own nodes on
-their own ports (``hw.ports.free_port`` is shared across processes), so parallel runs never
+their own ports (``host.ports.free_port`` is shared across processes), so parallel runs never
 collide. With a remote cluster the workers must see the output folder (a shared file system).
 """
 
@@ -66,8 +66,8 @@ def plan_sweep(
     configs_file: Path | None = None,
 ) -> SweepPlan:
     """The grid's configurations, written to ``out/sweep-configs.toml``."""
-    from link.configs import load_configurations
-    from link.delay import load_profile
+    from link.emulation.delay import load_profile
+    from link.plan.configs import load_configurations
 
     known = load_configurations(configs_file)
     if config not in known:

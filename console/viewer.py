@@ -16,7 +16,7 @@ from pathlib import Path
 from types import TracebackType
 from urllib.parse import quote, urlsplit
 
-from hw.ports import LOOPBACK, free_port
+from host.ports import LOOPBACK, free_port
 from sim.errors import LinkError
 
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import can
 
 from hw.bus import BusSpec, TrafficLog
-from hw.decoder import Decoded, FrameDecoder
+from hw.decoder import Decoded, FrameDecoder, reported_faults
 from hw.protocol import (
     CMD,
     STATUS_ELEC,
@@ -42,7 +42,6 @@ from hw.protocol import (
     describe_faults,
     frame_checksum,
     load_database,
-    reported_faults,
 )
 from hw.telemetry import BenchTelemetry
 from sim.errors import BenchError

@@ -43,7 +43,7 @@ import can
 from hw.bench_link import LOCKSTEP_ANSWER_TIMEOUT_S, BenchLink, LockstepLink, Setpoint
 from hw.bench_physics import DEFAULT_BENCH, BenchParams
 from hw.bus import BusSpec, TrafficLog, open_bus
-from hw.decoder import Decoded, FrameDecoder
+from hw.decoder import Decoded, FrameDecoder, reported_faults
 from hw.load_law import target_acceleration_radps2, torque_setpoints
 from hw.plausibility import StatusCheck, StatusLimits
 from hw.protocol import (
@@ -57,7 +57,6 @@ from hw.protocol import (
     Fault,
     cycle_time_s,
     describe_faults,
-    reported_faults,
 )
 from hw.scaling import BenchScaling
 from hw.telemetry import BenchTelemetry

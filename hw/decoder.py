@@ -15,9 +15,11 @@ from cantools.database.can import Message
 
 from hw.protocol import (
     COUNTER_MODULO,
+    FAULT_SIGNALS,
     FRAME_LENGTH,
     MAX_COUNTER_STEP,
     RESYNC_AFTER_STALE,
+    Fault,
     _checksum_signal,
     _counter_signal,
     frame_checksum,
@@ -240,3 +242,12 @@ Check = Callable[
 ]
 """A receiver's plausibility check: (frame, signals, last accepted signals of that frame or
 None, time since it [s]) -> (why, signal) if the frame is implausible, else None."""
+
+
+def reported_faults(elec: Decoded) -> Fault:
+    """The fault bits a decoded ``BENCH_STATUS_ELEC`` frame reports."""
+    bits = Fault.NONE
+    for bit, signal in FAULT_SIGNALS.items():
+        if elec.signals.get(signal):
+            bits |= bit
+    return bits

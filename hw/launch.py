@@ -29,11 +29,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO, Any
 
+from host.die_with_parent import REALTIME_FLAG
+from host.private_tmp import PrivateTmpError, make_private_dir, remove_private_dir, temporary_file
 from hw.bus import BRIDGE_INTERFACE, DEFAULT_BITRATE, BusSpec, open_bus
 from hw.client import DEFAULT_CLIENT, BenchDrivetrain, ClientConfig
-from hw.die_with_parent import REALTIME_FLAG
 from hw.emulator import DEFAULT_WATCHDOG_S, EmulatorConfig
-from hw.private_tmp import PrivateTmpError, make_private_dir, remove_private_dir, temporary_file
 from hw.scaling import BenchScaling, VehicleMotorRating, derive_scaling
 from hw.service import READY_LINE, LockstepPump
 from sim.errors import BenchError
@@ -78,10 +78,10 @@ def stop_process(proc: subprocess.Popen[bytes], grace_s: float = STOP_GRACE_S) -
 
 
 def _with_parent(cmd: list[str], realtime: bool = False) -> list[str]:
-    """``cmd`` (``python -m ...``) behind ``hw.die_with_parent``: it dies with this process;
-    ``realtime``: in a real-time scheduling class where permitted (``hw.realtime``)."""
+    """``cmd`` (``python -m ...``) behind ``host.die_with_parent``: it dies with this process;
+    ``realtime``: in a real-time scheduling class where permitted (``host.realtime``)."""
     flag = [REALTIME_FLAG] if realtime else []
-    return [sys.executable, "-m", "hw.die_with_parent", str(os.getpid()), *flag, *cmd[1:]]
+    return [sys.executable, "-m", "host.die_with_parent", str(os.getpid()), *flag, *cmd[1:]]
 
 
 def _child_env() -> dict[str, str]:

@@ -21,16 +21,13 @@ import math
 from collections.abc import Mapping
 from functools import cache
 from importlib import resources
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import can
 import cantools
 from cantools.database.can import Database, Message
 
 from sim.errors import BenchError
-
-if TYPE_CHECKING:
-    from hw.decoder import Decoded
 
 DBC_FILE = "minihil.dbc"
 
@@ -109,15 +106,6 @@ def describe_faults(faults: Fault, rejected_per_s: int | None = None) -> str:
             f"CAN bus flooded: {rejected_per_s} rejected command frames in the last second"
         )
     return "; ".join(words) if words else "no fault"
-
-
-def reported_faults(elec: Decoded) -> Fault:
-    """The fault bits a decoded ``BENCH_STATUS_ELEC`` frame reports."""
-    bits = Fault.NONE
-    for bit, signal in FAULT_SIGNALS.items():
-        if elec.signals.get(signal):
-            bits |= bit
-    return bits
 
 
 def fault_names(faults: Fault) -> list[str]:

@@ -201,7 +201,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     def _stop(_signum: int, _frame: object) -> None:
         stop.set()
 
-    # Started by a node behind hw.die_with_parent, SIGINT is ignored on purpose (a Ctrl-C
+    # Started by a node behind host.die_with_parent, SIGINT is ignored on purpose (a Ctrl-C
     # at the terminal is for the node, which stops the bench itself): keep it ignored.
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         signal.signal(signal.SIGINT, _stop)

@@ -15,7 +15,7 @@ from array import array
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from hw.decoder import Decoded, FrameDecoder
+from hw.decoder import Decoded, FrameDecoder, reported_faults
 from hw.protocol import (
     STATUS_ELEC,
     STATUS_MECH,
@@ -24,7 +24,6 @@ from hw.protocol import (
     cycle_time_s,
     describe_faults,
     fault_names,
-    reported_faults,
 )
 
 SUSPECT_BAD_FRAMES = 10
@@ -33,7 +32,7 @@ in one run make it suspect. CAN's own CRC-15 and retransmission deliver a frame 
 all, so on a healthy bench bus there are none: each one was sent so, by a faulty bench or by
 another sender. Ten leave room for a bench restart (the counter resynchronises within three
 frames) without excusing a flood, which gives hundreds a second. The threshold is per run, as
-``link.guard.SUSPECT_BAD_MESSAGES`` is for the wire: a healthy run of any length has none.
+``link.protocol.guard.SUSPECT_BAD_MESSAGES`` is for the wire: a healthy run of any length has none.
 One command frame with a valid checksum from another sender makes the run suspect at once:
 someone else may have commanded the motors."""
 

@@ -8,7 +8,7 @@ traversal). This bridge speaks the same protocol — python-can-remote's own cla
 WebSocket carrying ``can.binary+json.v1`` — over an ``AF_UNIX`` socket instead:
 
 * the socket lives in a fresh 0700 directory inside the per-user private temporary folder
-  (``hw.private_tmp``), so no other user can even reach it (``EACCES`` at ``connect``);
+  (``host.private_tmp``), so no other user can even reach it (``EACCES`` at ``connect``);
 * the server also checks the peer's uid (``SO_PEERCRED``) and closes any other user's
   connection unanswered, should the directory ever be opened up;
 * it serves one thing only: a WebSocket upgrade on ``/``. No web page, no file is served; a
@@ -41,9 +41,7 @@ from can_remote.client import RemoteBus, RemoteClientProtocol
 from can_remote.server import RemoteServerProtocol
 from can_remote.websocket import WebSocket, get_accept_key
 
-from hw.bus import BRIDGE_INTERFACE
-
-__all__ = ["BRIDGE_INTERFACE", "BridgeServer", "UnixBridgeBus", "main", "refusal"]
+__all__ = ["BridgeServer", "UnixBridgeBus", "main", "refusal"]
 
 PROTOCOLS = ("can.binary+json.v1", "can.json.v1")
 CLIENT_KEYS = frozenset({"can_filters"})

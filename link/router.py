@@ -1,7 +1,7 @@
 """A Zenoh router (a session in router mode) for sites that cannot reach each other directly;
 nodes and controllers ``--connect`` to it. Runs until interrupted (or ``--seconds``).
 With mutual TLS its certificate is named ``router`` and it passes on a participant's keys only
-from a site certificate named for that participant (``link.keys.site_acl``).
+from a site certificate named for that participant (``link.protocol.keys.site_acl``).
 
 Entry point: ``python -m link.router --listen ...`` (``xilbench router`` takes the same options).
 """
@@ -12,14 +12,13 @@ import argparse
 import signal
 import sys
 import threading
-from dataclasses import replace
 from typing import TYPE_CHECKING
 
-from link.node_args import add_session_options, session_options
+from link.node.args import add_session_options, session_options
 from sim.errors import ConfigError, XilbenchError
 
 if TYPE_CHECKING:
-    from link.session import SessionOptions
+    from link.protocol.sessions import SessionOptions
 
 
 def add_router_arguments(p: argparse.ArgumentParser) -> None:
@@ -31,27 +30,20 @@ def router_session(args: argparse.Namespace) -> SessionOptions:
     """The router's session: mutual TLS (unless ``--insecure``, warned) with a certificate
     named ``router``, and the access control that passes on each site's keys only from that
     site's certificate (``keys.site_acl(None)``)."""
-    from link import keys
-    from link.certs import check_site_certificate
-    from link.session import check_trust
+    from link.protocol.trust import Participant, trusted_session
 
     if not args.listen:
         raise ConfigError("router: give at least one --listen endpoint")
     opts = session_options(args, mode="router")
-    check_trust("router", opts, insecure=args.insecure)
-    if opts.tls is not None and opts.tls.is_mutual():
-        assert opts.tls.certificate is not None
-        check_site_certificate(opts.tls.certificate, [], "router")
-        opts = replace(opts, acl=keys.site_acl(None))
-    return opts
+    return trusted_session(Participant("router", None), opts, insecure=args.insecure)
 
 
 def run_router(args: argparse.Namespace) -> int:
-    from link.session import open_session
+    from link.protocol.sessions import open_session
 
     opts = router_session(args)
     if opts.tls is not None:
-        from link.tls_probe import log_tls_refusals
+        from link.protocol.tls_probe import log_tls_refusals
 
         log_tls_refusals()  # a peer this router's TLS refuses is told in its log
     done = threading.Event()

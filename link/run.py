@@ -1,8 +1,9 @@
 """Run orchestration: the contract the CLI and the TUI use to make a run.
 
 ``execute_run(request, observer, stop)`` resolves the request once into a plan
-(``link.plan.resolve``), runs it — in this process (A1) or over two node processes — until its
-end, a ``stop`` or a fault, and commits the run folder (``link.finish.finish_run``). Live data
+(``link.plan.runplan.resolve``), runs it — in this process (A1) or over two node processes — until
+its
+end, a ``stop`` or a fault, and commits the run folder (``link.runs.finish.finish_run``). Live data
 reaches the observer in batches (``SampleBatch``) so that a UI can throttle; events are short
 texts with a level. ``on_start`` gets the (still hidden) run folder: an observer may write
 files into it (the console's Rerun recorder writes ``recording.rrd``) and must close them in
@@ -14,9 +15,10 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-from hw.private_tmp import refuse_if_unsafe
-from link.finish import finish_run
-from link.observer import (
+from host.private_tmp import refuse_if_unsafe
+from link.plan.request import Mode, RunRequest
+from link.plan.runplan import resolve
+from link.record.observer import (
     BATCH_SAMPLES,
     FanOut,
     NullObserver,
@@ -24,9 +26,8 @@ from link.observer import (
     SampleBatch,
     StopRequest,
 )
-from link.plan import resolve
-from link.record import base_meta
-from link.request import Mode, RunRequest
+from link.record.runjson import base_meta
+from link.runs.finish import finish_run
 from sim.errors import BenchError, ConfigError
 from store import RunMeta, RunWriter, new_run_id
 from store.journal import Journal
@@ -60,10 +61,10 @@ def execute_run(
     stop = stop or StopRequest()
     resolved = resolve(request, new_run_id)
     plan, cfg = resolved.plan, resolved.config
-    from link.directrun import runs_in_one_process
+    from link.runs.direct_run import runs_in_one_process
 
     if cfg.coupling == "network" and not runs_in_one_process(plan, request.options):
-        from link.netrun import NetworkRun
+        from link.runs.networked_run import NetworkRun
 
         network = NetworkRun(resolved)  # checks the placement options: before any folder
         refuse_if_unsafe()  # the ports and credentials go there: refused before any folder too
@@ -77,7 +78,7 @@ def execute_run(
             writer.release()  # committed, discarded, or left partial to recover
     if cfg.coupling not in ("direct", "network"):
         raise ConfigError(f"configuration {cfg.name}: unknown coupling {cfg.coupling!r}")
-    from link.directrun import direct_sites, run_direct_plan
+    from link.runs.direct_run import direct_sites, run_direct_plan
 
     writer = RunWriter(request.runs_dir, plan.run_id)
     meta = base_meta(resolved)

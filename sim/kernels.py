@@ -143,7 +143,7 @@ def direct_exchanges(
 
     What ``ModuleI.advance`` and ``ModuleII.advance`` do per exchange, in one compiled call
     for a whole batch: Module I gets Module II's last feedback, Module II its torque demand.
-    Row ``k`` of ``data`` gets both samples after column 0 (``link.direct.SIGNALS`` order);
+    Row ``k`` of ``data`` gets both samples after column 0 (``link.runs.direct.SIGNALS`` order);
     Module I's exchange count starts at ``k1``.
     """
     last = len(v_ref) - 1

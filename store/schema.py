@@ -141,7 +141,7 @@ class RunMeta:
     """``running`` (only while a run is written), ``complete`` or ``aborted``."""
     reason: str | None = None
     plan: Json | None = None
-    """What the resolved run plan held (``link.plan.RunPlan.summary``): exchanges, link,
+    """What the resolved run plan held (``link.plan.runplan.RunPlan.summary``): exchanges, link,
     emulation, model, drivetrain, CAN bus, the preset's and cycle's checksums."""
     ended_at: str | None = None
     samples: int | None = None
@@ -151,7 +151,7 @@ class RunMeta:
     wltp: Json | None = None
     link: LinkSummary | None = None
     data_age: Json | None = None
-    """How old the peer's data each module used was (``link.summary.data_age_summary``)."""
+    """How old the peer's data each module used was (``link.record.summary.data_age_summary``)."""
     health: Json | None = None
     energy: Json | None = None
     hydrogen: Json | None = None

@@ -7,7 +7,7 @@ committed (status ``aborted`` with its reason): the data up to the fault is kept
 While the run goes, its rows are also streamed into the partial folder's ``journal/``
 (``store.journal``), and the writing process holds a lock on ``.writer.lock`` there (the
 kernel drops it when the process dies, however it dies): a partial folder nobody holds is the
-remains of a crash, which ``link.recover`` turns into an aborted run. ``commit`` removes both.
+remains of a crash, which ``link.runs.recover`` turns into an aborted run. ``commit`` removes both.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ class RunWriter:
 
     @classmethod
     def resume(cls, partial: Path) -> RunWriter:
-        """Take over the partial folder of a run whose writer is gone (``link.recover``)."""
+        """Take over the partial folder of a run whose writer is gone (``link.runs.recover``)."""
         partial = Path(partial)
         name = partial.name
         if not (name.startswith(".") and name.endswith(".partial")):

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from link.protocol.sessions import TlsOptions
 from link.run import SampleBatch
-from link.session import TlsOptions
 
 EXTRA_CONFIGS = """
 [N0]
@@ -85,7 +85,7 @@ class Recorder:
 
 SITE_CERTS = {"sitea": "ctl I", "siteb": "II", "router": "router", "stranger": "localhost"}
 """Test certificates (file stem → common name): site A runs the controller and Module I, site
-B Module II (``link.keys.cert_name``), a router; ``stranger`` is a valid certificate of the
+B Module II (``link.protocol.keys.cert_name``), a router; ``stranger`` is a valid certificate of the
 same CA whose name speaks for no participant."""
 
 
@@ -215,7 +215,7 @@ class SampleTap:
     its own subscribers, and hands back each sample (``zenoh.Sample`` has no constructor)."""
 
     def __init__(self) -> None:
-        from link.session import SessionOptions, open_session
+        from link.protocol.sessions import SessionOptions, open_session
 
         self.session = open_session(SessionOptions())
         self._got: list[Any] = []

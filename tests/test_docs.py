@@ -165,3 +165,36 @@ def test_no_history_in_the_guides(doc: Path) -> None:
 def test_the_history_check_catches_history() -> None:
     assert HISTORY.search("measured this session, before issue 11's wire")
     assert REVISION.search("against d4789ba") and not REVISION.search("180001 rows, 0x100")
+
+
+PACKAGES = ("sim", "host", "store", "hw", "link", "analysis", "console")
+SOURCE_PATH = re.compile(rf"`((?:{'|'.join(PACKAGES)})/[\w/]+\.(?:py|toml|dbc))`")
+DOTTED = re.compile(rf"`((?:{'|'.join(PACKAGES)})\.[a-z_]\w*\.[a-z_]\w*)")
+
+
+def _is_module(parts: list[str]) -> bool:
+    path = ROOT.joinpath(*parts)
+    return path.with_suffix(".py").is_file() or (path / "__init__.py").is_file()
+
+
+@pytest.mark.parametrize("doc", user_docs(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_named_sources_exist(doc: Path) -> None:
+    """Every source file named (``link/node/loops.py``) exists, and every dotted name of three
+    parts or more (``link.node.loops``, ``link.node.loops.run_realtime``) starts with a module."""
+    text = doc.read_text(encoding="utf-8")
+    missing = [p for p in SOURCE_PATH.findall(text) if not (ROOT / p).is_file()]
+    for name in DOTTED.findall(text):
+        parts = name.split(".")
+        if not any(_is_module(parts[:k]) for k in range(2, len(parts) + 1)):
+            missing.append(name)
+    assert missing == []
+
+
+def test_the_package_table_matches_the_tree() -> None:
+    """ARCHITECTURE.md's package table has a row for every package and every room of link/,
+    and names no folder that is not there."""
+    text = (ROOT / "ARCHITECTURE.md").read_text(encoding="utf-8")
+    table = text[text.index("## Packages") :].split("\n## ", 1)[0]
+    rows = set(re.findall(r"^\| `([\w/]+)/` \|", table, flags=re.M))
+    tree = set(PACKAGES) | {f"link/{p.parent.name}" for p in (ROOT / "link").glob("*/__init__.py")}
+    assert rows == tree

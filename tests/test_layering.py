@@ -4,9 +4,11 @@ it has no use for.
 Between xilbench's own packages (``ALLOWED``):
 
 * ``sim`` (physics, units, the exception tree) imports none of the others;
+* ``host`` (this machine: loopback ports, the private temporary folder, real-time scheduling,
+  children that die with their parent) imports only ``sim``;
 * ``store`` (the run folder) imports only ``sim``;
-* ``hw`` (the MiniHiL bench) imports only ``sim``;
-* ``link`` (nodes, run orchestration) may import ``sim``, ``hw`` and ``store``, never
+* ``hw`` (the MiniHiL bench) imports only ``sim`` and ``host``;
+* ``link`` (nodes, run orchestration) may import ``sim``, ``host``, ``hw`` and ``store``, never
   ``analysis`` or ``console``;
 * ``analysis`` (statistics, transparency) may import ``sim`` and ``store``, never ``hw``,
   ``link`` or ``console``;
@@ -41,16 +43,18 @@ ROOT = Path(__file__).resolve().parents[1]
 
 ALLOWED: dict[str, frozenset[str]] = {
     "sim": frozenset(),
+    "host": frozenset({"sim"}),
     "store": frozenset({"sim"}),
-    "hw": frozenset({"sim"}),
-    "link": frozenset({"sim", "hw", "store"}),
+    "hw": frozenset({"sim", "host"}),
+    "link": frozenset({"sim", "host", "hw", "store"}),
     "analysis": frozenset({"sim", "store"}),
-    "console": frozenset({"sim", "store", "hw", "link", "analysis"}),
+    "console": frozenset({"sim", "host", "store", "hw", "link", "analysis"}),
 }
 """Package -> the other project packages it may import."""
 
 FORBIDDEN = {
     "sim": ["textual", "zenoh", "can", "rerun", "pandas", "cantools"],
+    "host": ["textual", "zenoh", "can", "rerun", "pandas", "cantools", "numpy"],
     # pandas and pyarrow load when a table is read or written, not when a run is listed.
     "store": ["textual", "zenoh", "can", "rerun", "cantools", "pandas", "pyarrow"],
     "analysis": ["textual", "zenoh", "can", "rerun"],
@@ -243,4 +247,142 @@ def test_only_the_tui_command_imports_the_tui() -> None:
         for line, name in imported_modules(path.read_text(encoding="utf-8"), "console.x"):
             if name == "console.tui" or name.startswith("console.tui."):
                 found.append(f"{rel}:{line} imports {name}")
+    assert found == []
+
+
+LINK_ROOMS: dict[str, frozenset[str]] = {
+    "protocol": frozenset(),
+    "emulation": frozenset(),
+    "plan": frozenset({"protocol", "emulation"}),
+    "coupling": frozenset({"protocol", "plan"}),
+    "record": frozenset({"protocol", "plan"}),
+    "node": frozenset({"protocol", "emulation", "plan", "coupling"}),
+    "controller": frozenset({"protocol", "plan", "record"}),
+    "runs": frozenset({"protocol", "emulation", "plan", "coupling", "record", "controller"}),
+}
+"""Inside ``link``: sub-package -> the other sub-packages it may import. The wire's protocol and
+the link emulation stand on nothing else of ``link``; a node never imports the controller (nor
+the controller a node: it starts node processes by their command line)."""
+
+
+def _module_name(path: Path, root: Path) -> tuple[str, bool]:
+    rel = path.relative_to(root).with_suffix("")
+    is_package = path.name == "__init__.py"
+    return ".".join(rel.parts[:-1] if is_package else rel.parts), is_package
+
+
+def project_modules(root: Path = ROOT) -> dict[str, Path]:
+    """Every module of the project's packages, by dotted name."""
+    out = {}
+    for package in ALLOWED:
+        for path in sorted((root / package).rglob("*.py")):
+            out[_module_name(path, root)[0]] = path
+    return out
+
+
+def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
+    """Module -> the project modules it imports (``from pkg import mod`` counts as ``pkg.mod``),
+    lazy and type-only imports included."""
+    modules = project_modules(root)
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        is_package = path.name == "__init__.py"
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        targets = {m for _, m in imported_modules(ast.unparse(tree), name, is_package)}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                targets |= {f"{node.module}.{a.name}" for a in node.names}
+        graph[name] = {t for t in targets if t in modules and t != name}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+    for start in sorted(graph):
+        if start in index:
+            continue
+        work = [(start, iter(sorted(graph[start])))]
+        index[start] = low[start] = len(index)
+        stack.append(start)
+        on_stack.add(start)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = len(index)
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(graph[child]))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                scc = []
+                while True:
+                    top = stack.pop()
+                    on_stack.discard(top)
+                    scc.append(top)
+                    if top == node:
+                        break
+                if len(scc) > 1:
+                    found.append(sorted(scc))
+    return found
+
+
+def test_no_import_cycle_anywhere() -> None:
+    assert cycles(import_graph()) == []
+
+
+def test_the_cycle_finder_finds_a_lazy_cycle(tmp_path: Path) -> None:
+    for package in ALLOWED:
+        (tmp_path / package).mkdir()
+        (tmp_path / package / "__init__.py").write_text("")
+    (tmp_path / "link" / "a.py").write_text("from link import b\n")
+    (tmp_path / "link" / "b.py").write_text("def f():\n    from link.a import x\n")
+    (tmp_path / "link" / "c.py").write_text("import link.a\n")
+    assert cycles(import_graph(tmp_path)) == [["link.a", "link.b"]]
+
+
+def test_every_link_module_is_in_a_room_or_the_facade() -> None:
+    loose = {p.stem for p in (ROOT / "link").glob("*.py")} - {"__init__"}
+    assert loose <= {"run", "router"}, f"link/ modules outside a sub-package: {sorted(loose)}"
+    rooms = {p.parent.name for p in (ROOT / "link").glob("*/__init__.py")}
+    assert rooms == set(LINK_ROOMS)
+
+
+def test_link_rooms_import_only_the_rooms_below() -> None:
+    found = []
+    for name, targets in sorted(import_graph().items()):
+        parts = name.split(".")
+        if parts[0] != "link" or len(parts) < 3:
+            continue
+        room = parts[1]
+        for target in sorted(targets):
+            tparts = target.split(".")
+            if tparts[0] == "link" and len(tparts) >= 2 and tparts[1] != room:
+                if tparts[1] not in LINK_ROOMS[room]:
+                    found.append(f"{name} imports {target}")
+    assert found == [], "\n".join(found)
+
+
+def test_key_expressions_are_written_in_keys_py_only() -> None:
+    """On a security boundary the key space has one author (``link.protocol.keys``): the
+    access lists and the subscriptions cannot drift apart."""
+    found = []
+    for path in sorted((ROOT / "link").rglob("*.py")):
+        if path == ROOT / "link" / "protocol" / "keys.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                if node.value.startswith("xil/"):
+                    found.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.value!r}")
     assert found == []

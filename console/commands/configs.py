@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from link.configs import load_configurations
-from link.runnable import default_mode, runnable_reason
+from link.plan.configs import load_configurations
+from link.plan.runnable import default_mode, runnable_reason
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -45,7 +45,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="configuration option, e.g. endpoint=tls/siteb:7447 (a remote node), "
         "tls_root_ca=ca.pem, remote=II, appear_timeout_s=120",
     )
-    from link.node_args import add_can_options
+    from link.node.args import add_can_options
 
     add_can_options(p, "the MiniHiL bench of B1-B3 (maps to --option can_interface=... etc.)")
     p.set_defaults(func=main)
@@ -104,8 +104,8 @@ def main(args: argparse.Namespace) -> int:
     options = parse_options(args.option)
     mode = args.mode
     if mode is None:
-        from link.configs import get_configuration
-        from link.runnable import default_mode
+        from link.plan.configs import get_configuration
+        from link.plan.runnable import default_mode
 
         mode = default_mode(get_configuration(args.config, args.configs_file))
     request = RunRequest(

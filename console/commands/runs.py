@@ -14,7 +14,7 @@ from sim.errors import ConfigError
 from store import TABLES, RunMeta, iter_partials, load_run
 
 if TYPE_CHECKING:
-    from link.observer import RunObserver
+    from link.record.observer import RunObserver
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -67,7 +67,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _recover(runs_dir: Path, ref: str | None) -> int:
-    from link.recover import recover_run
+    from link.runs.recover import recover_run
     from store import find_partial
 
     if ref is not None:

@@ -46,7 +46,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def main(args: argparse.Namespace) -> int:
     from analysis.tolerances import load_tolerances, parse_override, project_tolerances
     from console.study import StudyRequest, check_request, run_study, write_study
-    from link.compensation import parse_compensation
+    from link.emulation.compensation import parse_compensation
 
     runs_dir = args.runs_dir or args.out / "runs"
     signals = [x for s in args.signals for x in s.split(",") if x] if args.signals else None

@@ -63,7 +63,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def main(args: argparse.Namespace) -> int:
     from analysis.tolerances import load_tolerances, parse_override
     from console.commands.run_options import parse_options
-    from link.compensation import parse_compensation
+    from link.emulation.compensation import parse_compensation
 
     values = _grid(args)
     kinds = list(dict.fromkeys(parse_compensation(c).spec for c in args.compensation.split(",")))

@@ -265,7 +265,7 @@ def _first_line(err: BaseException) -> str:
 
 def recorder_for(request: RunRequest) -> RerunRecorder:
     """The recorder a run request asks for (its viewer URL and extra ``.rrd`` copy)."""
-    from link.configs import load_configurations
+    from link.plan.configs import load_configurations
 
     viewer = None if request.viewer in (None, "", "none") else request.viewer
     try:

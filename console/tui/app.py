@@ -32,7 +32,7 @@ from console.tui.run_control import (
 from console.tui.runs_actions import RunsActions
 from console.tui.runs_pane import RunsPane
 from console.tui.setup_pane import SetupPane
-from link.configs import load_configurations
+from link.plan.configs import load_configurations
 
 # Where each one-letter action means something (tab ids); absent: every tab.
 ACTION_TABS: dict[str, tuple[str, ...]] = {

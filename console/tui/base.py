@@ -16,7 +16,7 @@ if TYPE_CHECKING:
     from console.tui.live_pane import LivePane
     from console.tui.runs_pane import RunsPane
     from console.tui.setup_pane import SetupPane
-    from link.configs import TestConfiguration
+    from link.plan.configs import TestConfiguration
 
 
 class ConsoleBase(App[None]):

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from link.run import SampleBatch
 
 WLTP_EVENT = "WLTP trace left"
-"""How a run's live trace check words a band violation (link/directrun.py, sim/wltp.py)."""
+"""How a run's live trace check words a band violation (link/runs/direct_run.py, sim/wltp.py)."""
 LATE_S = 0.001
 """A real-time exchange that starts more than one model step late is late (as the nodes count)."""
 
@@ -51,7 +51,7 @@ PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
 PLOTTED = tuple(name for _title, names, _scale, _unit in PLOTS.values() for name in names)
 COUPLING = ("demand_torque_received_nm", "demand_torque_used_nm")
 """Module II's wheel-torque demand as received and as used after the delay compensation
-(``link.loops.COUPLING_COLUMNS``): kept for the torque plot in a compensated run."""
+(``link.node.loops.COUPLING_COLUMNS``): kept for the torque plot in a compensated run."""
 EVERY = (*DEVIATION_SIGNALS, "rtt_s", "link_lost")
 """The signals whose every sample the Live view uses (the deviation, roundtrip statistics)."""
 INGESTED = tuple(dict.fromkeys((*PLOTTED, *COUPLING, *EVERY)))

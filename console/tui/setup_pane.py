@@ -10,17 +10,17 @@ from textual.app import ComposeResult
 from textual.containers import Grid, Horizontal, Vertical
 from textual.widgets import DataTable, Input, Label, Select, Static
 
-from link.configs import TestConfiguration
+from link.plan.configs import TestConfiguration
 
 if TYPE_CHECKING:
     from link.run import Mode, RunRequest
-from link.runnable import default_mode, mode_error, runnable_reason
+from link.plan.runnable import default_mode, mode_error, runnable_reason
 from sim.errors import ConfigError
 
 CYCLES = ("wltc-class3b", "wltc-class3a", "wltc-class2", "wltc-class1")
 MODES: tuple[tuple[str, Mode], ...] = (("accelerated", "accelerated"), ("real time", "realtime"))
 COMPENSATIONS = (("off", "none"), ("predict", "predictor"), ("model", "model"))
-"""Delay compensation at the coupling point (``link.compensation``)."""
+"""Delay compensation at the coupling point (``link.emulation.compensation``)."""
 
 
 def refusal(cfg: TestConfiguration, mode: str) -> str | None:

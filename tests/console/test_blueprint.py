@@ -12,7 +12,7 @@ import rerun.blueprint as rrb
 
 from console.rerun.blueprint import TABLE9_ENTITY, blueprint, reference_rtt_s
 from console.rerun.recorder import RerunRecorder
-from link.configs import load_configurations
+from link.plan.configs import load_configurations
 from link.run import RunRequest, execute_run
 from store import RECORDING, load_run
 from tests.console.console_helpers import read_scalars

@@ -11,7 +11,7 @@ from console.baselines import load_baselines
 from console.tui.app import XilbenchApp
 from console.tui.compare_screen import CompareScreen
 from console.tui.dialogs import HelpScreen
-from link.runnable import runnable_reason
+from link.plan.runnable import runnable_reason
 from tests.console.console_helpers import footer_keys
 
 SIZE = (100, 30)

@@ -13,7 +13,7 @@ from console.baselines import set_baseline
 from console.overlay import Baseline, DeviationTracker, load_baseline
 from console.rerun.streams import OVERLAY_EVERY
 from console.tui.app import XilbenchApp
-from link.configs import load_configurations
+from link.plan.configs import load_configurations
 from store import RECORDING, iter_runs, load_run
 from tests.conftest import run_folder, xilbench
 from tests.console.console_helpers import read_scalars, read_text_log

@@ -15,7 +15,7 @@ import pytest
 from analysis.curve import instability
 from console.cli import main
 from console.sweep import parse_grid
-from hw.ports import free_port
+from host.ports import free_port
 from sim.errors import ConfigError
 
 TOY = ["--option", "model=toy", "--duration", "90"]

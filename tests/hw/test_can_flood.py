@@ -51,7 +51,7 @@ from hw.protocol import (
 from hw.scaling import VehicleMotorRating, derive_scaling
 from hw.service import serve
 from hw.telemetry import SUSPECT_BAD_FRAMES, suspect_reasons
-from link.finish import run_suspect
+from link.runs.finish import run_suspect
 from sim.coupling import DrivetrainCommand
 from sim.errors import BenchError
 

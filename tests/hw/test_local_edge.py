@@ -27,10 +27,10 @@ from pathlib import Path
 import can
 import pytest
 
+from host.ports import LOOPBACK, free_port
 from hw.bus import BusSpec, open_bus
 from hw.client import BenchDrivetrain, ClientConfig
 from hw.launch import EmbeddedBench, bridge_server, embedded_bench, stop_process
-from hw.ports import LOOPBACK, free_port
 from hw.protocol import CMD, FrameEncoder
 from hw.scaling import VehicleMotorRating, derive_scaling
 from sim.coupling import DrivetrainCommand

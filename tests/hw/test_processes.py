@@ -18,6 +18,7 @@ from pathlib import Path
 import can
 import pytest
 
+from host.realtime import BENCH_PRIORITY
 from hw.bus import BusSpec, open_bus, read_log
 from hw.client import BenchDrivetrain, ClientConfig
 from hw.decoder import FrameDecoder
@@ -30,7 +31,6 @@ from hw.launch import (
     stop_process,
 )
 from hw.protocol import CMD, STATUS_ELEC, STATUS_FRAMES, STATUS_MECH, FrameEncoder
-from hw.realtime import BENCH_PRIORITY
 from hw.scaling import VehicleMotorRating, derive_scaling
 from sim.coupling import DrivetrainCommand
 from sim.errors import BenchError
@@ -224,7 +224,7 @@ def test_embedded_default_starts_and_stops_both_processes() -> None:
     with embedded_bench(timeout_ms=WATCHDOG_MS) as bench:
         pids = (bench.server_pid, bench.emulator_pid)
         assert all(_alive(p) for p in pids)
-        # Real time: both bench processes keep their period on a busy machine (hw.realtime).
+        # Real time: both bench processes keep their period on a busy machine (host.realtime).
         if _may_be_realtime():
             assert [os.sched_getscheduler(p) for p in pids] == [os.SCHED_FIFO] * 2
             assert {os.sched_getparam(p).sched_priority for p in pids} == {BENCH_PRIORITY}
@@ -238,7 +238,7 @@ def test_embedded_default_starts_and_stops_both_processes() -> None:
 def _may_be_realtime() -> bool:
     return (
         subprocess.run(
-            [sys.executable, "-c", "from hw.realtime import claim; assert claim().realtime"],
+            [sys.executable, "-c", "from host.realtime import claim; assert claim().realtime"],
             capture_output=True,
             check=False,
         ).returncode

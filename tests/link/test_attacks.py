@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 import zenoh
 
-from link import keys
-from link import wire as w
+from link.protocol import keys
+from link.protocol import wire as w
+from link.protocol.secrets import RunSecret
+from link.protocol.sessions import SessionOptions, UsrPwd, free_port, open_session
 from link.run import RunRequest, execute_run
-from link.runsecret import RunSecret
-from link.session import SessionOptions, UsrPwd, free_port, open_session
 from store import load_run
 from tests.linkhelp import Recorder, SiteCA, configs_file
 
@@ -38,7 +38,7 @@ def secrets(monkeypatch: pytest.MonkeyPatch) -> list[RunSecret]:
         made.append(fresh())
         return made[-1]
 
-    monkeypatch.setattr("link.controller.RunSecret.fresh", spy)
+    monkeypatch.setattr("link.controller.controller.RunSecret.fresh", spy)
     return made
 
 
@@ -191,7 +191,7 @@ def test_between_sites_no_peer_may_publish_on_a_sessions_own_keys() -> None:
     """The access control of a site's session without mutual TLS (``--insecure``,
     ``keys.ingress_acl``): node II's session drops another peer's feedback, echoes and
     liveliness as II, takes its demands."""
-    from link.session import local_endpoint
+    from link.protocol.sessions import local_endpoint
 
     ep = local_endpoint()
     got: list[str] = []

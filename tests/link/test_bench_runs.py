@@ -188,8 +188,8 @@ def test_embedded_bench_dies_with_its_owner() -> None:
 def test_b3_with_the_bench_at_the_remote_site(tmp_path: Path, ramp: Path) -> None:
     """Site B runs `xilbench node II --can-interface ... --can-channel ...` next to its bench
     (here: the software bench on its bridge); site A runs `xilbench run B3`."""
+    from host.ports import free_port
     from hw.launch import embedded_bench
-    from hw.ports import free_port
 
     ep = f"tcp/127.0.0.1:{free_port()}"
     site_log = tmp_path / "site-b.blf"

@@ -6,7 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from link.compensation import Compensation, SmithPredictor, parse_compensation, predict_block
+from link.emulation.compensation import (
+    Compensation,
+    SmithPredictor,
+    parse_compensation,
+    predict_block,
+)
 from sim.errors import ConfigError
 from sim.units import EXCHANGE_DT as T
 

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from link.delay import FixedDelay, NoDelay, load_profile, parse_link_spec
+from link.emulation.delay import FixedDelay, NoDelay, load_profile, parse_link_spec
 from sim.errors import ConfigError
 
 # Table 9 of Niu et al. 2018: (mean, sd, max) of the roundtrip [s].
@@ -31,7 +31,7 @@ def test_none_and_fixed() -> None:
 def test_shipped_profiles_reproduce_table_9_as_measured(name: str) -> None:
     """The roundtrip Module I measures from the echoes (forward + echo delay), full cycles:
     the median over the fit's seeds within 5 % (mean, sd) and 15 % (max) of Table 9."""
-    from link.stream import FIT_SEEDS
+    from link.emulation.stream import FIT_SEEDS
 
     mean, sd, peak = TABLE9[name]
     model = load_profile(name)
@@ -51,7 +51,7 @@ def test_shipped_profiles_reproduce_table_9_as_measured(name: str) -> None:
 def test_in_order_profile_sees_table_9_delay_and_the_independent_option_does_not() -> None:
     """In order, the record each exchange uses is as old as Table 9's delay says; drawn
     independently (the explicit ``independent:`` option) most packets are overtaken."""
-    from link.schedule import Schedule, data_age_s
+    from link.emulation.schedule import Schedule, data_age_s
 
     n = 60_000
     used = {}
@@ -104,7 +104,7 @@ def test_bad_profile_files_name_file_and_key(tmp_path: Path, text: str, match: s
 
 
 def test_bad_profile_values(tmp_path: Path) -> None:
-    good = (Path(__file__).parents[2] / "link/profiles/campus-ethernet.toml").read_text()
+    good = (Path(__file__).parents[2] / "link/emulation/profiles/campus-ethernet.toml").read_text()
     path = tmp_path / "p.toml"
     path.write_text(good.replace("loss_rate = 0.0", "loss_rate = 1.5"))
     with pytest.raises(ConfigError, match=r"p.toml: \[profile\].loss_rate"):
@@ -133,9 +133,9 @@ def test_bad_specs(spec: str) -> None:
 
 
 def test_correlated_independent_option_keeps_the_distribution(tmp_path: Path) -> None:
-    from link.schedule import newest_usable, usable_from
+    from link.emulation.schedule import newest_usable, usable_from
 
-    good = (Path(__file__).parents[2] / "link/profiles/internet-cn-de.toml").read_text()
+    good = (Path(__file__).parents[2] / "link/emulation/profiles/internet-cn-de.toml").read_text()
     path = tmp_path / "slow.toml"
     path.write_text(good + "correlation_time_s = 2.0\n")
     slow = parse_link_spec(f"independent:{path}")

@@ -11,8 +11,8 @@ from dataclasses import replace
 
 import pytest
 
-from link.endpoints import endpoint_host, every_interface
-from link.session import SessionOptions, check_trust, free_port
+from link.protocol.endpoints import endpoint_host, every_interface
+from link.protocol.sessions import SessionOptions, check_trust, free_port
 from sim.errors import ConfigError
 from tests.linkhelp import SiteCA
 
@@ -91,13 +91,13 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
 @pytest.mark.parametrize("host", ["0", "00.0.0.0", "[::0]", "[0:0:0:0:0:0:0:0]"])
 def test_node_and_router_refuse_every_interface_in_one_line(host: str) -> None:
     # Positive control first: the same command on loopback listens and waits for a run.
-    ok = _run("link.node", "II", "--listen", f"tcp/[::1]:{free_port()}", "--insecure",
+    ok = _run("link.node.process", "II", "--listen", f"tcp/[::1]:{free_port()}", "--insecure",
               "--wait", "0.3")  # fmt: skip
     assert ok.returncode == 2 and "waiting for a run" in ok.stderr, ok.stderr
     assert "no run controller contacted node II" in ok.stderr
     ep = f"tcp/{host}:{free_port()}"
     for cmd in (
-        ("link.node", "II", "--listen", ep, "--insecure", "--wait", "5"),
+        ("link.node.process", "II", "--listen", ep, "--insecure", "--wait", "5"),
         ("link.router", "--listen", ep, "--insecure", "--seconds", "5"),
     ):
         out = _run(*cmd)

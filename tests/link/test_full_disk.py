@@ -132,7 +132,7 @@ def test_the_recording_stops_for_the_tables_and_the_run_completes(
 
 def feed(recorder: object, run_dir: Path, seconds: int) -> None:
     """A minute per batch of one signal, as a run would send it."""
-    from link.observer import SampleBatch
+    from link.record.observer import SampleBatch
 
     recorder.on_start("r-1", run_dir, float(seconds))  # type: ignore[attr-defined]
     for minute in range(seconds // 60):

@@ -10,13 +10,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from link import wire as w
-from link.collector import Collector
-from link.guard import BadInput, Guard, safe_callback, suspect_reasons
-from link.node import Node
-from link.plan import RunPlan, resolve
-from link.request import RunRequest
-from link.session import SessionOptions
+from link.node.process import Node
+from link.plan.request import RunRequest
+from link.plan.runplan import RunPlan, resolve
+from link.protocol import wire as w
+from link.protocol.guard import BadInput, Guard, safe_callback, suspect_reasons
+from link.protocol.sessions import SessionOptions
+from link.record.collector import Collector
 
 RID = "20261216-000000-A2-abcd"
 
@@ -141,7 +141,7 @@ def test_no_exception_escapes_a_callback() -> None:
 
 
 def test_a_real_time_run_over_its_lateness_budget_says_so() -> None:
-    from link.finish import _check_lateness
+    from link.runs.finish import _check_lateness
     from tests.linkhelp import Recorder
 
     obs = Recorder()
@@ -156,9 +156,9 @@ def test_a_real_time_run_over_its_lateness_budget_says_so() -> None:
 def test_the_secret_goes_through_a_pipe_never_a_command_line(tmp_path: Any) -> None:
     import os
 
-    from link.local_nodes import LocalNodes
-    from link.options import NodePlacement
-    from link.runsecret import RunSecret, read_secret_fd
+    from link.controller.local_nodes import LocalNodes
+    from link.plan.options import NodePlacement
+    from link.protocol.secrets import RunSecret, read_secret_fd
 
     secret = RunSecret.fresh()
     nodes = LocalNodes(NodePlacement(), tmp_path, lambda *_: None, secret=secret)
@@ -176,8 +176,8 @@ def test_the_credential_file_exists_only_while_a_session_opens() -> None:
     import tempfile
     from pathlib import Path
 
-    from link.runsecret import RunSecret
-    from link.session import local_endpoint, open_session
+    from link.protocol.secrets import RunSecret
+    from link.protocol.sessions import local_endpoint, open_session
 
     before = set(Path(tempfile.gettempdir()).glob("xil-usr-*"))
     session = open_session(

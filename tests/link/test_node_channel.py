@@ -1,4 +1,4 @@
-"""A node's coupling channel (``link.channel.CouplingChannel``) between two real Zenoh sessions
+"""A node's coupling channel (``link.node.channel.CouplingChannel``) between two real Zenoh sessions
 on 127.0.0.1 in this process: Module I's demands reach Module II's inbox, II's echoes and
 feedback come back, and what is not sealed by the peer, not fresh, of the wrong kind or
 outside the run is refused and counted, the inbox untouched."""
@@ -15,15 +15,15 @@ from typing import Any, cast
 import pytest
 import zenoh
 
-from link import keys
-from link import wire as w
-from link.channel import CouplingChannel
-from link.delay import parse_link_spec
-from link.guard import SealedSession, Sealer
-from link.plan import RunPlan
-from link.runstate import RunState
-from link.session import SessionOptions, local_endpoint, open_session
-from link.tables import TablePublisher
+from link.emulation.delay import parse_link_spec
+from link.node.channel import CouplingChannel
+from link.node.control import RunState
+from link.node.tables import TablePublisher
+from link.plan.runplan import RunPlan
+from link.protocol import keys
+from link.protocol import wire as w
+from link.protocol.guard import SealedSession, Sealer
+from link.protocol.sessions import SessionOptions, local_endpoint, open_session
 from sim.cycles import load_cycle
 from sim.presets import load_preset
 

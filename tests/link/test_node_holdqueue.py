@@ -1,4 +1,5 @@
-"""The receiver's hold queue (``link.holdqueue.HoldQueue``): each packet is delivered by the
+"""The receiver's hold queue (``link.emulation.holdqueue.HoldQueue``): each packet is delivered by
+the
 queue's thread once its due time has come, never before, in order of due time (ties in the
 order scheduled), with the run's condition held; ``after_deliveries`` runs without it."""
 
@@ -10,7 +11,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
-from link.holdqueue import HoldQueue
+from link.emulation.holdqueue import HoldQueue
 
 MS = 1_000_000
 

@@ -1,4 +1,4 @@
-"""What a node receives (``link.inbox``): every coupling record counted once, lost ones never
+"""What a node receives (``link.node.inbox``): every coupling record counted once, lost ones never
 stored, the accelerated inbox's virtual arrivals and schedule, the real-time inbox's hold queue
 (newest by sequence wins; in order on an in-order link), the predictor hooks, and Module I's
 echo log."""
@@ -12,14 +12,14 @@ from typing import Any, cast
 import numpy as np
 import pytest
 
-from link import wire as w
-from link.compensation import Compensation
-from link.delay import LinkDraw
-from link.holdqueue import HoldQueue
-from link.inbox import AcceleratedInbox, EchoLog, FifoDue, RealtimeInbox
-from link.runstate import RunState
-from link.stepping import INITIAL_INCOMING, from_values
-from link.tables import TablePublisher
+from link.coupling.stepping import INITIAL_INCOMING, from_values
+from link.emulation.compensation import Compensation
+from link.emulation.delay import LinkDraw
+from link.emulation.holdqueue import HoldQueue
+from link.node.control import RunState
+from link.node.inbox import AcceleratedInbox, EchoLog, FifoDue, RealtimeInbox
+from link.node.tables import TablePublisher
+from link.protocol import wire as w
 from sim.units import EXCHANGE_NS
 
 MS = 1_000_000

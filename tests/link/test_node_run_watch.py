@@ -1,4 +1,4 @@
-"""The controller's view of its nodes (``link.run_watch.RunWatch``), driven by real Zenoh
+"""The controller's view of its nodes (``link.controller.watch.RunWatch``), driven by real Zenoh
 samples: TABLE batches into the collector, READY / DONE / ABORT, liveliness, the reason a run
 must stop, and every refusal counted."""
 
@@ -10,10 +10,10 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from link import keys
-from link import wire as w
-from link.collector import Collector
-from link.run_watch import RunWatch
+from link.controller.watch import RunWatch
+from link.protocol import keys
+from link.protocol import wire as w
+from link.record.collector import Collector
 from tests.linkhelp import SampleTap
 
 RID = "r-watch"

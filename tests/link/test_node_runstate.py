@@ -1,4 +1,4 @@
-"""A node's view of its run's control (``link.runstate.RunState``), driven by real Zenoh
+"""A node's view of its run's control (``link.node.control.RunState``), driven by real Zenoh
 samples: START / STOP / ABORT from the controller, READY / DONE / ABORT from the peer, the
 run's liveliness tokens, and every refusal counted by category."""
 
@@ -8,9 +8,9 @@ from collections.abc import Iterator
 
 import pytest
 
-from link import keys
-from link import wire as w
-from link.runstate import RunState
+from link.node.control import RunState
+from link.protocol import keys
+from link.protocol import wire as w
 from sim.errors import RunAbortedError
 from tests.linkhelp import SampleTap
 

@@ -15,14 +15,14 @@ from typing import Any
 import pytest
 import zenoh
 
-from link import keys
-from link import wire as w
-from link.local_nodes import LocalNodes
-from link.options import NodePlacement
-from link.plan import RunPlan, resolve
-from link.request import RunRequest
-from link.runsecret import RunSecret
-from link.session import SessionOptions, free_port, open_session
+from link.controller.local_nodes import LocalNodes
+from link.plan.options import NodePlacement
+from link.plan.request import RunRequest
+from link.plan.runplan import RunPlan, resolve
+from link.protocol import keys
+from link.protocol import wire as w
+from link.protocol.secrets import RunSecret
+from link.protocol.sessions import SessionOptions, free_port, open_session
 from sim.errors import ConfigError
 from sim.units import EXCHANGE_DT
 

@@ -21,19 +21,19 @@ import pandas as pd
 import pytest
 import zenoh
 
-from link import keys
-from link import wire as w
-from link.delay import parse_link_spec
-from link.delay_values import (
+from link.emulation.delay import parse_link_spec
+from link.emulation.delay_values import (
     MAX_REPLAY_ROUNDTRIPS,
     model_from_values,
     spec_values,
     values_checksum,
 )
-from link.node import Node
-from link.plan import RunPlan, resolve
-from link.request import RunRequest
-from link.session import SessionOptions, free_port, open_session
+from link.node.process import Node
+from link.plan.request import RunRequest
+from link.plan.runplan import RunPlan, resolve
+from link.protocol import keys
+from link.protocol import wire as w
+from link.protocol.sessions import SessionOptions, free_port, open_session
 from sim.errors import ConfigError
 from tests.linkhelp import configs_file
 
@@ -83,7 +83,7 @@ def test_a_node_draws_from_values_what_the_file_gives(spec: str) -> None:
 
 
 def test_a_profile_file_travels_as_its_tables(tmp_path: Path) -> None:
-    shipped = Path(__file__).parents[2] / "link/profiles/campus-ethernet.toml"
+    shipped = Path(__file__).parents[2] / "link/emulation/profiles/campus-ethernet.toml"
     mine = tmp_path / "secret-site-profile.toml"
     mine.write_text(shipped.read_text())
     values = spec_values(f"profile:{mine}")

@@ -74,7 +74,7 @@ class Progress:
 
 
 def node_pids(pid: int) -> list[int]:
-    """The `link.node` processes that ``pid`` started."""
+    """The `link.node.process` processes that ``pid`` started."""
     out = []
     for tasks in Path(f"/proc/{pid}/task").iterdir():
         for child in (tasks / "children").read_text().split():

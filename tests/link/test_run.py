@@ -1,6 +1,6 @@
 """Networked runs with real node processes over Zenoh on loopback (toy modules: the link only).
 
-The paper's model runs are in ``test_fcev.py``; these use ``link.toy`` so that they test
+The paper's model runs are in ``test_fcev.py``; these use ``link.coupling.toy`` so that they test
 the loop, the clocks, the link emulation and the faults in a few seconds each.
 """
 
@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from link.protocol.sessions import free_port
 from link.run import RunRequest, execute_run
-from link.session import free_port
 from sim.errors import LinkError, RunAbortedError
 from store import load_run
 from tests.linkhelp import Recorder, configs_file
@@ -85,7 +85,7 @@ def test_accelerated_runs_are_deterministic(tmp_path: Path) -> None:
 def test_emulated_internet_is_in_order_and_measured_at_the_receiver(tmp_path: Path) -> None:
     """A4's link: every echo's roundtrip is what the in-order model predicts, no packet is
     overtaken, and the data age the modules record adds up to the measured roundtrip."""
-    from link.delay import parse_link_spec
+    from link.emulation.delay import parse_link_spec
 
     a4 = load_run(run(tmp_path, "A4", 40.0, seed=1))
     s = a4.meta["link"]

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from link import keys
+from link.protocol import keys
+from link.protocol.sessions import SessionOptions, free_port
 from link.run import RunRequest, execute_run
-from link.session import SessionOptions, free_port
 from sim.errors import ConfigError, LinkError
 from store import load_run
 from tests.linkhelp import SiteCA, configs_file
@@ -49,16 +49,16 @@ def procs() -> Iterator[list[subprocess.Popen[bytes]]]:
 @pytest.fixture
 def controller_acls(monkeypatch: pytest.MonkeyPatch) -> list[object]:
     """The access control of every session the controller opens (the sessions stay real)."""
-    import link.controller
+    import link.controller.controller
 
     seen: list[object] = []
-    real = link.controller.open_session
+    real = link.controller.controller.open_session
 
     def spy(opts: SessionOptions) -> object:
         seen.append(opts.acl)
         return real(opts)
 
-    monkeypatch.setattr(link.controller, "open_session", spy)
+    monkeypatch.setattr(link.controller.controller, "open_session", spy)
     return seen
 
 
@@ -108,9 +108,9 @@ def test_run_through_a_router_over_mutual_tls(
 
 
 def test_a_site_certificate_names_the_participants_it_speaks_for(test_ca: SiteCA) -> None:
-    """The common name as Zenoh's access control reads it (``link.certs``), and the names
+    """The common name as Zenoh's access control reads it (``link.protocol.certs``), and the names
     that speak for participants: exactly ``keys.cert_name``'s form."""
-    from link.certs import common_name
+    from link.protocol.certs import common_name
     from tests.linkhelp import SITE_CERTS
 
     for stem, name in SITE_CERTS.items():
@@ -136,10 +136,10 @@ def test_each_side_goes_by_certificate_name_between_sites(test_ca: SiteCA) -> No
     started on its machine (the run's credential) keeps user-password authentication."""
     import argparse
 
-    from link.node import node_session
-    from link.node_args import add_node_arguments
+    from link.node.args import add_node_arguments
+    from link.node.process import node_session
+    from link.protocol.secrets import RunSecret
     from link.router import add_router_arguments, router_session
-    from link.runsecret import RunSecret
 
     def node(*args: str, secret: RunSecret | None = None) -> object:
         p = argparse.ArgumentParser()

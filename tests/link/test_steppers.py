@@ -8,11 +8,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from link.plan import RunPlan, resolve
-from link.request import RunRequest
-from link.steppers import ModuleIIStepper, build_stepper
-from link.stepping import INITIAL_INCOMING, from_values, to_values
-from link.wire import Role
+from link.coupling.steppers import ModuleIIStepper, build_stepper
+from link.coupling.stepping import INITIAL_INCOMING, from_values, to_values
+from link.plan.request import RunRequest
+from link.plan.runplan import RunPlan, resolve
+from link.protocol.wire import Role
 from sim.coupling import DrivetrainCommand, DrivetrainState, TorqueDemand, VehicleFeedback
 from sim.errors import BenchError, RunAbortedError
 from sim.modules import ModelDrivetrain, ModuleII
@@ -96,7 +96,7 @@ def test_a_drivetrain_fault_aborts_in_plain_words_and_close_is_idempotent() -> N
 
 def test_a_node_with_its_own_can_adapter_refuses_an_accelerated_plan() -> None:
     from hw.bus import BusSpec
-    from link.bench import BenchOptions
+    from link.coupling.bench import BenchOptions
     from sim.errors import ConfigError
 
     plan = resolve(RunRequest(config="B2", duration_s=1.0, mode="accelerated"), lambda n: "r1").plan

@@ -1,13 +1,14 @@
-"""The in-order link model (``link.stream``): FIFO as a property, stalls hold the stream."""
+"""The in-order link model (``link.emulation.stream``): FIFO as a property, stalls hold the
+stream."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from link.delay import LinkDraw, StreamDelay
-from link.schedule import Schedule, data_age_s, overtaken
-from link.stream import StreamParams, draw_streams, fifo_arrivals
+from link.emulation.delay import LinkDraw, StreamDelay
+from link.emulation.schedule import Schedule, data_age_s, overtaken
+from link.emulation.stream import StreamParams, draw_streams, fifo_arrivals
 from sim.units import EXCHANGE_DT, EXCHANGE_NS
 
 params = st.builds(

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from link.schedule import newest_usable, usable_from
+from link.emulation.schedule import newest_usable, usable_from
 
 MS = 1_000_000
 

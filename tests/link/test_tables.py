@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from link import wire as w
-from link.tables import TableRows
+from link.node.tables import TableRows
+from link.protocol import wire as w
 
 
 def test_rows_and_blocks_come_out_in_order_as_columns() -> None:

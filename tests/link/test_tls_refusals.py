@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from link.options import placement_from_options
+from link.plan.options import placement_from_options
+from link.protocol.sessions import SessionOptions, TlsOptions, free_port, open_session
+from link.protocol.tls_probe import tls_refusal
 from link.run import RunRequest, execute_run
-from link.session import SessionOptions, TlsOptions, free_port, open_session
-from link.tls_probe import tls_refusal
 from sim.errors import ConfigError, LinkError
 from tests.linkhelp import SiteCA, make_cert
 
@@ -100,10 +100,10 @@ def test_a_node_and_a_router_refuse_an_expired_certificate_at_start(
     ca = str(test_ca.dir / "ca.pem")
     ep = f"tls/localhost:{free_port()}"
     # The control: the same command with a valid certificate listens and waits for a run.
-    ok = _run("link.node", "II", "--listen", ep, *test_ca.args("siteb"), "--wait", "0.3")
+    ok = _run("link.node.process", "II", "--listen", ep, *test_ca.args("siteb"), "--wait", "0.3")
     assert ok.returncode == 2 and "waiting for a run" in ok.stderr, ok.stderr
     for cmd, stem in (
-        (("link.node", "II", "--listen", ep, "--wait", "5"), "siteb-expired"),
+        (("link.node.process", "II", "--listen", ep, "--wait", "5"), "siteb-expired"),
         (("link.router", "--listen", ep, "--seconds", "5"), "router-expired"),
     ):
         cert, key = _files(odd, stem)

@@ -6,7 +6,7 @@ import struct
 import numpy as np
 import pytest
 
-from link import wire as w
+from link.protocol import wire as w
 
 RID = "20261213-081500-A2-3f9c"
 

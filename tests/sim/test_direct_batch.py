@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from link.direct import SIGNALS, run_direct
+from link.runs.direct import SIGNALS, run_direct
 from sim.cycles import load_cycle
 from sim.modules import ModelDrivetrain, ModuleI, ModuleII
 from sim.presets import load_preset

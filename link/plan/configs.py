@@ -1,0 +1,96 @@
+"""The test configurations A1–B3 (Table 8 of the paper) as typed data, and user-defined ones."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import asdict, dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+from sim.errors import ConfigError
+
+Coupling = Literal["direct", "network"]
+DrivetrainKind = Literal["model", "bench"]
+_FIELDS = ("location", "delay", "environment", "coupling", "link", "drivetrain", "criterion")
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "location": ("same", "two-sites"),
+    "coupling": ("direct", "network"),
+    "drivetrain": ("model", "bench"),
+}
+
+
+@dataclass(frozen=True)
+class TestConfiguration:
+    """One row of Table 8 and what it means to the loop."""
+
+    __test__ = False  # not a pytest test class
+
+    name: str
+    location: str
+    """``same`` (one site) or ``two-sites``."""
+    delay: str
+    """Table 8's roundtrip delay column, in words."""
+    environment: str
+    """Table 8's operating environment column."""
+    coupling: Coupling
+    """``direct``: both modules in one process; ``network``: two nodes over Zenoh."""
+    link: str
+    """Link emulation between local nodes: ``none``, ``fixed:<s>``, ``profile:<name>``,
+    ``replay:<path>``."""
+    drivetrain: DrivetrainKind
+    """``model``: in-wheel motor model; ``bench``: MiniHiL over CAN."""
+    criterion: str
+    """The configuration this one is compared against (A1 or B1 in the paper)."""
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _parse(source: str, table: dict[str, Any]) -> dict[str, TestConfiguration]:
+    out: dict[str, TestConfiguration] = {}
+    for name, row in table.items():
+        if not isinstance(row, dict):
+            raise ConfigError(f"{source}: [{name}] must be a table")
+        unknown = sorted(set(row) - set(_FIELDS))
+        if unknown:
+            raise ConfigError(f"{source}: [{name}] unknown key {unknown[0]!r}")
+        for key in _FIELDS:
+            if key not in row:
+                raise ConfigError(f"{source}: [{name}] missing key {key!r}")
+            if not isinstance(row[key], str):
+                raise ConfigError(f"{source}: [{name}].{key} must be a string")
+            if key in _CHOICES and row[key] not in _CHOICES[key]:
+                raise ConfigError(
+                    f"{source}: [{name}].{key} = {row[key]!r}, expected one of {_CHOICES[key]}"
+                )
+        out[name] = TestConfiguration(name=name, **row)
+    for cfg in out.values():
+        if cfg.criterion not in out:
+            raise ConfigError(f"{source}: [{cfg.name}].criterion {cfg.criterion!r} is not defined")
+    return out
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError as err:
+        raise ConfigError(f"{path}: no such configurations file") from err
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: {err}") from err
+
+
+def load_configurations(extra: Path | None = None) -> dict[str, TestConfiguration]:
+    """The shipped A1–B3, plus (overriding by name) those of a user's file."""
+    shipped = resources.files("link.plan").joinpath("configs.toml").read_text()
+    table = tomllib.loads(shipped)
+    if extra is not None:
+        table |= _read_toml(Path(extra))
+    return _parse(str(extra or "link/plan/configs.toml"), table)
+
+
+def get_configuration(name: str, extra: Path | None = None) -> TestConfiguration:
+    configs = load_configurations(extra)
+    if name not in configs:
+        raise ConfigError(f"unknown configuration {name!r}; known: {', '.join(configs)}")
+    return configs[name]
