@@ -170,10 +170,15 @@ def test_lost_node_aborts_the_run_and_keeps_the_data(tmp_path: Path, how: str, r
     stored = load_run(errors[0].run_dir)  # type: ignore[arg-type]
     assert stored.status == "aborted"
     assert stored.meta["reason"].startswith(f"lost node {role} "), stored.meta["reason"]
-    # The controller started it, so it says how it ended: killed, or (hung) silent.
-    how_said = "(its process exited (signal 9))" if how == "kill" else "(it stopped answering)"
-    assert stored.meta["reason"] == f"lost node {role} {how_said}", stored.meta["reason"]
-    assert any(level == "error" and how_said in text for level, text in obs.events), obs.events
+    # The controller started it, so it says how it ended: killed; or hung, seen either by the
+    # controller's own timeout or by Zenoh's lease on its token, whichever runs out first.
+    said = (
+        ["(its process exited (signal 9))"]
+        if how == "kill"
+        else ["(it stopped answering)", "(liveliness token dropped)"]
+    )
+    assert stored.meta["reason"] in [f"lost node {role} {s}" for s in said], stored.meta["reason"]
+    assert any(level == "error" and any(s in text for s in said) for level, text in obs.events)
     assert 100 <= len(stored.signals) < 6001
     assert len(stored.link) > 0 and stored.meta["link"]["received"] > 0
 
