@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from link.coupling.stepping import from_values, to_values
-from link.emulation.compensation import SmithPredictor, parse_compensation
+from link.emulation.compensation import Compensation, SmithPredictor, parse_compensation
 from link.emulation.schedule import data_age_s
 from link.protocol import wire as w
 from sim.units import EXCHANGE_DT, EXCHANGE_NS
@@ -80,80 +80,116 @@ def run_accelerated(run: NodeRun, inbox: AcceleratedInbox) -> int:
     exchanges whose records are all here are stepped as one block (one compiled call for the
     models); the lookahead the delay allows is used by batching outgoing records.
     """
-    state, plan, stepper = run.state, run.plan, run.stepper
-    comp = parse_compensation(plan.compensation)
-    smith = smith_predictor(run) if comp.kind == "model" and run.role == w.Role.I else None
-    outbox = Outbox(run)
-    first = stepper.initial_output()
-    if first is not None:  # Module II's feedback at t = 0 is record 0
-        outbox.add(np.zeros(1, dtype=np.int64), *(np.array([v]) for v in to_values(first)))
-    out_shift = 1 if run.role == w.Role.II else 0
-    needed = inbox.schedule.needed
-    age = data_age_s(needed)
-    got = inbox.got
-    clock = run.clock
-    n = plan.n_exchanges
-    names = ["time_s", *stepper.columns, AGE_COLUMN[run.role], *COUPLING_COLUMNS[run.role]]
-    progress_timeout_ns = int(plan.peer_timeout_s * 1e9)
-    with state.cond:
-        state.last_rx_ns = clock()  # the silence clock starts with the run, not the setup
-    k = 0
-    while k < n:
-        s = int(needed[k])
-        if s >= 0 and not got[s]:
-            outbox.send()
-            run.tables.publish_link()
-            t_wait = clock()
-            with state.cond:
-                while not got[s] and not state.ended():
-                    state.cond.wait(0.2)
-                    if clock() - state.last_rx_ns > progress_timeout_ns:
-                        state.abort_reason = (
-                            f"no data from node {state.peer.name} for {plan.peer_timeout_s:g} s"
-                        )
-            state.counters.wait_s += (clock() - t_wait) / 1e9
-        state.check_abort()
-        if state.stop_requested:
-            return k
-        after = int(needed[k + 1]) if k + 1 < n else 0
-        if smith is not None or (after >= 0 and not got[after]):
-            # Lock step: nothing to look ahead (arrays only cost), or a prediction that needs
-            # this module's own output of every exchange before.
-            incoming = inbox.value(s)
-            received = to_values(incoming)[0]
-            if smith is not None and s >= 0 and k > s:
-                v, p = to_values(incoming)
-                incoming = from_values(run.role, smith.speed(k, s, v), p)
-            elif comp.kind == "predictor":
-                a1, b1 = inbox.predicted(comp, k, *inbox.block_values(needed[k : k + 1]))
-                incoming = from_values(run.role, float(a1[0]), float(b1[0])) if s >= 0 else incoming
-            used = to_values(incoming)[0]
-            a, b = to_values(stepper.step(incoming))
-            if smith is not None:
-                smith.sent(k, a, b)
-            outbox.add_one(k + out_shift, a, b)
-            record(run, k, float(age[k]), received, used)
-            step_count = 1
-        else:
-            a_got, b_got = inbox.block_values(needed[k : min(n, k + FLUSH_RECORDS)])
-            a_in, b_in = inbox.predicted(comp, k, a_got, b_got)
-            a_out, b_out, rows = stepper.step_block(a_in, b_in)
-            steps = np.arange(k, k + len(a_in), dtype=np.int64)
-            outbox.add(steps + out_shift, a_out, b_out)
-            block = np.empty((len(steps), len(names)))
-            block[:, 0] = steps * EXCHANGE_DT  # as the direct run: k * 0.01
-            block[:, 1:-3] = rows
-            block[:, -3] = age[steps]
-            block[:, -2] = a_got
-            block[:, -1] = a_in
-            run.tables.signals.add_block(k, names, block)
-            run.tables.publish(run.tables.signals)
-            step_count = len(a_in)
-        if len(outbox) >= FLUSH_RECORDS:
-            outbox.send()
-        k += step_count
-    outbox.send()
-    return n
+    return _AcceleratedLoop(run, inbox).run()
+
+
+class _AcceleratedLoop:
+    """One accelerated run: the schedule, the compensation, the outbox and the steps."""
+
+    def __init__(self, run: NodeRun, inbox: AcceleratedInbox) -> None:
+        self.node, self.inbox = run, inbox
+        self.comp, self.smith = compensation(run)
+        self.outbox = Outbox(run)
+        self.out_shift = 1 if run.role == w.Role.II else 0
+        self.needed = inbox.schedule.needed
+        self.age = data_age_s(self.needed)
+        self.got = inbox.got
+        self.n = run.plan.n_exchanges
+        self.names = [
+            "time_s",
+            *run.stepper.columns,
+            AGE_COLUMN[run.role],
+            *COUPLING_COLUMNS[run.role],
+        ]
+        self.progress_timeout_ns = int(run.plan.peer_timeout_s * 1e9)
+
+    def run(self) -> int:
+        """The exchanges 0 … n−1; returns how many were done (fewer after a STOP)."""
+        state, outbox, needed, got, n = (
+            self.node.state,
+            self.outbox,
+            self.needed,
+            self.got,
+            self.n,
+        )
+        first = self.node.stepper.initial_output()
+        if first is not None:  # Module II's feedback at t = 0 is record 0
+            outbox.add(np.zeros(1, dtype=np.int64), *(np.array([v]) for v in to_values(first)))
+        with state.cond:
+            state.last_rx_ns = self.node.clock()  # the silence clock starts with the run
+        k = 0
+        while k < n:
+            s = int(needed[k])
+            if s >= 0 and not got[s]:
+                self._wait_for(s)
+            state.check_abort()
+            if state.stop_requested:
+                return k
+            after = int(needed[k + 1]) if k + 1 < n else 0
+            if self.smith is not None or (after >= 0 and not got[after]):
+                # Lock step: nothing to look ahead (arrays only cost), or a prediction that
+                # needs this module's own output of every exchange before.
+                step_count = self._step_one(k, s)
+            else:
+                step_count = self._step_block(k)
+            if len(outbox) >= FLUSH_RECORDS:
+                outbox.send()
+            k += step_count
+        outbox.send()
+        return n
+
+    def _wait_for(self, s: int) -> None:
+        """Send what is collected, then wait until record s is here (or the run ends)."""
+        run, state, got = self.node, self.node.state, self.got
+        self.outbox.send()
+        run.tables.publish_link()
+        clock = run.clock
+        t_wait = clock()
+        with state.cond:
+            while not got[s] and not state.ended():
+                state.cond.wait(0.2)
+                if clock() - state.last_rx_ns > self.progress_timeout_ns:
+                    state.abort_reason = (
+                        f"no data from node {state.peer.name} for {run.plan.peer_timeout_s:g} s"
+                    )
+        state.counters.wait_s += (clock() - t_wait) / 1e9
+
+    def _step_one(self, k: int, s: int) -> int:
+        """Exchange k alone, on record s (−1: none yet); returns 1."""
+        run, inbox, comp, smith = self.node, self.inbox, self.comp, self.smith
+        incoming = inbox.value(s)
+        received = to_values(incoming)[0]
+        if smith is not None and s >= 0 and k > s:
+            v, p = to_values(incoming)
+            incoming = from_values(run.role, smith.speed(k, s, v), p)
+        elif comp.kind == "predictor":
+            a1, b1 = inbox.predicted(comp, k, *inbox.block_values(self.needed[k : k + 1]))
+            incoming = from_values(run.role, float(a1[0]), float(b1[0])) if s >= 0 else incoming
+        used = to_values(incoming)[0]
+        a, b = to_values(run.stepper.step(incoming))
+        if smith is not None:
+            smith.sent(k, a, b)
+        self.outbox.add_one(k + self.out_shift, a, b)
+        record(run, k, float(self.age[k]), received, used)
+        return 1
+
+    def _step_block(self, k: int) -> int:
+        """Exchanges k … k+m−1 in one call, all of whose records are here; returns m."""
+        run, inbox, names = self.node, self.inbox, self.names
+        a_got, b_got = inbox.block_values(self.needed[k : min(self.n, k + FLUSH_RECORDS)])
+        a_in, b_in = inbox.predicted(self.comp, k, a_got, b_got)
+        a_out, b_out, rows = run.stepper.step_block(a_in, b_in)
+        steps = np.arange(k, k + len(a_in), dtype=np.int64)
+        self.outbox.add(steps + self.out_shift, a_out, b_out)
+        block = np.empty((len(steps), len(names)))
+        block[:, 0] = steps * EXCHANGE_DT  # as the direct run: k * 0.01
+        block[:, 1:-3] = rows
+        block[:, -3] = self.age[steps]
+        block[:, -2] = a_got
+        block[:, -1] = a_in
+        run.tables.signals.add_block(k, names, block)
+        run.tables.publish(run.tables.signals)
+        return len(a_in)
 
 
 class Outbox:
@@ -198,37 +234,26 @@ class Outbox:
 
 def run_realtime(run: NodeRun, inbox: RealtimeInbox) -> int:
     """Wall-clock pacing from the injected clock; every exchange's timing is a health row."""
-    state, plan, stepper = run.state, run.plan, run.stepper
-    comp = parse_compensation(plan.compensation)
-    smith = smith_predictor(run) if comp.kind == "model" and run.role == w.Role.I else None
-    clock = run.clock
-    assert state.start_wall_ns is not None
-    start_mono = clock() + (state.start_wall_ns - run.wall())
-    if run.channel.echo_log is not None:
-        run.channel.echo_log.base_ns = start_mono
+    state, plan, stepper, clock = run.state, run.plan, run.stepper, run.clock
+    comp, smith = compensation(run)
     # Module II ticks half an exchange after Module I: demand k (sent at I's tick k) is
     # there for II's exchange k, and II's answer is there for I's tick k+1 — the same
     # order as the direct coupling and the zero-delay accelerated loop — and the two
     # nodes never compute at the same instant (no contention with the echo on the link).
     phase = EXCHANGE_NS // 2 if run.role == w.Role.II else 0
-    first = stepper.initial_output()
-    prev = None
     # A dead or hung peer is seen through its lease (1 s); this catches a live peer whose
     # loop is stuck, with margin for a loaded machine.
     silence_ns = int(max(2.0, plan.peer_timeout_s / 5) * 1e9)
-    wait = start_mono - clock()
-    if wait > 0:
-        run.sleep(wait / 1e9)
-    with state.cond:
-        state.last_rx_ns = clock()
-    if first is not None:
-        run.channel.send(0, [w.CouplingRecord(0, 0, clock(), *to_values(first))])
+    start_mono = _start_realtime(run)
     out_shift = 1 if run.role == w.Role.II else 0
+    prev = None
     # The bookkeeping of exchange k (health row, signals row, publishing) runs at the start
     # of tick k+1, before the module moves on: right after a put the node sleeps, so the
     # echo of that packet finds the interpreter free and its roundtrip is not inflated.
     pending: tuple[int, int, int, int, int | None, float, float, float] | None = None
     try:
+        # The exchange itself stays inline, not in helpers: every call or object here is paid
+        # each 10 ms tick and delays the put the peer is waiting for.
         for k in range(plan.n_exchanges):
             target = start_mono + phase + k * EXCHANGE_NS
             now = clock()
@@ -265,6 +290,31 @@ def run_realtime(run: NodeRun, inbox: RealtimeInbox) -> int:
         if pending is not None:
             _book(run, *pending)
     return plan.n_exchanges
+
+
+def _start_realtime(run: NodeRun) -> int:
+    """Sleep until the common start, send Module II's record 0; the start on ``run.clock``."""
+    state, clock = run.state, run.clock
+    assert state.start_wall_ns is not None
+    start_mono = clock() + (state.start_wall_ns - run.wall())
+    if run.channel.echo_log is not None:
+        run.channel.echo_log.base_ns = start_mono
+    first = run.stepper.initial_output()
+    wait = start_mono - clock()
+    if wait > 0:
+        run.sleep(wait / 1e9)
+    with state.cond:
+        state.last_rx_ns = clock()
+    if first is not None:
+        run.channel.send(0, [w.CouplingRecord(0, 0, clock(), *to_values(first))])
+    return start_mono
+
+
+def compensation(run: NodeRun) -> tuple[Compensation, SmithPredictor | None]:
+    """The run's ``--compensation``, and Module I's Smith predictor when it is ``model``."""
+    comp = parse_compensation(run.plan.compensation)
+    smith = smith_predictor(run) if comp.kind == "model" and run.role == w.Role.I else None
+    return comp, smith
 
 
 def smith_predictor(run: NodeRun) -> SmithPredictor:
