@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 import zenoh
 
-from host.realtime import paced
+from host.realtime import Pacing, paced
 from link.coupling.steppers import build_stepper
 from link.coupling.stepping import INITIAL_INCOMING, Stepper, to_values
 from link.emulation.delay import NoDelay
@@ -108,18 +108,53 @@ class NodeRun:
 
     def execute(self) -> dict[str, Any]:
         """Run the plan to its end; raises ``RunAbortedError`` after publishing what it has."""
-        plan, s, rid, state = self.plan, self.session, self.plan.run_id, self.state
-        self.log(f"run {rid}: building the module ({plan.model})")
+        plan, state = self.plan, self.state
+        self._build_module()
+        self.channel.open()
+        subs, token = self._declare()
+        try:
+            self._handshake()
+            if self.channel.queue is not None:
+                self.channel.queue.start()
+            t0 = time.perf_counter()
+            self.log(f"started ({plan.mode})")
+            steps, pacing = self._loop()
+            # The bench goes to zero torque the moment the loop ends (end of run or stop).
+            self._close_stepper()
+            self._finish()
+            summary = self._summary(steps, time.perf_counter() - t0, pacing)
+            self._ctl(w.Kind.DONE, summary)
+            self.log(f"done: {steps} exchanges in {summary['wall_s']:.2f} s")
+            # Stay until the controller has everything (its STOP) or is gone.
+            with state.cond:
+                state.cond.wait_for(state.ended, 30.0)
+            return summary
+        except RunAbortedError as err:
+            self._report_abort(err)
+            raise
+        finally:
+            self._close_stepper()
+            self.channel.close()
+            token.undeclare()
+            for sub in subs:
+                sub.undeclare()
+
+    def _build_module(self) -> None:
+        """The stepper, after a throwaway one has loaded the compiled kernels."""
+        self.log(f"run {self.plan.run_id}: building the module ({self.plan.model})")
         # One throwaway step and block on a second instance load the compiled kernels (about
         # 1.5 s; compiling them on a fresh machine takes far longer) before READY, so that
         # neither the run's first exchange nor its first block stalls the peer.
-        warm = build_stepper(self.role, plan, warmup=True)
+        warm = build_stepper(self.role, self.plan, warmup=True)
         warm.step(INITIAL_INCOMING[self.role])
         a0, b0 = to_values(INITIAL_INCOMING[self.role])
         warm.step_block(np.full(2, a0), np.full(2, b0))
-        self.stepper = build_stepper(self.role, plan, bench=self.bench, log=self.log)
+        self.stepper = build_stepper(self.role, self.plan, bench=self.bench, log=self.log)
         self.log("module built")
-        self.channel.open()
+
+    def _declare(self) -> tuple[list[zenoh.Subscriber[Any]], zenoh.LivelinessToken]:
+        """The control subscribers (controller's and peer's), liveliness, and this node's token."""
+        s, rid, state = self.session, self.plan.run_id, self.state
         on_ctl = safe_callback(state.on_ctl, state.count_bad, self.log)
         subs = [
             s.declare_subscriber(keys.run_ctl(rid, "ctl"), on_ctl),
@@ -131,60 +166,47 @@ class NodeRun:
             ),
         ]
         token = s.liveliness().declare_token(keys.run_alive(rid, self.role.name))
-        try:
-            self._handshake()
-            if self.channel.queue is not None:
-                self.channel.queue.start()
-            t0 = time.perf_counter()
-            self.log(f"started ({plan.mode})")
-            inbox = self.channel.inbox
-            pacing = None
-            if isinstance(inbox, AcceleratedInbox):
-                steps = run_accelerated(self, inbox)
-            else:
-                assert isinstance(inbox, RealtimeInbox)
-                with paced(plan.scheduling == "realtime") as pacing:
-                    if not pacing.realtime:
-                        self.log(f"paced loop not real time: {pacing.note}")
-                    steps = run_realtime(self, inbox)
-            # The bench goes to zero torque the moment the loop ends (end of run or stop).
-            self._close_stepper()
-            self._finish()
-            summary = {
-                "role": self.role.name,
-                "steps": steps,
-                "wall_s": time.perf_counter() - t0,
-                "rows": self.tables.published(),
-                **state.counters.as_dict(),
-            }
-            if self.bench_health is not None:
-                summary["bench"] = self.bench_health
-            if pacing is not None:
-                summary["pacing"] = pacing.as_dict()
-            summary["sealed"] = self.session.sealer.stats()
-            self._ctl(w.Kind.DONE, summary)
-            self.log(f"done: {steps} exchanges in {summary['wall_s']:.2f} s")
-            # Stay until the controller has everything (its STOP) or is gone.
-            with state.cond:
-                state.cond.wait_for(state.ended, 30.0)
-            return summary
-        except RunAbortedError as err:
-            self._close_stepper()  # zero torque first, then tell
-            self.tables.flush()
-            self._ctl(w.Kind.ABORT, str(err))
-            if self.bench_health is not None:
-                # After the ABORT (whose reason the controller keeps): the bench's health.
-                self._ctl(
-                    w.Kind.DONE,
-                    {"role": self.role.name, "aborted": True, "bench": self.bench_health},
-                )
-            raise
-        finally:
-            self._close_stepper()
-            self.channel.close()
-            token.undeclare()
-            for sub in subs:
-                sub.undeclare()
+        return subs, token
+
+    def _loop(self) -> tuple[int, Pacing | None]:
+        """The plan's loop; the exchanges done and, in real time, what the pacing got."""
+        inbox = self.channel.inbox
+        if isinstance(inbox, AcceleratedInbox):
+            return run_accelerated(self, inbox), None
+        assert isinstance(inbox, RealtimeInbox)
+        with paced(self.plan.scheduling == "realtime") as pacing:
+            if not pacing.realtime:
+                self.log(f"paced loop not real time: {pacing.note}")
+            steps = run_realtime(self, inbox)
+        return steps, pacing
+
+    def _summary(self, steps: int, wall_s: float, pacing: Pacing | None) -> dict[str, Any]:
+        """The DONE's body (a site's entry in run.json ``sites[]``)."""
+        summary = {
+            "role": self.role.name,
+            "steps": steps,
+            "wall_s": wall_s,
+            "rows": self.tables.published(),
+            **self.state.counters.as_dict(),
+        }
+        if self.bench_health is not None:
+            summary["bench"] = self.bench_health
+        if pacing is not None:
+            summary["pacing"] = pacing.as_dict()
+        summary["sealed"] = self.session.sealer.stats()
+        return summary
+
+    def _report_abort(self, err: RunAbortedError) -> None:
+        """Zero torque first, then publish what the node has and say ABORT."""
+        self._close_stepper()
+        self.tables.flush()
+        self._ctl(w.Kind.ABORT, str(err))
+        if self.bench_health is not None:
+            # After the ABORT (whose reason the controller keeps): the bench's health.
+            self._ctl(
+                w.Kind.DONE,
+                {"role": self.role.name, "aborted": True, "bench": self.bench_health},
+            )
 
     def _handshake(self) -> None:
         """Peer's token seen → READY → START (or an abort); raises on a timeout."""
