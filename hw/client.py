@@ -10,10 +10,11 @@ bench's measurements back into vehicle quantities (``hw.scaling``):
   and how). The command's ``road_load_nm``, scaled, is kept as ``bench_road_load_nm`` in
   ``latest_signals()`` to compare with.
 
-The CAN side is ``hw.bench_link``. In real time the command goes out every 10 ms from its own
-thread whatever the caller does, and falls back to zero torque with enable off when
-``exchange`` has not been called for ``stale_command_s`` (Module II stopped, the link between
-the sites was lost, the run was stopped); the client also commands zero torque after a CAN
+The CAN side is ``hw.bench_link`` (real time) or ``hw.lockstep_link`` (lock step). In real
+time the command goes out every 10 ms from its own thread whatever the caller does, and falls
+back to zero torque with enable off when ``exchange`` has not been called for
+``stale_command_s`` (Module II stopped, the link between the sites was lost, the run was
+stopped); the client also commands zero torque after a CAN
 error (a send or receive failure, bus-off, more than ``ERROR_FRAMES_PER_S`` error frames in a
 second) or a bench fault and on ``close()``, and the bench's own watchdog covers the case where
 this process dies. In lock step (``ClientConfig.lockstep``, the software bench in virtual time)
@@ -40,11 +41,14 @@ from typing import Any
 
 import can
 
-from hw.bench_link import LOCKSTEP_ANSWER_TIMEOUT_S, BenchLink, LockstepLink, Setpoint
+from hw.bench_columns import signals_row
+from hw.bench_link import BenchLink
 from hw.bench_physics import DEFAULT_BENCH, BenchParams
 from hw.bus import BusSpec, TrafficLog, open_bus
-from hw.decoder import Decoded, FrameDecoder, reported_faults
+from hw.can_side import Setpoint
+from hw.decoder import FrameDecoder, reported_faults
 from hw.load_law import target_acceleration_radps2, torque_setpoints
+from hw.lockstep_link import LOCKSTEP_ANSWER_TIMEOUT_S, LockstepLink
 from hw.plausibility import StatusCheck, StatusLimits
 from hw.protocol import (
     CMD,
@@ -52,7 +56,6 @@ from hw.protocol import (
     STATUS_ELEC,
     STATUS_FRAMES,
     STATUS_MECH,
-    STATUS_THERM,
     BenchState,
     Fault,
     cycle_time_s,
@@ -124,23 +127,12 @@ class BenchDrivetrain:
         )
         self._telemetry = BenchTelemetry(decoder, self.cycle_s)
         self._link: BenchLink | LockstepLink
+        shared = (bus, self.spec, self._telemetry, decoder)
         if config.lockstep:
-            self._link = LockstepLink(
-                bus,
-                self.spec,
-                self._telemetry,
-                decoder,
-                log=log,
-                owns_bus=owns_bus,
-                clock=clock,
-                pump=pump,
-            )
+            self._link = LockstepLink(*shared, log=log, owns_bus=owns_bus, clock=clock, pump=pump)
         else:
             self._link = BenchLink(
-                bus,
-                self.spec,
-                self._telemetry,
-                decoder,
+                *shared,
                 stale_command_s=config.stale_command_s,
                 log=log,
                 owns_bus=owns_bus,
@@ -202,33 +194,7 @@ class BenchDrivetrain:
         if isinstance(link, LockstepLink):
             link.exchange(deadline)
         with link.fresh:
-            while True:
-                link.raise_on_error()
-                mech = link.latest.get(STATUS_MECH)
-                elec = link.latest.get(STATUS_ELEC)
-                if (
-                    mech is not None
-                    and elec is not None
-                    and mech.signals["BenchState"] != BenchState.FAULT
-                    and reported_faults(elec) == Fault.NONE
-                ):
-                    break
-                left = deadline - self._clock()
-                if left <= 0:
-                    if mech is None:
-                        raise BenchError(
-                            f"bench on {self.spec.describe()} does not answer: no status frame "
-                            f"within {self.config.connect_timeout_s:g} s"
-                        )
-                    faults = reported_faults(elec) if elec else Fault.NONE
-                    raise BenchError(
-                        f"bench on {self.spec.describe()} stays in fault after reset: "
-                        f"{describe_faults(faults)}"
-                    )
-                if isinstance(link, LockstepLink):
-                    link.exchange(self._clock() + left)  # the reset frame, and its answer
-                else:
-                    link.fresh.wait(timeout=min(left, 0.05))
+            _wait_for_standby(link, deadline, self.config.connect_timeout_s, self._clock)
             link.setpoint = Setpoint()
             self._telemetry.forget_faults()
             self._returned_seq = link.mech_seq
@@ -364,41 +330,41 @@ class BenchDrivetrain:
         return {**health, "timing": "lockstep" if self.config.lockstep else "realtime"}
 
 
-BENCH_COLUMNS = (
-    "bench_drive_torque_cmd_nm",
-    "bench_load_torque_cmd_nm",
-    "bench_road_load_nm",
-    "bench_shaft_speed_rpm",
-    "bench_drive_torque_nm",
-    "bench_load_torque_nm",
-    "bench_phase_current_a",
-    "bench_dc_power_w",
-    "bench_drive_winding_c",
-    "bench_load_winding_c",
-)
-"""The columns of ``signals_row``, in order (a measurement not received yet is left out)."""
-
-
-def signals_row(
-    latest: dict[str, Decoded], setpoint: Setpoint, road_load_bench_nm: float
-) -> dict[str, float]:
-    """The bench columns of one ``signals.parquet`` row: commands, then what was measured."""
-    out: dict[str, float] = {
-        "bench_drive_torque_cmd_nm": setpoint.drive_torque_nm,
-        "bench_load_torque_cmd_nm": setpoint.load_torque_nm,
-        "bench_road_load_nm": road_load_bench_nm,
-    }
-    if mech := latest.get(STATUS_MECH):
-        out["bench_shaft_speed_rpm"] = float(mech.signals["ShaftSpeed"])
-        out["bench_drive_torque_nm"] = float(mech.signals["DriveTorque"])
-        out["bench_load_torque_nm"] = float(mech.signals["LoadTorque"])
-    if elec := latest.get(STATUS_ELEC):
-        out["bench_phase_current_a"] = float(elec.signals["PhaseCurrent"])
-        out["bench_dc_power_w"] = float(elec.signals["DcPower"])
-    if therm := latest.get(STATUS_THERM):
-        out["bench_drive_winding_c"] = float(therm.signals["DriveWindingTemp"])
-        out["bench_load_winding_c"] = float(therm.signals["LoadWindingTemp"])
-    return out
+def _wait_for_standby(
+    link: BenchLink | LockstepLink,
+    deadline: float,
+    connect_timeout_s: float,
+    clock: Callable[[], float],
+) -> None:
+    """With ``link.fresh`` held: wait until the bench reports standby without faults after a
+    reset; ``BenchError`` when it does not answer or stays in fault by ``deadline``."""
+    while True:
+        link.raise_on_error()
+        mech = link.latest.get(STATUS_MECH)
+        elec = link.latest.get(STATUS_ELEC)
+        if (
+            mech is not None
+            and elec is not None
+            and mech.signals["BenchState"] != BenchState.FAULT
+            and reported_faults(elec) == Fault.NONE
+        ):
+            return
+        left = deadline - clock()
+        if left <= 0:
+            if mech is None:
+                raise BenchError(
+                    f"bench on {link.spec.describe()} does not answer: no status frame "
+                    f"within {connect_timeout_s:g} s"
+                )
+            faults = reported_faults(elec) if elec else Fault.NONE
+            raise BenchError(
+                f"bench on {link.spec.describe()} stays in fault after reset: "
+                f"{describe_faults(faults)}"
+            )
+        if isinstance(link, LockstepLink):
+            link.exchange(clock() + left)  # the reset frame, and its answer
+        else:
+            link.fresh.wait(timeout=min(left, 0.05))
 
 
 def _is_a_drivetrain(client: BenchDrivetrain) -> Drivetrain:

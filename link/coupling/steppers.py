@@ -155,7 +155,7 @@ def build_stepper(
         from link.coupling.bench import BenchOptions, open_bench
 
         session = open_bench(plan, BenchOptions.for_plan(plan, bench), log)
-        from hw.client import BENCH_COLUMNS
+        from hw.bench_columns import BENCH_COLUMNS
 
         return ModuleIIStepper(
             plan,

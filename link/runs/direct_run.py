@@ -55,7 +55,8 @@ def run_direct_plan(
 def _run_with_bench(
     plan: RunPlan, observer: RunObserver, stop: threading.Event, journal: Journal | None
 ) -> RunOutcome:
-    from hw.client import BENCH_COLUMNS, ClientConfig
+    from hw.bench_columns import BENCH_COLUMNS
+    from hw.client import ClientConfig
     from hw.launch import BenchSession
     from link.coupling.steppers import plain_bench_error
     from sim.errors import BenchError

@@ -147,7 +147,7 @@ def _error_frame() -> can.Message:
 
 
 def test_a_few_error_frames_are_counted_a_storm_of_them_stops_the_client(bench: Bench) -> None:
-    from hw.bench_link import ERROR_FRAMES_PER_S
+    from hw.can_side import ERROR_FRAMES_PER_S
 
     intruder = open_bus(bench.spec)
     try:

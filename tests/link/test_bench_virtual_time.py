@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hw.client import BENCH_COLUMNS
+from hw.bench_columns import BENCH_COLUMNS
 from link.run import RunRequest, execute_run
 
 pytestmark = pytest.mark.slow
