@@ -227,34 +227,9 @@ class BenchEmulator:
         return out
 
     def _status_frame(self, name: str, measurement: phys.Measurement) -> can.Message:
-        if name == STATUS_MECH:
-            return self.encoder.encode(
-                STATUS_MECH,
-                {
-                    "BenchState": int(self.state),
-                    "ShaftSpeed": measurement.shaft_speed_rpm,
-                    "DriveTorque": measurement.drive_torque_nm,
-                    "LoadTorque": measurement.load_torque_nm,
-                },
-            )
-        if name == STATUS_ELEC:
-            signals: dict[str, float | int] = {
-                sig: int(bool(self.faults & bit)) for bit, sig in FAULT_SIGNALS.items()
-            }
-            signals.update(
-                PhaseCurrent=measurement.phase_current_a,
-                DcPower=measurement.dc_power_w,
-                DcVoltage=measurement.dc_voltage_v,
-            )
-            return self.encoder.encode(STATUS_ELEC, signals)
-        return self.encoder.encode(
-            STATUS_THERM,
-            {
-                "DriveWindingTemp": measurement.drive_winding_c,
-                "LoadWindingTemp": measurement.load_winding_c,
-                "CmdRejectedPerS": min(self.rejected_last_s(self.time_s), MAX_REPORTED_REJECTS),
-            },
-        )
+        # The reject count is read (and its window moved on) for the thermal frame only.
+        rejected = self.rejected_last_s(self.time_s) if name == STATUS_THERM else 0
+        return encode_status(self.encoder, name, measurement, self.state, self.faults, rejected)
 
     def rejected_last_s(self, now: float) -> int:
         """Command frames rejected within ``REJECT_WINDOW_S`` before ``now``."""
@@ -356,21 +331,65 @@ class BenchEmulator:
             self.state = BenchState.STANDBY
             self.inputs = phys.ShaftInputs()
             return
-        motor = self.params.motor
-        speed_mode = bool(signals["CmdDriveMode"])
-        eps = 1e-6  # a setpoint exactly at the limit survives the 0.001 N·m fixed point
-        if (
-            abs(signals["CmdDriveTorque"]) > motor.max_torque_nm + eps
-            or abs(signals["CmdLoadTorque"]) > motor.max_torque_nm + eps
-            or (speed_mode and abs(signals["CmdDriveSpeed"]) > motor.max_speed_rpm + eps)
-        ):
+        if beyond_table7(signals, self.params.motor):
             self._trip(Fault.SETPOINT_LIMIT, now)
             return
         self.state = BenchState.RUNNING
         self.inputs = phys.ShaftInputs(
             enabled=True,
-            speed_mode=speed_mode,
+            speed_mode=bool(signals["CmdDriveMode"]),
             drive_torque_nm=float(signals["CmdDriveTorque"]),
             drive_speed_rpm=float(signals["CmdDriveSpeed"]),
             load_torque_nm=float(signals["CmdLoadTorque"]),
         )
+
+
+def encode_status(
+    encoder: FrameEncoder,
+    name: str,
+    measurement: phys.Measurement,
+    state: BenchState,
+    faults: Fault,
+    rejected_per_s: int,
+) -> can.Message:
+    """One status frame ``name`` of the bench in ``state`` with ``faults`` set, measuring
+    ``measurement``; the thermal frame also reports ``rejected_per_s`` (saturated)."""
+    if name == STATUS_MECH:
+        return encoder.encode(
+            STATUS_MECH,
+            {
+                "BenchState": int(state),
+                "ShaftSpeed": measurement.shaft_speed_rpm,
+                "DriveTorque": measurement.drive_torque_nm,
+                "LoadTorque": measurement.load_torque_nm,
+            },
+        )
+    if name == STATUS_ELEC:
+        signals: dict[str, float | int] = {
+            sig: int(bool(faults & bit)) for bit, sig in FAULT_SIGNALS.items()
+        }
+        signals.update(
+            PhaseCurrent=measurement.phase_current_a,
+            DcPower=measurement.dc_power_w,
+            DcVoltage=measurement.dc_voltage_v,
+        )
+        return encoder.encode(STATUS_ELEC, signals)
+    return encoder.encode(
+        STATUS_THERM,
+        {
+            "DriveWindingTemp": measurement.drive_winding_c,
+            "LoadWindingTemp": measurement.load_winding_c,
+            "CmdRejectedPerS": min(rejected_per_s, MAX_REPORTED_REJECTS),
+        },
+    )
+
+
+def beyond_table7(signals: dict[str, float], motor: phys.MotorRating) -> bool:
+    """A command's setpoints beyond the motor's envelope (Table 7)."""
+    speed_mode = bool(signals["CmdDriveMode"])
+    eps = 1e-6  # a setpoint exactly at the limit survives the 0.001 N·m fixed point
+    return (
+        abs(signals["CmdDriveTorque"]) > motor.max_torque_nm + eps
+        or abs(signals["CmdLoadTorque"]) > motor.max_torque_nm + eps
+        or (speed_mode and abs(signals["CmdDriveSpeed"]) > motor.max_speed_rpm + eps)
+    )

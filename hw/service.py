@@ -67,6 +67,39 @@ def command_filter() -> list[dict[str, int | bool]]:
     return [{"can_id": frame_id, "can_mask": 0x7FF, "extended": False}]
 
 
+class _BenchBus:
+    """The bench's side of the bus and its traffic log; failures as ``BenchError``."""
+
+    def __init__(self, spec: BusSpec, log_path: Path | None) -> None:
+        self._spec = spec
+        self._bus = open_bus(spec)
+        self._log = TrafficLog(log_path) if log_path is not None else None
+
+    def recv(self, timeout: float) -> can.Message | None:
+        try:
+            msg = self._bus.recv(timeout=timeout)
+        except can.CanError as err:
+            raise BenchError(f"{self._spec.describe()}: receive failed: {err}") from err
+        if msg is not None and self._log is not None:
+            self._log.log(msg)
+        return msg
+
+    def send(self, out: list[can.Message]) -> None:
+        for frame in out:
+            frame.timestamp = time.time()  # python-can's time base for received frames
+            try:
+                self._bus.send(frame)
+            except can.CanError as err:
+                raise BenchError(f"{self._spec.describe()}: send failed: {err}") from err
+            if self._log is not None:
+                self._log.log(frame)
+
+    def close(self) -> None:
+        if self._log is not None:
+            self._log.close()
+        self._bus.shutdown()
+
+
 def serve(
     spec: BusSpec,
     config: EmulatorConfig,
@@ -86,28 +119,7 @@ def serve(
     """
     if acceptance_filter:
         spec = replace(spec, options={**spec.options, "can_filters": command_filter()})
-    bus = open_bus(spec)
-    log = TrafficLog(log_path) if log_path is not None else None
-
-    def recv(timeout: float) -> can.Message | None:
-        try:
-            msg = bus.recv(timeout=timeout)
-        except can.CanError as err:
-            raise BenchError(f"{spec.describe()}: receive failed: {err}") from err
-        if msg is not None and log is not None:
-            log.log(msg)
-        return msg
-
-    def send(out: list[can.Message]) -> None:
-        for frame in out:
-            frame.timestamp = time.time()  # python-can's time base for received frames
-            try:
-                bus.send(frame)
-            except can.CanError as err:
-                raise BenchError(f"{spec.describe()}: send failed: {err}") from err
-            if log is not None:
-                log.log(frame)
-
+    bus = _BenchBus(spec, log_path)
     try:
         emulator = BenchEmulator(config, start_s=0.0 if lockstep else clock())
         reported = 0
@@ -115,34 +127,42 @@ def serve(
             on_ready()
         while not stop.is_set():
             if lockstep:
-                msg = recv(LOCKSTEP_POLL_S)
+                msg = bus.recv(LOCKSTEP_POLL_S)
                 if msg is not None:
-                    send(emulator.exchange_step(msg))
+                    bus.send(emulator.exchange_step(msg))
             else:
-                wait = min(MAX_WAIT_S, max(0.0, emulator.next_due_s() - clock()))
-                first = recv(wait)
-                # Read the time, then drain what is queued: every frame that arrived by ``now``
-                # is handled before the watchdog judges ``now`` (a stall of this process cannot
-                # pass for host silence), and only the newest command of them counts.
-                now = clock()
-                drained = [] if first is None else [first]
-                while len(drained) < MAX_DRAIN and (more := recv(0.0)) is not None:
-                    drained.append(more)
-                out = emulator.receive_many(drained, now) if drained else []
-                send(out + emulator.advance(now))
-            for at_s, bits in emulator.fault_log[reported:]:
-                print(
-                    f"bench-emulator: safe state at t={at_s - emulator.start_s:.3f} s "
-                    f"(clock {at_s:.6f}): {emulator.describe(bits)}",
-                    file=sys.stderr,
-                    flush=True,
-                )
-            reported = len(emulator.fault_log)
+                _realtime_round(emulator, bus, clock)
+            reported = _report_trips(emulator, reported)
         return emulator
     finally:
-        if log is not None:
-            log.close()
-        bus.shutdown()
+        bus.close()
+
+
+def _realtime_round(emulator: BenchEmulator, bus: _BenchBus, clock: Callable[[], float]) -> None:
+    """Wait for a frame or the next status frame, hand the emulator what is queued, send."""
+    wait = min(MAX_WAIT_S, max(0.0, emulator.next_due_s() - clock()))
+    first = bus.recv(wait)
+    # Read the time, then drain what is queued: every frame that arrived by ``now`` is handled
+    # before the watchdog judges ``now`` (a stall of this process cannot pass for host
+    # silence), and only the newest command of them counts.
+    now = clock()
+    drained = [] if first is None else [first]
+    while len(drained) < MAX_DRAIN and (more := bus.recv(0.0)) is not None:
+        drained.append(more)
+    out = emulator.receive_many(drained, now) if drained else []
+    bus.send(out + emulator.advance(now))
+
+
+def _report_trips(emulator: BenchEmulator, reported: int) -> int:
+    """Tell standard error of the trips after the first ``reported``; returns how many now."""
+    for at_s, bits in emulator.fault_log[reported:]:
+        print(
+            f"bench-emulator: safe state at t={at_s - emulator.start_s:.3f} s "
+            f"(clock {at_s:.6f}): {emulator.describe(bits)}",
+            file=sys.stderr,
+            flush=True,
+        )
+    return len(emulator.fault_log)
 
 
 def summary_line(emulator: BenchEmulator) -> str:

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from hw.bus import BusSpec
-    from hw.launch import BenchSession
+    from hw.session import BenchSession
     from link.plan.runplan import RunPlan
 
 
@@ -56,7 +56,7 @@ class BenchOptions:
 
 def open_bench(plan: RunPlan, options: BenchOptions, log: Callable[[str], None]) -> BenchSession:
     from hw.client import ClientConfig
-    from hw.launch import BenchSession
+    from hw.session import BenchSession
     from sim.errors import ConfigError
 
     lockstep = plan.mode == "accelerated"

@@ -57,7 +57,7 @@ def _run_with_bench(
 ) -> RunOutcome:
     from hw.bench_columns import BENCH_COLUMNS
     from hw.client import ClientConfig
-    from hw.launch import BenchSession
+    from hw.session import BenchSession
     from link.coupling.steppers import plain_bench_error
     from sim.errors import BenchError
 

@@ -219,7 +219,8 @@ def test_close_with_a_stuck_sender_never_encodes_two_frames_at_once(bench: Bench
 
 
 def test_lockstep_client_is_the_same_over_the_remote_bus_and_in_process() -> None:
-    from hw.launch import BenchSession, bench_drivetrain, embedded_bench
+    from hw.launch import bench_drivetrain, embedded_bench
+    from hw.session import BenchSession
     from sim.presets import load_preset
 
     preset = load_preset("default")

@@ -247,7 +247,7 @@ def _may_be_realtime() -> bool:
 
 
 def test_bench_session_for_a_module_ii_node() -> None:
-    from hw.launch import BenchSession
+    from hw.session import BenchSession
     from sim.presets import load_preset
 
     session = BenchSession.open(load_preset("paper"), config=CLIENT, timeout_ms=WATCHDOG_MS)
