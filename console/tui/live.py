@@ -18,7 +18,8 @@ import numpy as np
 
 from console.overlay import DEVIATION_SIGNALS, Baseline, DeviationTracker
 from console.run_status import display_status
-from console.tui.live_link import WINDOW_S, LinkView, LogLine, RttStats
+from console.tui.live_link import LinkView, LogLine, RttStats
+from console.tui.live_window import PlotWindow
 from sim.units import KMH_PER_MPS
 
 if TYPE_CHECKING:
@@ -55,7 +56,7 @@ COUPLING = ("demand_torque_received_nm", "demand_torque_used_nm")
 EVERY = (*DEVIATION_SIGNALS, "rtt_s", "link_lost")
 """The signals whose every sample the Live view uses (the deviation, roundtrip statistics)."""
 INGESTED = tuple(dict.fromkeys((*PLOTTED, *COUPLING, *EVERY)))
-"""... and with those the plotted ones, of which the plot window keeps the last ``WINDOW_S``."""
+"""... and with those the plotted ones, of which the plot window keeps the last minute."""
 
 
 @dataclass
@@ -99,7 +100,8 @@ class LiveModel:
     health: dict[str, float] = field(default_factory=dict)
     bench: dict[str, float] = field(default_factory=dict)
     violations: int = 0
-    _window: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    window: PlotWindow = field(default_factory=PlotWindow, repr=False)
+    """The last minute of the plotted signals (``console.tui.live_window``)."""
 
     # -- lifecycle ------------------------------------------------------------------------
     def begin(
@@ -215,10 +217,10 @@ class LiveModel:
 
     def baseline_series(self, name: str) -> tuple[np.ndarray, np.ndarray] | None:
         """The baseline's (time_s, values) of ``name`` over the live plot window."""
-        if self.baseline is None or name not in self.baseline.columns or not self._window:
+        span = self.window.span()
+        if self.baseline is None or name not in self.baseline.columns or span is None:
             return None
-        t = self._window["time_s"]
-        bt, cols = self.baseline.window(float(t[0]), float(t[-1]))
+        bt, cols = self.baseline.window(*span)
         return (bt, cols[name]) if len(bt) else None
 
     @property
@@ -230,18 +232,16 @@ class LiveModel:
     def coupling_series(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """A compensated run: (time_s, demand as received, demand as used) in the plot window,
         per motor like ``motor_torque_nm``; else ``None``."""
-        if not self.compensated or not all(n in self._window for n in COUPLING):
+        received, used = (self.window.series(name) for name in COUPLING)
+        if not self.compensated or received is None or used is None:
             return None
-        t, n = self._window["time_s"], self.motors
-        return t, self._window[COUPLING[0]] / n, self._window[COUPLING[1]] / n
+        return received[0], received[1] / self.motors, used[1] / self.motors
 
     def series(self, name: str) -> tuple[np.ndarray, np.ndarray] | None:
         """(time_s, values) of ``name`` in the plot window, or ``None`` if the run lacks it."""
         if name == "rtt_s" and self.link.window is not None:
             return self.link.window
-        if name not in self._window:
-            return None
-        return self._window["time_s"], self._window[name]
+        return self.window.series(name)
 
     # -- ingest ---------------------------------------------------------------------------
     def ingest(
@@ -275,16 +275,8 @@ class LiveModel:
         t = np.concatenate([b.time_s for b in batches])
         self.samples += len(t)
         self.sim_time_s = float(t[-1])
-        # The plots keep the last WINDOW_S: only the batches that reach into it are joined.
-        first = len(batches) - 1
-        while first > 0 and batches[first - 1].time_s[-1] >= t[-1] - WINDOW_S:
-            first -= 1
-        recent = batches[first:]
         kept = (*PLOTTED, *COUPLING) if self.compensated else PLOTTED
-        self._append_window(
-            np.concatenate([b.time_s for b in recent]),
-            {n: np.concatenate([b.columns[n] for b in recent]) for n in kept if n in names},
-        )
+        self.window.add(batches, [n for n in kept if n in names])
         cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in names if n in EVERY}
         if self.deviation is not None:
             self.deviation.add(t, cols)
@@ -315,11 +307,3 @@ class LiveModel:
                     worst = max(self.health.get(f"{node} worst ms", 0.0), 1e3 * float(values.max()))
                     self.health[f"{node} worst ms"] = round(worst, 1)
         return lines
-
-    def _append_window(self, t: np.ndarray, cols: dict[str, np.ndarray]) -> None:
-        new = {"time_s": t, **cols}
-        old = self._window
-        if old and set(old) == set(new) and old["time_s"][-1] >= t[-1] - WINDOW_S:
-            new = {k: np.concatenate([old[k], v]) for k, v in new.items()}
-        keep = new["time_s"] >= new["time_s"][-1] - WINDOW_S
-        self._window = {k: v[keep] for k, v in new.items()}
