@@ -1,11 +1,13 @@
 """Helpers for the link tests: an observer that keeps events, a configurations file, a test
-CA with site certificates."""
+CA with site certificates, polling for a condition."""
 
 from __future__ import annotations
 
 import re
 import subprocess
 import threading
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,6 +34,20 @@ link = "replay:{replay}"
 drivetrain = "model"
 criterion = "A1"
 """
+
+
+def wait_until(predicate: Callable[[], object], timeout_s: float, every_s: float = 0.01) -> bool:
+    """Poll ``predicate`` until it holds (True) or ``timeout_s`` has passed (False).
+
+    For what must happen, ``assert wait_until(...)`` waits no longer than it takes; for what
+    must not, ``assert not wait_until(...)`` fails as soon as it does happen, and a pass means
+    it did not within a window the test chose after a positive control."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() >= deadline:
+            return bool(predicate())
+        time.sleep(every_s)
+    return True
 
 
 def configs_file(tmp: Path, replay: Path | str = "none") -> Path:

@@ -1,14 +1,17 @@
 """An outsider on the same machine against a running networked run (real Zenoh sessions on
 loopback): without the run's credential it gets no session at all; with the credential but
 without the message key, its forged ABORT, STOP, demand records and table batch are refused,
-counted and mark the run suspect; replayed genuine messages are dropped as replays. Between
-sites (mutual TLS with a test CA): a valid certificate speaks only for the participants its
-common name names, and one of any other name gets nothing through, directly or by a router."""
+counted and mark the run suspect; replayed genuine messages are dropped as replays. (The
+access control between sites: ``test_attacks_acl.py``.)
+
+Every "gets nothing" is preceded by a positive control: the same client code with the right
+credential, certificate or key hears the run (or gets its messages through) on the same
+endpoints at the same time; the window the outsider is given is measured from that control,
+and the wait ends at once if the outsider does get something."""
 
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -20,10 +23,10 @@ import zenoh
 from link.protocol import keys
 from link.protocol import wire as w
 from link.protocol.secrets import RunSecret
-from link.protocol.sessions import SessionOptions, UsrPwd, free_port, open_session
+from link.protocol.sessions import SessionOptions, UsrPwd, open_session
 from link.run import RunRequest, execute_run
 from store import load_run
-from tests.linkhelp import Recorder, SiteCA, configs_file
+from tests.linkhelp import Recorder, configs_file, wait_until
 
 pytestmark = pytest.mark.slow
 
@@ -76,6 +79,27 @@ class LiveRun:
         return load_run(self.result[0])
 
 
+class Heard:
+    """What a session hears on the key space, as (key, payload), in order."""
+
+    def __init__(self, session: zenoh.Session) -> None:
+        self.lock = threading.Lock()
+        self.got: list[tuple[str, bytes]] = []
+        self.sub = session.declare_subscriber("xil/**", self._add)
+
+    def _add(self, sample: zenoh.Sample) -> None:
+        with self.lock:
+            self.got.append((str(sample.key_expr), sample.payload.to_bytes()))
+
+    def of_run(self, rid: str) -> list[tuple[str, bytes]]:
+        with self.lock:
+            return [(k, v) for k, v in self.got if k.startswith(f"xil/{rid}/")]
+
+    def payloads(self) -> set[bytes]:
+        with self.lock:
+            return {v for _, v in self.got}
+
+
 @pytest.fixture
 def live(tmp_path: Path, secrets: list[RunSecret]) -> Iterator[LiveRun]:
     run = LiveRun(tmp_path)
@@ -83,22 +107,36 @@ def live(tmp_path: Path, secrets: list[RunSecret]) -> Iterator[LiveRun]:
     run.thread.join(30)
 
 
-def test_a_session_without_the_credential_gets_nothing(live: LiveRun) -> None:
-    seen: list[bytes] = []
+def test_a_session_without_the_credential_gets_nothing(
+    live: LiveRun, secrets: list[RunSecret]
+) -> None:
+    """The control: the same client code with node I's credential, on the same endpoints at
+    the same time, hears the run; the outsider is given until it has heard 100 more of the
+    run's messages after the outsider's puts."""
+    rid = live.rid
+    insider = live.outsider(UsrPwd("I", secrets[0].passwords["I"]))
     outsider = live.outsider(None)
     try:
-        sub = outsider.declare_subscriber("xil/**", lambda s: seen.append(s.payload.to_bytes()))
-        time.sleep(0.5)
+        ins, out = Heard(insider), Heard(outsider)
+        assert wait_until(lambda: ins.of_run(rid), 10.0), "the credential's session heard nothing"
         for _ in range(50):
-            outsider.put(f"xil/{live.rid}/ctl/ctl", b"XB garbage")
+            outsider.put(f"xil/{rid}/ctl/ctl", b"XB garbage")
             outsider.put(keys.hello("II"), b"XB garbage")
-        time.sleep(0.3)
-        peers = list(outsider.info.peers_zid())
-        sub.undeclare()
+        mark = len(ins.of_run(rid)) + 100
+
+        def breached() -> bool:
+            return bool(list(outsider.info.peers_zid()) or out.payloads() - {b"XB garbage"})
+
+        # Ends at once on a breach, else when the control has heard its 100 more.
+        wait_until(lambda: breached() or len(ins.of_run(rid)) >= mark, 10.0)
+        peers, seen = list(outsider.info.peers_zid()), out.payloads()
+        quiet = len(ins.of_run(rid)) < mark and not breached()
+        assert not quiet, "the run went quiet before the window closed: nothing was tested"
     finally:
         outsider.close()
+        insider.close()
     stored = live.finish()
-    assert peers == [] and set(seen) == {b"XB garbage"}  # only its own puts, nothing of the run
+    assert peers == [] and seen == {b"XB garbage"}  # only its own puts, nothing of the run
     assert stored.status == "complete" and len(stored.signals) == 301
     assert sum(stored.meta["bad_input"].values()) == 0 and stored.meta["suspect"] is None
 
@@ -106,6 +144,8 @@ def test_a_session_without_the_credential_gets_nothing(live: LiveRun) -> None:
 def test_forged_abort_stop_demand_and_table_are_refused(
     live: LiveRun, secrets: list[RunSecret]
 ) -> None:
+    """The control: the forger's session hears the run before it forges (its puts have a
+    route to the nodes), and every forgery arrives, counted as forged (``bad_input``)."""
     secret, rid = secrets[0], live.rid
     forger = w.WireKey.fresh()  # the credential, but not the run's message key
 
@@ -114,7 +154,8 @@ def test_forged_abort_stop_demand_and_table_are_refused(
 
     outsider = live.outsider(UsrPwd("I", secret.passwords["I"]))
     try:
-        time.sleep(0.5)
+        heard = Heard(outsider)
+        assert wait_until(lambda: heard.of_run(rid), 10.0), "the forger's session heard nothing"
         for seq in range(1, 4):
             abort = w.encode_text(w.Kind.ABORT, rid, 0, 0, 0, "outsider: abort")
             stop = w.encode_text(w.Kind.STOP, rid, 0, 0, 0, "outsider: stop")
@@ -133,10 +174,9 @@ def test_forged_abort_stop_demand_and_table_are_refused(
         )
         table = w.encode_table(rid, 0, 0, 0, batch)
         outsider.put(keys.data(rid, "I", "signals"), seal(table, w.Sender.I, 10_000))
-        time.sleep(0.3)
+        stored = live.finish()  # the session stays open until then: nothing is cut off
     finally:
         outsider.close()
-    stored = live.finish()
     assert stored.status == "complete", stored.meta.get("reason")
     assert len(stored.signals) == 301
     assert not (stored.signals.select_dtypes("number") == 2500.0).any().any()
@@ -156,27 +196,25 @@ def test_forged_abort_stop_demand_and_table_are_refused(
 
 
 def test_replayed_tables_and_echoes_are_dropped(live: LiveRun, secrets: list[RunSecret]) -> None:
+    """The control: what is replayed was heard first (echoes and a table batch), and every
+    replay arrives, counted as replayed."""
     secret, rid = secrets[0], live.rid
-    captured: list[tuple[str, bytes]] = []
-    lock = threading.Lock()
-
-    def keep(sample: zenoh.Sample) -> None:
-        with lock:
-            captured.append((str(sample.key_expr), sample.payload.to_bytes()))
-
     outsider = live.outsider(UsrPwd("II", secret.passwords["II"]))
     try:
-        sub = outsider.declare_subscriber(f"xil/{rid}/**", keep)
-        time.sleep(1.0)
-        sub.undeclare()
-        with lock:
-            recorded = list(captured)
+        heard = Heard(outsider)
+
+        def both() -> bool:
+            got = heard.of_run(rid)
+            return any("/c/echo" in k for k, _ in got) and any("/data/" in k for k, _ in got)
+
+        assert wait_until(both, 10.0), heard.of_run(rid)[:5]
+        heard.sub.undeclare()
+        recorded = heard.of_run(rid)
         for key, payload in recorded * 2:
             outsider.put(key, payload)
-        time.sleep(0.3)
+        stored = live.finish()  # the session stays open until then: nothing is cut off
     finally:
         outsider.close()
-    stored = live.finish()
     assert any("/c/echo" in k for k, _ in recorded) and any("/data/" in k for k, _ in recorded)
     assert stored.status == "complete", stored.meta.get("reason")
     assert len(stored.signals) == 301 and len(stored.link) == 301
@@ -185,194 +223,3 @@ def test_replayed_tables_and_echoes_are_dropped(live: LiveRun, secrets: list[Run
     bad = stored.meta["bad_input"]
     assert bad["replayed"] >= len(recorded) and bad["callback_errors"] == 0, bad
     assert stored.meta["suspect"] is not None
-
-
-def test_between_sites_no_peer_may_publish_on_a_sessions_own_keys() -> None:
-    """The access control of a site's session without mutual TLS (``--insecure``,
-    ``keys.ingress_acl``): node II's session drops another peer's feedback, echoes and
-    liveliness as II, takes its demands."""
-    from link.protocol.sessions import local_endpoint
-
-    ep = local_endpoint()
-    got: list[str] = []
-    alive: list[str] = []
-    node = open_session(SessionOptions(listen=(ep,), acl=keys.ingress_acl("II")))
-    other = open_session(SessionOptions(connect=(ep,)))
-    try:
-        node.declare_subscriber("xil/**", lambda s: got.append(str(s.key_expr)))
-        node.liveliness().declare_subscriber(
-            "xil/**", lambda s: alive.append(str(s.key_expr)), history=True
-        )
-        time.sleep(0.5)
-        for name in ("feedback", "echo", "demand"):
-            other.put(keys.coupling("r1", name), b"x")
-        other.put(keys.data("r1", "II", "signals"), b"x")
-        other.put(keys.run_ctl("r1", "II"), b"x")
-        other.put(keys.run_ctl("r1", "ctl"), b"x")
-        tokens = [
-            other.liveliness().declare_token(keys.run_alive("r1", who)) for who in ("I", "II")
-        ]
-        time.sleep(0.5)
-        for t in tokens:
-            t.undeclare()
-    finally:
-        other.close()
-        node.close()
-    assert sorted(got) == ["xil/r1/c/demand", "xil/r1/ctl/ctl"]
-    assert set(alive) == {"xil/r1/alive/I"}  # its appearance and its leaving
-
-
-KEYS = {
-    "ctl": lambda r: [keys.hello("I"), keys.run_ctl(r, "ctl")],
-    "I": lambda r: [keys.coupling(r, "demand"), keys.run_ctl(r, "I"), keys.data(r, "I", "t")],
-    "II": lambda r: [
-        keys.coupling(r, "feedback"),
-        keys.coupling(r, "echo"),
-        keys.run_ctl(r, "II"),
-        keys.data(r, "II", "t"),
-    ],
-    None: lambda r: [f"xil/{r}/unowned"],
-}
-"""Keys of each participant (None: of nobody) in a run ``r``; each site publishes on all."""
-
-
-class Inbox:
-    """What a session receives on the key space: (key, payload) of puts and deletes, and the
-    keys of liveliness tokens that appeared."""
-
-    def __init__(self, session: zenoh.Session) -> None:
-        self.got: set[tuple[str, str]] = set()
-        self.alive: set[str] = set()
-        self.cond = threading.Condition()
-        self.subs = [
-            session.declare_subscriber("xil/**", self._sample),
-            session.liveliness().declare_subscriber("xil/**", self._token, history=True),
-        ]
-
-    def _sample(self, s: zenoh.Sample) -> None:
-        with self.cond:
-            self.got.add((str(s.key_expr), s.payload.to_bytes().decode()))
-            self.cond.notify_all()
-
-    def _token(self, s: zenoh.Sample) -> None:
-        if s.kind == zenoh.SampleKind.PUT:
-            with self.cond:
-                self.alive.add(str(s.key_expr))
-
-    def wait_for(self, item: tuple[str, str], timeout_s: float = 5.0) -> bool:
-        with self.cond:
-            return self.cond.wait_for(lambda: item in self.got, timeout_s)
-
-
-def _attack(
-    target: Inbox, peers: dict[str, zenoh.Session], fences: dict[str, tuple[str, str]]
-) -> list[zenoh.LivelinessToken]:
-    """Each site puts and deletes on every participant's keys and declares liveliness as
-    each, in a run named after it (``r<site>``), with its name as the payload; ``fences``:
-    a put per site that must arrive (first, so that the target's subscription is known
-    there, and last: a transport keeps order, so everything before it was taken or
-    dropped)."""
-    for site, (key, payload) in fences.items():
-        peers[site].put(key, payload)
-        assert target.wait_for((key, payload)), (site, target.got)
-    tokens = []
-    for site, peer in peers.items():
-        rid = f"r{site}"
-        for who, made in KEYS.items():
-            for key in made(rid):
-                peer.put(key, site)
-            if who is not None:
-                peer.delete(keys.run_ctl(f"d{site}", who))
-                tokens.append(peer.liveliness().declare_token(keys.run_alive(rid, who)))
-    for site, (key, _) in fences.items():
-        peers[site].put(key, f"{site} done")
-        assert target.wait_for((key, f"{site} done")), (site, target.got)
-    time.sleep(0.2)  # for what has no fence (a stranger's puts, the tokens)
-    return tokens
-
-
-def _from(site: str, who: str) -> set[tuple[str, str]]:
-    """What ``site``'s puts and delete on ``who``'s keys look like when they arrive."""
-    rid = f"r{site}"
-    return {(k, site) for k in KEYS[who](rid)} | {(keys.run_ctl(f"d{site}", who), "")}
-
-
-def _wait_peers(session: zenoh.Session, n: int) -> None:
-    deadline = time.monotonic() + 5.0
-    while len(list(session.info.peers_zid())) < n and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert len(list(session.info.peers_zid())) == n
-
-
-def test_between_sites_a_certificate_speaks_only_for_its_participants(test_ca: SiteCA) -> None:
-    """Node I's session at site A (``keys.site_acl``): a valid certificate of the CA named
-    for node II (``II``) gets node II's keys through, never the controller's or node I's;
-    site A's own certificate (``ctl I``) gets the controller's through, not node I's; a
-    certificate of another name (``localhost``) gets nothing through and hears nothing."""
-    ep = f"tls/localhost:{free_port()}"
-    node = open_session(
-        SessionOptions(listen=(ep,), tls=test_ca.tls("sitea"), acl=keys.site_acl("I"))
-    )
-    sites = ("sitea", "siteb", "stranger")
-    peers = {s: open_session(SessionOptions(connect=(ep,), tls=test_ca.tls(s))) for s in sites}
-    try:
-        inbox = Inbox(node)
-        heard = {s: Inbox(peers[s]) for s in ("siteb", "stranger")}
-        _wait_peers(node, len(peers))
-        fences = {
-            "sitea": (keys.run_ctl("fence", "ctl"), "sitea"),
-            "siteb": (keys.run_ctl("fence", "II"), "siteb"),
-        }
-        tokens = _attack(inbox, peers, fences)
-        node.put(keys.coupling("rI", "demand"), "I")  # what node I says, to whom it reaches
-        assert heard["siteb"].wait_for((keys.coupling("rI", "demand"), "I"))
-        time.sleep(0.1)
-        for t in tokens:
-            t.undeclare()
-    finally:
-        for p in peers.values():
-            p.close()
-        node.close()
-    taken = {(k, v) for k, v in inbox.got if not k.startswith(("xil/fence/", "xil/rI/"))}
-    assert taken == _from("sitea", "ctl") | _from("siteb", "II")
-    assert inbox.alive == {keys.run_alive("rsitea", "ctl"), keys.run_alive("rsiteb", "II")}
-    assert not [k for k, _ in heard["stranger"].got if k.startswith("xil/rI/")]
-
-
-def test_through_a_router_a_certificate_speaks_only_for_its_participants(
-    test_ca: SiteCA,
-) -> None:
-    """The router (certificate ``router``, ``keys.site_acl(None)``) passes on node II's keys
-    from site B's certificate, never the controller's or node I's, and node I's from site
-    A's; the controller's session, a client of it (``via_router``), takes no one's puts on
-    its own keys; a stranger's certificate gets nothing through."""
-    ep = f"tls/localhost:{free_port()}"
-    router = open_session(
-        SessionOptions(
-            mode="router", listen=(ep,), tls=test_ca.tls("router"), acl=keys.site_acl(None)
-        )
-    )
-
-    def client(site: str, acl: dict[str, object] | None = None) -> zenoh.Session:
-        return open_session(
-            SessionOptions(mode="client", connect=(ep,), tls=test_ca.tls(site), acl=acl)
-        )
-
-    ctl = client("sitea", keys.site_acl("ctl", via_router=True))
-    peers = {s: client(s) for s in ("sitea", "siteb", "stranger")}
-    try:
-        inbox = Inbox(ctl)
-        fences = {
-            "sitea": (keys.run_ctl("fence", "I"), "sitea"),
-            "siteb": (keys.run_ctl("fence", "II"), "siteb"),
-        }
-        tokens = _attack(inbox, peers, fences)
-        for t in tokens:
-            t.undeclare()
-    finally:
-        for p in (*peers.values(), ctl):
-            p.close()
-        router.close()
-    taken = {(k, v) for k, v in inbox.got if not k.startswith("xil/fence/")}
-    assert taken == _from("sitea", "I") | _from("siteb", "II")
-    assert inbox.alive == {keys.run_alive("rsitea", "I"), keys.run_alive("rsiteb", "II")}
