@@ -4,9 +4,9 @@ LocalCluster and through a separately started scheduler, the report read back.""
 from __future__ import annotations
 
 import csv
+import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +17,7 @@ from console.cli import main
 from console.sweep import parse_grid
 from host.ports import free_port
 from sim.errors import ConfigError
+from tests.linkhelp import wait_until
 
 TOY = ["--option", "model=toy", "--duration", "90"]
 
@@ -125,7 +126,8 @@ def test_sweep_through_a_separately_started_scheduler(tmp_path: Path, capsys) ->
     )
     worker = None
     try:
-        time.sleep(2.0)
+        # The scheduler takes seconds to start on a loaded machine: wait until it listens.
+        assert wait_until(lambda: _listening(port), 60.0), "the Dask scheduler never listened"
         worker = subprocess.Popen(
             [
                 sys.executable,
@@ -181,3 +183,11 @@ def test_bad_sweep_options(tmp_path: Path, capsys) -> None:
     )
     assert code == 2
     assert f"--scheduler tcp://127.0.0.1:{port}: cannot reach it" in capsys.readouterr().err
+
+
+def _listening(port: int) -> bool:
+    try:
+        socket.create_connection(("127.0.0.1", port), 0.2).close()
+    except OSError:
+        return False
+    return True

@@ -197,19 +197,27 @@ def drive(client: BenchDrivetrain, torque_nm: float, exchanges: int) -> float:
 
 @contextlib.contextmanager
 def old_tcp_bench() -> Iterator[str]:
-    """A plain python-can-remote server on 127.0.0.1, as the embedded bench used to run."""
-    port = free_port()
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "can_remote", "--interface=virtual", "--channel=0",
-         "--host", LOOPBACK, "--port", str(port)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
+    """A plain python-can-remote server on 127.0.0.1, as the embedded bench used to run; the
+    positive controls need it listening (a port taken between the probe and the bind: again)."""
+    for _attempt in range(3):
+        port = free_port()
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "can_remote", "--interface=virtual", "--channel=0",
+             "--host", LOOPBACK, "--port", str(port)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        deadline = time.monotonic() + 60
+        listening = False
+        while not listening and proc.poll() is None and time.monotonic() < deadline:
             with contextlib.suppress(OSError), socket.create_connection((LOOPBACK, port), 0.2):
-                break
+                listening = True
             time.sleep(0.05)
+        if listening:
+            break
+        stop_process(proc)
+    else:
+        pytest.fail("the plain python-can-remote server for the positive controls never listened")
+    try:
         yield f"tcp:{LOOPBACK}:{port}"
     finally:
         stop_process(proc)
