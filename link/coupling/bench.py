@@ -1,6 +1,6 @@
 """Module II's MiniHiL bench (configurations B1–B3): where it is, and opening it for a node.
 
-``open_bench`` opens a ``hw.launch.BenchSession`` (the embedded software bench when no CAN
+``open_bench`` opens a ``hw.session.BenchSession`` (the embedded software bench when no CAN
 bus is given, else the adapter); ``link.coupling.steppers.ModuleIIStepper`` runs ``ModuleII`` on the
 session's ``BenchDrivetrain`` and adds the bench's measurements to each signals row.
 

@@ -6,7 +6,7 @@ exchange a packet, RTT 0).
 Accelerated B1 runs here too (``runs_in_one_process``): in virtual time a zero-delay link is
 the direct coupling — a networked run with no delay reproduces it, and a test holds the two
 to the same numbers — so the two modules run in this process with the software bench in lock
-step (``hw.launch.BenchSession``), without a Zenoh round trip per exchange between them."""
+step (``hw.session.BenchSession``), without a Zenoh round trip per exchange between them."""
 
 from __future__ import annotations
 
