@@ -8,7 +8,7 @@ Runs, ``--repeat`` times each (median reported), in this order and on the same m
 * ``B2`` accelerated — the bench in Module II's node over two nodes, 0.4 s roundtrip.
 
 Prints each run's real-time factor (simulated s / wall s), the medians, B1/A2 and B2/A2, and
-whether B1 reaches the goal of issue 10 (≥ 20× real time). Wall time on a shared machine
+whether B1 reaches its goal (≥ 20× real time). Wall time on a shared machine
 depends on what else runs, so each run also gets its CPU factor: simulated s per CPU s of
 this process and its node processes (what the run would reach with a core of its own).
 ``--realtime S`` adds a real-time B1 of S seconds (the bench on the wall clock, factor ≈ 1).

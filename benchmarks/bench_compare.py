@@ -1,6 +1,6 @@
 """Benchmark: the whole transparency comparison of 7 configurations × 180,001 samples × 4 signals.
 
-Goal (issue 5): at most 2 s. Printed beside the figure: the time of scipy.stats.kruskal alone on
+Goal: at most 2 s. Printed beside the figure: the time of scipy.stats.kruskal alone on
 the same data (the one test the paper needs most), measured in the same run, and the ratio.
 Run: ``uv run python benchmarks/bench_compare.py``.
 """

@@ -1,6 +1,6 @@
 """Benchmark: the whole ``xilbench compare`` command, 4 runs × 30,001 samples × 4 signals.
 
-Goal (issue 13): ≤ 1.5 s wall. Timed, interleaved, medians of ``--repeat``: this tree's command
+Goal: ≤ 1.5 s wall. Timed, interleaved, medians of ``--repeat``: this tree's command
 (which saves the comparison as its own artefact, ``comparisons/…/comparison.rrd`` with one
 recording per compared run, merged and verified, beside ``.json`` and ``.md``), the same with
 ``--no-rrd`` (nothing saved), the command of revision ``--against`` (exported with
@@ -9,7 +9,7 @@ without: numpy, scipy.special (the distributions), pyarrow.parquet and rerun. Be
 time the child's CPU time (user + system, the ``rerun`` subprocesses included): on the shared
 2-core machine other jobs stretch the wall time, the CPU time is closer to what an idle core
 would take.
-Run: ``uv run python benchmarks/bench_compare_cli.py [--repeat 3] [--against a4752ae]``.
+Run: ``uv run python benchmarks/bench_compare_cli.py [--repeat 3] --against REV``.
 """
 
 from __future__ import annotations
@@ -40,7 +40,9 @@ def export(rev: str, into: Path) -> Path:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--against", default="a4752ae", metavar="REV")
+    ap.add_argument(
+        "--against", required=True, metavar="REV", help="the revision to time beside this tree"
+    )
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)

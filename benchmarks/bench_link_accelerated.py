@@ -6,7 +6,7 @@ step (one roundtrip per exchange) on a shorter stretch with ``--lockstep-duratio
 
     uv run python benchmarks/bench_link_accelerated.py [--duration S] [--lockstep-duration 120]
 
-The message seal (issue 11: ≤ 5 % of A2's real-time factor): the CPU time of sealing and
+The message seal (goal: ≤ 5 % of A2's real-time factor): the CPU time of sealing and
 checking every message A2's nodes sent (their DONE's ``sealed`` counts and bytes, each kind at
 its mean size), against A2's wall time — the factor it would have without the seal.
 """

@@ -5,7 +5,7 @@ every 10 ms, as the coupling messages): the bare one is a 64-byte put answered f
 subscriber callback, timed in the pinger's callback; the stack's is the echo of every demand
 packet of a real-time networked run (toy modules), from its link.parquet. Goal: median ≤ 1.5×.
 
-The message seal (issue 11: MAC ≤ 10 % of the stack roundtrip), measured where it is paid:
+The message seal (goal: MAC ≤ 10 % of the stack roundtrip), measured where it is paid:
 the stack's echo roundtrip with the real tag against the same stack whose tag is a constant
 (every process of the run: the hash and its comparison removed, the sequence stamping and the
 framing kept), runs alternating so both see the same load. Beside it, for reference, every

@@ -1,6 +1,6 @@
 """Benchmark: a 21-point sweep (`xilbench sweep A2 --rtt 0:2:0.1`) on this machine's cores.
 
-Goal (issue 14): the whole WLTC class 3b in ≤ 10 minutes on 2 cores. Baseline measured in the
+Goal: the whole WLTC class 3b in ≤ 10 minutes on 2 cores. Baseline measured in the
 same run: one run of the same configuration alone (`xilbench run A2`, same duration), so the
 printed ratio — sweep wall time / (points × one run's wall time) — is the share of the serial
 time the parallel sweep needs (below 1: the workers overlap; the runs are round-trip bound, so

@@ -45,7 +45,7 @@ pytestmark = pytest.mark.slow
 
 JUNK_PER_S = 20_000
 ESTOP_WITHIN_S = 0.020
-"""Issue 11, item 4: under the flood an e-stop takes effect within 20 ms."""
+"""Under the flood an e-stop takes effect within 20 ms."""
 
 FLOODER = """
 import sys, time, can

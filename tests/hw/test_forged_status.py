@@ -1,4 +1,4 @@
-"""Junk on the bench's status IDs never reaches the results (issue 20, item 3).
+"""Junk on the bench's status IDs never reaches the results .
 
 A sender on the bench's bus — a thread here, or a process of its own on the embedded bench's
 bus — forges status frames with valid checksums, random payloads and other IDs. No forged value

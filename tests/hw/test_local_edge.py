@@ -1,6 +1,6 @@
 """The embedded bench against another user of the same machine and against a web page.
 
-The attacks of issue 20 run as uid ``nobody`` (``runuser``) with one stdlib-only client
+The attacks of another local user run as uid ``nobody`` (``runuser``) with one stdlib-only client
 (``ATTACKER``): join the bench's bus and send forged torque commands and e-stops (every rolling
 counter, so one is always accepted), fetch a file through a path traversal, and open the
 WebSocket with a browser's ``Origin``. Each attack first runs as a positive control where the
