@@ -66,7 +66,7 @@ def plan_sweep(
     configs_file: Path | None = None,
 ) -> SweepPlan:
     """The grid's configurations, written to ``out/sweep-configs.toml``."""
-    from link.emulation.delay import load_profile
+    from link.emulation.delay_spec import load_profile
     from link.plan.configs import load_configurations
 
     known = load_configurations(configs_file)

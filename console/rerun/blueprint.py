@@ -71,7 +71,8 @@ TABLE9_ENTITY = "/link/table9_mean_s"
 def reference_rtt_s(config: object) -> float | None:
     """The mean roundtrip the configuration's link model is fitted to (Table 9), in s, or
     ``None`` without a link. ``config`` is a ``TestConfiguration`` or run.json's ``config``."""
-    from link.emulation.delay import FixedDelay, IndependentDelay, StreamDelay, parse_link_spec
+    from link.emulation.delay import FixedDelay, IndependentDelay, StreamDelay
+    from link.emulation.delay_spec import parse_link_spec
 
     spec = config.get("link") if isinstance(config, dict) else getattr(config, "link", None)
     if not isinstance(spec, str) or spec == "none":

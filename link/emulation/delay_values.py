@@ -32,10 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from link.emulation.delay import (
-    DelayModel,
-    FixedDelay,
-    NoDelay,
+from link.emulation.delay import DelayModel, FixedDelay, NoDelay
+from link.emulation.delay_spec import (
     independent_model,
     load_replay,
     parse_link_spec,
@@ -157,7 +155,7 @@ def _replay(obj: dict[str, Any], name: str, source: str) -> DelayModel:
 
 def _tables(obj: object, wanted: tuple[str, ...], source: str) -> dict[str, Any]:
     """The profile's tables, only those the model reads; strings bounded (the file's own
-    checks, ``link.emulation.delay``, then check every key and number)."""
+    checks, ``link.emulation.delay_spec``, then check every key and number)."""
     if not isinstance(obj, dict) or not set(obj) <= set(wanted):
         raise ConfigError(f"{source}: tables must be an object with {', '.join(wanted)}")
     for table in obj.values():

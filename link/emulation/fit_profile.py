@@ -14,7 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from link.emulation.delay import load_profile
+from link.emulation.delay_spec import load_profile
 from link.emulation.stream import FIT_SEEDS, fit_stream, measured_roundtrip_s
 
 

@@ -41,8 +41,8 @@ class RunPlan:
     preset: Preset
     cycle: DriveCycle
     link: str = "none"
-    """Link model spec (``link.emulation.delay.parse_link_spec``), as the configuration names it; a
-    label only: what the nodes emulate are ``link_values``."""
+    """Link model spec (``link.emulation.delay_spec.parse_link_spec``), as the configuration
+    names it; a label only: what the nodes emulate are ``link_values``."""
     emulate: bool = True
     """Apply ``link`` between the nodes (False with a real remote node: the network is the link)."""
     seed: int = 0

@@ -6,7 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from link.emulation.delay import FixedDelay, NoDelay, load_profile, parse_link_spec
+from link.emulation.delay import FixedDelay, NoDelay
+from link.emulation.delay_spec import load_profile, parse_link_spec
 from sim.errors import ConfigError
 
 # Table 9 of Niu et al. 2018: (mean, sd, max) of the roundtrip [s].

@@ -15,7 +15,7 @@ from typing import Any, cast
 import pytest
 import zenoh
 
-from link.emulation.delay import parse_link_spec
+from link.emulation.delay_spec import parse_link_spec
 from link.node.channel import CouplingChannel
 from link.node.control import RunState
 from link.node.tables import TablePublisher

@@ -21,7 +21,7 @@ import pandas as pd
 import pytest
 import zenoh
 
-from link.emulation.delay import parse_link_spec
+from link.emulation.delay_spec import parse_link_spec
 from link.emulation.delay_values import (
     MAX_REPLAY_ROUNDTRIPS,
     model_from_values,

@@ -85,7 +85,7 @@ def test_accelerated_runs_are_deterministic(tmp_path: Path) -> None:
 def test_emulated_internet_is_in_order_and_measured_at_the_receiver(tmp_path: Path) -> None:
     """A4's link: every echo's roundtrip is what the in-order model predicts, no packet is
     overtaken, and the data age the modules record adds up to the measured roundtrip."""
-    from link.emulation.delay import parse_link_spec
+    from link.emulation.delay_spec import parse_link_spec
 
     a4 = load_run(run(tmp_path, "A4", 40.0, seed=1))
     s = a4.meta["link"]
