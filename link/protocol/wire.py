@@ -34,15 +34,40 @@ from __future__ import annotations
 
 import json
 import struct
-from dataclasses import dataclass
-from enum import IntEnum
+from collections.abc import Callable
 from hashlib import blake2b
 from hmac import compare_digest
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
-from sim.errors import LinkError
+from link.protocol.messages import (
+    FLAG_DUPLICATE,
+    FLAG_LATE,
+    BadMacError,
+    CouplingRecord,
+    DecodeError,
+    EchoRecord,
+    Header,
+    Kind,
+    Message,
+    R,
+    Role,
+    Sender,
+    Table,
+    TableBatch,
+)
+
+# The message types are the wire's names too (``wire.Kind`` is ``messages.Kind``).
+__all__ = [
+    "COUPLING_DTYPE", "FLAG_DUPLICATE", "FLAG_LATE", "KEY_SIZE", "MAGIC", "MAX_COLUMNS",
+    "MAX_RECORDS", "MAX_ROWS", "MAX_RUN_ID", "PROTOCOL_VERSION", "TAG_SIZE", "BadMacError",
+    "CouplingRecord", "DecodeError", "EchoRecord", "Header", "Kind", "Message", "R", "Role",
+    "Sender", "Table", "TableBatch", "WireKey", "decode", "encode_coupling",
+    "encode_coupling_block", "encode_echo", "encode_json", "encode_start", "encode_table",
+    "encode_text", "strip_tag",
+]  # fmt: skip
+
 
 MAGIC = b"XB"
 PROTOCOL_VERSION = 2
@@ -64,120 +89,6 @@ _COUPLING = struct.Struct("<IIqdd")
 _ECHO = struct.Struct("<IqqB")
 _START = struct.Struct("<q")
 _TABLE_HEAD = struct.Struct("<BBIIH")  # table, role, first_step, rows, columns
-
-
-class Kind(IntEnum):
-    """Message kinds (the header's ``kind``)."""
-
-    DEMAND = 1
-    """I → II: torque demand records."""
-    FEEDBACK = 2
-    """II → I: vehicle feedback records."""
-    ECHO = 3
-    """Echo of coupling records (seq + original send time) for the per-packet roundtrip."""
-    HELLO = 10
-    """Controller → node: the run plan (``link.plan.runplan.RunPlan``, JSON object)."""
-    READY = 11
-    """Node → controller: built its module, sees its peer, ready to start (JSON info)."""
-    START = 12
-    """Controller → nodes: common start time [wall ns since the epoch]."""
-    STOP = 13
-    """Controller → nodes: clean stop (text reason)."""
-    ABORT = 14
-    """Anyone → everyone: the run is aborted (text reason)."""
-    DONE = 15
-    """Node → controller: finished its last exchange and flushed its data (JSON summary)."""
-    TABLE = 20
-    """Node → anyone: a batch of table rows (float64 columns), under ``xil/<run_id>/**``."""
-
-
-class Role(IntEnum):
-    I = 1  # noqa: E741 - the paper's "Module I"
-    II = 2
-
-
-class Sender(IntEnum):
-    """Who sent a message (the header's ``sender``): the controller or a module's node."""
-
-    CTL = 0
-    I = 1  # noqa: E741
-    II = 2
-
-    @property
-    def who(self) -> str:
-        """The name in the key space (``ctl``, ``I``, ``II``)."""
-        return "ctl" if self is Sender.CTL else self.name
-
-
-class Table(IntEnum):
-    SIGNALS = 1
-    LINK = 2
-    HEALTH = 3
-
-
-FLAG_LATE = 1
-"""Echo flag: the packet reached the receiver after a newer one (superseded, not used)."""
-FLAG_DUPLICATE = 2
-
-
-class DecodeError(LinkError):
-    """A message that is not a valid message of this protocol and run (dropped and counted)."""
-
-
-class BadMacError(DecodeError):
-    """A message whose tag is not the run key's: forged, or of another run."""
-
-
-@dataclass(frozen=True, slots=True)
-class Header:
-    kind: Kind
-    sender: Sender
-    run_id: str
-    seq: int
-    step: int
-    sent_ns: int
-
-
-@dataclass(frozen=True, slots=True)
-class CouplingRecord:
-    """One exchange's coupling signal: ``values`` are (torque N·m, brake N) for a demand and
-    (speed m/s, motor power W) for a feedback."""
-
-    seq: int
-    step: int
-    sent_ns: int
-    a: float
-    b: float
-
-
-@dataclass(frozen=True, slots=True)
-class EchoRecord:
-    seq: int
-    orig_sent_ns: int
-    echo_sent_ns: int
-    flags: int
-
-
-R = TypeVar("R", CouplingRecord, EchoRecord)
-"""A record with a sequence number (coupling or echo)."""
-
-
-@dataclass(frozen=True, slots=True)
-class TableBatch:
-    """Consecutive rows of one node's table: ``columns`` share the same length."""
-
-    table: Table
-    role: Role
-    first_step: int
-    columns: dict[str, np.ndarray]
-
-
-@dataclass(frozen=True, slots=True)
-class Message:
-    header: Header
-    body: Any
-    """``list[CouplingRecord]``, ``list[EchoRecord]``, ``dict`` (HELLO/READY/DONE), ``int``
-    (START), ``str`` (STOP/ABORT) or ``TableBatch``."""
 
 
 _COUPLING_KINDS = (Kind.DEMAND, Kind.FEEDBACK)
@@ -367,6 +278,13 @@ def decode(buf: bytes, run_id: str | None = None) -> Message:
     """Decode one message without its tag (``WireKey.open`` checks and strips the tag first);
     ``run_id`` (if given) must match. Raises ``DecodeError``."""
     r = _Reader(bytes(buf))
+    header = _decode_header(r, run_id)
+    body = _BODIES[header.kind](r, header.kind)
+    r.finish()
+    return Message(header, body)
+
+
+def _decode_header(r: _Reader, run_id: str | None) -> Header:
     magic, version, kind_raw, sender_raw, rlen = r.unpack(_HEAD)
     if magic != MAGIC:
         raise DecodeError("bad magic")
@@ -389,49 +307,70 @@ def decode(buf: bytes, run_id: str | None = None) -> Message:
     if run_id is not None and rid != run_id:
         raise DecodeError(f"message of run {rid!r}, expected {run_id!r}")
     seq, step, sent_ns = r.unpack(_HEAD_TAIL)
-    header = Header(kind, sender, rid, seq, step, sent_ns)
-    body: Any
-    if kind in _COUPLING_KINDS or kind == Kind.ECHO:
-        (count,) = r.unpack(_COUNT)
-        if count == 0:
-            raise DecodeError("empty record batch")
-        st = _ECHO if kind == Kind.ECHO else _COUPLING
-        raw = r.take(st.size * count)
-        cls = EchoRecord if kind == Kind.ECHO else CouplingRecord
-        body = [cls(*t) for t in st.iter_unpack(raw)]
-    elif kind in _JSON_KINDS:
-        (n,) = r.unpack(_LEN32)
-        try:
-            body = json.loads(r.take(n).decode())
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise DecodeError(f"bad JSON body: {err}") from err
-        if not isinstance(body, dict):
-            raise DecodeError("JSON body is not an object")
-    elif kind == Kind.START:
-        (body,) = r.unpack(_START)
-    elif kind in _TEXT_KINDS:
+    return Header(kind, sender, rid, seq, step, sent_ns)
+
+
+def _records(r: _Reader, kind: Kind) -> list[CouplingRecord] | list[EchoRecord]:
+    (count,) = r.unpack(_COUNT)
+    if count == 0:
+        raise DecodeError("empty record batch")
+    if kind == Kind.ECHO:
+        return [EchoRecord(*t) for t in _ECHO.iter_unpack(r.take(_ECHO.size * count))]
+    return [CouplingRecord(*t) for t in _COUPLING.iter_unpack(r.take(_COUPLING.size * count))]
+
+
+def _json_body(r: _Reader, kind: Kind) -> dict[str, Any]:
+    (n,) = r.unpack(_LEN32)
+    try:
+        body = json.loads(r.take(n).decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise DecodeError(f"bad JSON body: {err}") from err
+    if not isinstance(body, dict):
+        raise DecodeError("JSON body is not an object")
+    return body
+
+
+def _start_body(r: _Reader, kind: Kind) -> int:
+    (start_wall_ns,) = r.unpack(_START)
+    return int(start_wall_ns)
+
+
+def _text_body(r: _Reader, kind: Kind) -> str:
+    (n,) = r.unpack(_COUNT)
+    return r.take(n).decode("utf-8", errors="replace")
+
+
+def _table_body(r: _Reader, kind: Kind) -> TableBatch:
+    table_raw, role_raw, first, rows, ncols = r.unpack(_TABLE_HEAD)
+    try:
+        table, role = Table(table_raw), Role(role_raw)
+    except ValueError as err:
+        raise DecodeError(f"bad table/role {table_raw}/{role_raw}") from err
+    if not 0 < ncols <= MAX_COLUMNS or rows > MAX_ROWS:
+        raise DecodeError(f"bad table size {rows}x{ncols}")
+    names = []
+    for _ in range(ncols):
         (n,) = r.unpack(_COUNT)
-        body = r.take(n).decode("utf-8", errors="replace")
-    else:  # TABLE
-        table_raw, role_raw, first, rows, ncols = r.unpack(_TABLE_HEAD)
         try:
-            table, role = Table(table_raw), Role(role_raw)
-        except ValueError as err:
-            raise DecodeError(f"bad table/role {table_raw}/{role_raw}") from err
-        if not 0 < ncols <= MAX_COLUMNS or rows > MAX_ROWS:
-            raise DecodeError(f"bad table size {rows}x{ncols}")
-        names = []
-        for _ in range(ncols):
-            (n,) = r.unpack(_COUNT)
-            try:
-                names.append(r.take(n).decode())
-            except UnicodeDecodeError as err:
-                raise DecodeError("column name is not UTF-8") from err
-        if len(set(names)) != ncols:
-            raise DecodeError("duplicate column names")
-        cols = {
-            name: np.frombuffer(r.take(8 * rows), dtype="<f8").astype(np.float64) for name in names
-        }
-        body = TableBatch(table, role, first, cols)
-    r.finish()
-    return Message(header, body)
+            names.append(r.take(n).decode())
+        except UnicodeDecodeError as err:
+            raise DecodeError("column name is not UTF-8") from err
+    if len(set(names)) != ncols:
+        raise DecodeError("duplicate column names")
+    cols = {name: np.frombuffer(r.take(8 * rows), dtype="<f8").astype(np.float64) for name in names}
+    return TableBatch(table, role, first, cols)
+
+
+_BODIES: dict[Kind, Callable[[_Reader, Kind], Any]] = {
+    Kind.DEMAND: _records,
+    Kind.FEEDBACK: _records,
+    Kind.ECHO: _records,
+    Kind.HELLO: _json_body,
+    Kind.READY: _json_body,
+    Kind.DONE: _json_body,
+    Kind.START: _start_body,
+    Kind.STOP: _text_body,
+    Kind.ABORT: _text_body,
+    Kind.TABLE: _table_body,
+}
+"""How each kind's payload is read: every kind has one (a kind without is refused above)."""
