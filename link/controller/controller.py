@@ -11,12 +11,8 @@ folder.
 Trust: the controller makes the run's secret (``link.protocol.secrets``): a message key that seals
 every message of the run, and on one machine a Zenoh user-password credential per participant;
 the local nodes get both through an inherited pipe. Between sites every session uses mutual
-TLS; a remote node gets the message key inside its HELLO over that session.
-
-Topology on one machine: the controller listens on E0; node II listens on E2 and connects to
-E0; node I listens on E1 and connects to E0 and E2 — a full mesh of direct peer links, so the
-coupling traffic never takes a detour through the controller. With a remote node, the remote
-node's endpoint replaces E2 (both the controller and the local node connect to it).
+TLS; a remote node gets the message key inside its HELLO over that session. Who listens and
+connects where: ``link.controller.topology``.
 """
 
 from __future__ import annotations
@@ -34,6 +30,7 @@ import pandas as pd
 import zenoh
 
 from link.controller.local_nodes import LocalNodes
+from link.controller.topology import controller_session, node_links, tls_hint
 from link.controller.watch import RunWatch
 from link.plan.options import NodePlacement
 from link.plan.runplan import RunPlan
@@ -41,8 +38,7 @@ from link.protocol import keys
 from link.protocol import wire as w
 from link.protocol.guard import SealedSession, Sealer, merge_counts, safe_callback
 from link.protocol.secrets import RunSecret
-from link.protocol.sessions import SessionOptions, local_endpoint, open_session
-from link.protocol.trust import Participant, trusted_session
+from link.protocol.sessions import open_session
 from link.record.collector import (
     Collector,
     SignalsCallback,
@@ -150,98 +146,73 @@ class Controller:
         return True
 
     def run(self) -> ControllerResult:
-        rid = self.plan.run_id
-        pl = self.placement
-        if pl.router:
-            e0 = pl.router
-            opts = SessionOptions(mode="client", connect=(pl.router,), tls=pl.tls)
-        else:
-            e0 = self._endpoint()
-            connect = (pl.remote_endpoint,) if pl.remote_endpoint else ()
-            opts = SessionOptions(listen=(e0,), connect=connect, tls=pl.tls)
-        here = ["ctl", *(r.name for r in (w.Role.I, w.Role.II) if r != pl.remote_role)]
-        opts = trusted_session(
-            Participant("this site", "ctl", here),
-            opts,
-            credential=None if self.two_sites else self.secret.usrpwd("ctl"),
-            placement_checked=True,
-            via_router=pl.router is not None,
-        )
+        e0, opts = controller_session(self.placement, self.two_sites, self.secret)
         try:
             raw = open_session(opts)
         except LinkError as err:  # a router that refuses our TLS, or this side its
-            raise LinkError(f"{err}{self._tls_hint(pl.router)}") from err
+            raise LinkError(f"{err}{tls_hint(self.placement, self.placement.router)}") from err
         session = SealedSession(raw, self.sealer)
         t0 = time.perf_counter()
-        status, reason = "complete", None
         try:
-            token = session.liveliness().declare_token(keys.run_alive(rid, "ctl"))
-
-            def safe(fn: Callable[[zenoh.Sample], None]) -> Callable[[zenoh.Sample], None]:
-                return safe_callback(fn, self.watch.count_bad, self._log_once)
-
-            subs = [
-                session.declare_subscriber(keys.run_data(rid), safe(self.watch.on_data)),
-                session.declare_subscriber(keys.run_ctl(rid, "*"), safe(self.watch.on_ctl)),
-                session.liveliness().declare_subscriber(
-                    keys.any_node_alive(), safe(self.watch.on_alive), history=True
-                ),
-                session.liveliness().declare_subscriber(
-                    keys.run_alive(rid, "*"), safe(self.watch.on_alive), history=True
-                ),
-            ]
-            try:
-                self._start_nodes(e0)
-                self._handshake(session)
-                self._ctl(session, w.Kind.START, time.time_ns() + self._start_margin_ns())
-                with self.watch.cond:
-                    self.watch.running = True
-                self.on_event("info", f"run {rid} started ({self.plan.mode})")
-                self._follow(session)
-            finally:
-                if self.watch.abort_reason is not None:
-                    status, reason = "aborted", self.watch.abort_reason
-                    self._ctl(session, w.Kind.ABORT, self.watch.abort_reason)
-                    # Let a surviving node publish what it has.
-                    self._wait(
-                        lambda: all(
-                            r in self.watch.done
-                            or r in self.watch.aborted
-                            or r not in self.watch.present
-                            for r in ("I", "II")
-                        ),
-                        3.0,
-                    )
-                    # A node that gave up says why and leaves; its token's drop can overtake
-                    # its ABORT (a loaded machine): give the reason a moment to arrive.
-                    lost = self.watch.lost_first
-                    if lost is not None:
-                        self._wait(lambda: lost in self.watch.aborted, LOST_REASON_GRACE_S)
-                    reason = self.watch.abort_reason
-                self._ctl(session, w.Kind.STOP, "end of run")
-                self.nodes.reap(
-                    started=self.watch.running, aborted=self.watch.abort_reason is not None
-                )
-                token.undeclare()
-                for sub in subs:
-                    sub.undeclare()
+            status, reason = self._run_on(session, e0)
         finally:
             raw.close()
-        with self.watch.cond:
-            col = self.watch.collector
-            signals = merge_signals(
-                col.frame(w.Table.SIGNALS, w.Role.I), col.frame(w.Table.SIGNALS, w.Role.II)
-            )
-            link = col.frame(w.Table.LINK, w.Role.I)
-            health = health_frame(col)
-            nodes = self.watch.node_info()
-            bad = self.watch.bad_messages
-            counts = merge_counts(
-                self.watch.bad.as_dict(), *(n.get("bad") for n in self.watch.done.values())
-            )
-        return ControllerResult(
-            status, reason, signals, link, health, nodes, bad, time.perf_counter() - t0, counts
-        )
+        return _result(self.watch, status, reason, time.perf_counter() - t0)
+
+    def _run_on(self, session: SealedSession, e0: str) -> tuple[str, str | None]:
+        """The run on an open session: start, follow, stop; its status and reason."""
+        rid = self.plan.run_id
+        token = session.liveliness().declare_token(keys.run_alive(rid, "ctl"))
+        subs = self._subscribe(session)
+        try:
+            self._start_nodes(e0)
+            self._handshake(session)
+            self._ctl(session, w.Kind.START, time.time_ns() + self._start_margin_ns())
+            with self.watch.cond:
+                self.watch.running = True
+            self.on_event("info", f"run {rid} started ({self.plan.mode})")
+            self._follow(session)
+        finally:
+            status, reason = self._wind_down(session)
+            token.undeclare()
+            for sub in subs:
+                sub.undeclare()
+        return status, reason
+
+    def _subscribe(self, session: SealedSession) -> list[Any]:
+        rid = self.plan.run_id
+
+        def safe(fn: Callable[[zenoh.Sample], None]) -> Callable[[zenoh.Sample], None]:
+            return safe_callback(fn, self.watch.count_bad, self._log_once)
+
+        return [
+            session.declare_subscriber(keys.run_data(rid), safe(self.watch.on_data)),
+            session.declare_subscriber(keys.run_ctl(rid, "*"), safe(self.watch.on_ctl)),
+            session.liveliness().declare_subscriber(
+                keys.any_node_alive(), safe(self.watch.on_alive), history=True
+            ),
+            session.liveliness().declare_subscriber(
+                keys.run_alive(rid, "*"), safe(self.watch.on_alive), history=True
+            ),
+        ]
+
+    def _wind_down(self, session: SealedSession) -> tuple[str, str | None]:
+        """After the run or its fault: ABORT if it failed, STOP, reap the nodes we started."""
+        status, reason = "complete", None
+        if self.watch.abort_reason is not None:
+            status = "aborted"
+            self._ctl(session, w.Kind.ABORT, self.watch.abort_reason)
+            # Let a surviving node publish what it has.
+            self._wait(self.watch.settled, 3.0)
+            # A node that gave up says why and leaves; its token's drop can overtake its ABORT
+            # (a loaded machine): give the reason a moment to arrive.
+            lost = self.watch.lost_first
+            if lost is not None:
+                self._wait(lambda: lost in self.watch.aborted, LOST_REASON_GRACE_S)
+            reason = self.watch.abort_reason
+        self._ctl(session, w.Kind.STOP, "end of run")
+        self.nodes.reap(started=self.watch.running, aborted=self.watch.abort_reason is not None)
+        return status, reason
 
     def _explain_loss(self) -> None:
         """A lost node this controller started: say how its process ended (``signal 9``)
@@ -258,41 +229,15 @@ class Controller:
     def _log_once(self, text: str) -> None:
         self.on_event("warning", f"controller: {text}")
 
-    def _endpoint(self) -> str:
-        """The controller's own endpoint: TLS on loopback between sites (the site's
-        certificate must name localhost too), else plain TCP on loopback (user-password)."""
-        ep = local_endpoint()
-        tls = self.placement.tls
-        if self.two_sites and tls is not None and tls.certificate is not None:
-            return ep.replace("tcp/127.0.0.1:", "tls/localhost:")
-        return ep
-
     def _start_margin_ns(self) -> int:
         return 500_000_000 if self.plan.mode == "realtime" else 0
 
     def _start_nodes(self, e0: str) -> None:
-        pl = self.placement
-        local = [r for r in (w.Role.II, w.Role.I) if r != pl.remote_role]
-        listen: dict[w.Role, str | None] = {
-            r: None if pl.router else self._endpoint() for r in local
-        }
-        for role in local:
-            connect = [e0]
-            if pl.router:
-                self.nodes.spawn(role, None, connect)
-                continue
-            if role == w.Role.I:
-                connect.append(pl.remote_endpoint or str(listen[w.Role.II]))
-            elif pl.remote_role == w.Role.I and pl.remote_endpoint:
-                connect.append(pl.remote_endpoint)
-            self.nodes.spawn(role, listen[role], connect)
+        links = node_links(self.placement, e0, self.two_sites)
+        for role, listen, connect in links.spawn:
+            self.nodes.spawn(role, listen, connect)
         for role in (w.Role.I, w.Role.II):
-            where = (
-                (pl.remote_endpoint or pl.router)
-                if role == pl.remote_role
-                else (listen.get(role) or pl.router)
-            )
-            self._await_node(role, where, e0)
+            self._await_node(role, links.where[role], e0)
 
     def _await_node(self, role: w.Role, where: str | None, e0: str) -> None:
         """Wait for ``role`` to appear. A local node only needs to start (a crash is seen at
@@ -306,7 +251,7 @@ class Controller:
         if not ok and waited < timeout and self.watch.abort_reason is None:
             # A local node shows this site's certificate and connects to ``e0`` (up since
             # before it started): a handshake there says what the node's would.
-            hint = self._tls_hint(e0, connect_errors=False)
+            hint = tls_hint(self.placement, e0, connect_errors=False)
             if hint:
                 raise LinkError(
                     f"node {role.name} did not appear at {where} within {waited:g} s{hint}"
@@ -316,20 +261,8 @@ class Controller:
             raise LinkError(
                 self.watch.abort_reason
                 or f"node {role.name} did not appear at {where} within {waited:g} s"
-                + self._tls_hint(where)
+                + tls_hint(self.placement, where)
             )
-
-    def _tls_hint(self, endpoint: str | None, *, connect_errors: bool = True) -> str:
-        """Why a TLS peer is missing, if a handshake with it tells (``link.protocol.tls_probe``):
-        Zenoh
-        keeps a refused TLS link to itself."""
-        tls = self.placement.tls
-        if endpoint is None or tls is None or not endpoint.startswith("tls/"):
-            return ""
-        from link.protocol.tls_probe import tls_refusal
-
-        refusal = tls_refusal(endpoint, tls, connect_errors=connect_errors)
-        return f": {refusal}" if refusal else ""
 
     def _is_present(self, name: str) -> bool:
         return name in self.watch.present
@@ -338,22 +271,7 @@ class Controller:
         return any(r in self.watch.ready for r in names)
 
     def _handshake(self, session: SealedSession) -> None:
-        plan = self.plan.to_json()
-        remote = self.placement.remote_role
-        hello = {
-            # A remote node has no secret yet: it gets the run's key in its HELLO, over its
-            # mutual-TLS session (a local node has it from its pipe).
-            r: w.encode_json(
-                w.Kind.HELLO,
-                self.plan.run_id,
-                0,
-                time.time_ns(),
-                {**plan, "wire_key": self.secret.key.hex()}
-                if remote is not None and remote.name == r
-                else plan,
-            )
-            for r in ("I", "II")
-        }
+        hello = _hellos(self.plan, self.placement.remote_role, self.secret.key)
         deadline = time.monotonic() + self.placement.appear_timeout_s + 60.0
         while True:
             with self.watch.cond:
@@ -383,15 +301,38 @@ class Controller:
                 stop_sent = True
 
         # DONE says how many rows each node published; wait (briefly) until all are here.
-        def complete() -> bool:
-            for role, info in self.watch.done.items():
-                for table, n in info.get("rows", {}).items():
-                    key = (w.Table[table.upper()], w.Role[role])
-                    if self.watch.collector.rows.get(key, 0) < n:
-                        return False
-            return True
-
-        self._wait(complete, 5.0)
+        self._wait(self.watch.all_rows_in, 5.0)
         if stop_sent:
             with self.watch.cond:
                 self.watch.abort_reason = self.watch.abort_reason or "stopped by the operator"
+
+
+def _hellos(plan: RunPlan, remote: w.Role | None, key: w.WireKey) -> dict[str, bytes]:
+    """Each node's HELLO. A remote node has no secret yet: it gets the run's key in its HELLO,
+    over its mutual-TLS session (a local node has it from its pipe)."""
+    obj = plan.to_json()
+    return {
+        r: w.encode_json(
+            w.Kind.HELLO,
+            plan.run_id,
+            0,
+            time.time_ns(),
+            {**obj, "wire_key": key.hex()} if remote is not None and remote.name == r else obj,
+        )
+        for r in ("I", "II")
+    }
+
+
+def _result(watch: RunWatch, status: str, reason: str | None, wall_s: float) -> ControllerResult:
+    """The run's tables and what the nodes said, as the watch collected them."""
+    with watch.cond:
+        col = watch.collector
+        signals = merge_signals(
+            col.frame(w.Table.SIGNALS, w.Role.I), col.frame(w.Table.SIGNALS, w.Role.II)
+        )
+        link = col.frame(w.Table.LINK, w.Role.I)
+        health = health_frame(col)
+        nodes = watch.node_info()
+        bad = watch.bad_messages
+        counts = merge_counts(watch.bad.as_dict(), *(n.get("bad") for n in watch.done.values()))
+    return ControllerResult(status, reason, signals, link, health, nodes, bad, wall_s, counts)

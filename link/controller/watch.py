@@ -132,3 +132,11 @@ class RunWatch:
     def node_info(self) -> dict[str, dict[str, Any]]:
         """Per node: what it said in READY and DONE (pid, steps, counters, rows, bench)."""
         return {r: {**self.ready.get(r, {}), **self.done.get(r, {})} for r in ("I", "II")}
+
+    def all_rows_in(self) -> bool:
+        """Every row each node's DONE announced has arrived (called with ``cond`` held)."""
+        for role, info in self.done.items():
+            for table, n in info.get("rows", {}).items():
+                if self.collector.rows.get((w.Table[table.upper()], w.Role[role]), 0) < n:
+                    return False
+        return True
