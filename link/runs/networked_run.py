@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from link.controller.controller import Controller
+from link.controller.controller import Controller, ControllerResult
 from link.plan.options import placement_from_options
-from link.plan.runplan import ResolvedRun
+from link.plan.runplan import ResolvedRun, RunPlan
 from link.protocol import wire as w
 from link.protocol.guard import suspect_reasons
 from link.protocol.wire import Role
@@ -45,14 +45,26 @@ class NetworkRun:
         )
 
     def run(self, writer: RunWriter, observer: RunObserver, stop: threading.Event) -> RunOutcome:
-        cfg, placement = self.resolved.config, self.placement
         plan = self.plan
-        if cfg.drivetrain == "bench" and placement.remote_role != Role.II:
+        if self.resolved.config.drivetrain == "bench" and self.placement.remote_role != Role.II:
             # A local Module II node logs the bench's CAN traffic next to the run's data.
             plan = replace(plan, can_log=str(writer.dir / CAN_LOG))
-        run_id = plan.run_id
-        observer.on_start(run_id, writer.dir, plan.duration_s)
-        observer.on_event("info", f"run {run_id}: {cfg.name} over two nodes, {plan.duration_s:g} s")
+        observer.on_start(plan.run_id, writer.dir, plan.duration_s)
+        self._announce(plan, observer)
+        ctl = self._controller(plan, writer, observer, stop)
+        try:
+            result = ctl.run()
+        except LinkError:
+            observer.on_finish("failed", None)
+            writer.discard()
+            raise
+        return self._outcome(plan, result, observer, stop)
+
+    def _announce(self, plan: RunPlan, observer: RunObserver) -> None:
+        cfg, placement = self.resolved.config, self.placement
+        observer.on_event(
+            "info", f"run {plan.run_id}: {cfg.name} over two nodes, {plan.duration_s:g} s"
+        )
         if placement.insecure:
             observer.on_event(
                 "warning",
@@ -65,6 +77,11 @@ class NetworkRun:
                 f"{cfg.name} puts the modules at two sites; no remote node given "
                 f"(--option endpoint=...), so both run here with the link emulated ({cfg.link})",
             )
+
+    def _controller(
+        self, plan: RunPlan, writer: RunWriter, observer: RunObserver, stop: threading.Event
+    ) -> Controller:
+        """The controller, its tables going to the observer live and into the journal."""
 
         def on_signals(time_s: np.ndarray, cols: dict[str, np.ndarray]) -> None:
             observer.on_samples(SampleBatch(time_s=time_s, columns=cols))
@@ -79,9 +96,9 @@ class NetworkRun:
             if journal is not None:
                 journal.append(journal_part(batch.table, batch.role), batch.columns)
 
-        ctl = Controller(
+        return Controller(
             plan,
-            placement,
+            self.placement,
             writer.dir,
             stop=stop,
             on_signals=on_signals,
@@ -89,12 +106,12 @@ class NetworkRun:
             on_table=on_table,
             on_event=observer.on_event,
         )
-        try:
-            result = ctl.run()
-        except LinkError:
-            observer.on_finish("failed", None)
-            writer.discard()
-            raise
+
+    def _outcome(
+        self, plan: RunPlan, result: ControllerResult, observer: RunObserver, stop: threading.Event
+    ) -> RunOutcome:
+        """What the controller collected, as the run's tables and run.json fields."""
+        cfg = self.resolved.config
         status, reason = result.status, result.reason
         bench = result.nodes.get("II", {}).pop("bench", None)
         result.nodes.get("II", {}).pop("aborted", None)
