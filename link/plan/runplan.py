@@ -265,15 +265,7 @@ def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedR
     """Check ``request`` and resolve names into values, once. Raises ``ConfigError``.
 
     ``make_run_id(config_name)`` names the run (``store.new_run_id``)."""
-    cfg = get_configuration(request.config, request.config_file)
-    reason = runnable_reason(cfg)
-    if reason is not None:
-        raise ConfigError(f"configuration {cfg.name} cannot run in this build: {reason}")
-    reason = mode_error(cfg, request.mode)
-    if reason is not None:
-        raise ConfigError(reason)
-    if request.mode != "accelerated" and cfg.coupling == "direct":
-        raise ConfigError(f"configuration {cfg.name}: mode {request.mode!r} needs the link nodes")
+    cfg = _runnable_configuration(request)
     preset = load_preset(request.preset)
     cycle = load_cycle(request.cycle)
     duration = cycle.duration_s if request.duration_s is None else request.duration_s
@@ -282,39 +274,8 @@ def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedR
             f"--duration must be in (0, {cycle.duration_s:g}] s for cycle {cycle.name}, "
             f"got {duration:g}"
         )
-    model: Model = "fcev"
-    bus = None
-    peer_timeout = 10.0
-    scheduling: Literal["realtime", "normal"] = "realtime"
-    if cfg.coupling == "network":
-        from link.plan.options import bench_bus, check_known, seconds_option
-
-        check_known(request.options)
-        model_opt = request.options.get("model", "fcev")
-        if model_opt not in ("fcev", "toy"):
-            raise ConfigError(f"option model={model_opt!r}: expected fcev or toy")
-        model = "toy" if model_opt == "toy" else "fcev"
-        bus = bench_bus(cfg, request)
-        if bus is not None and request.mode == "accelerated":
-            raise ConfigError(f"xilbench run {cfg.name}: {accelerated_bench_error(bus)}")
-        peer_timeout = seconds_option(request.options, "peer_timeout_s", 10.0)
-        sched_opt = request.options.get("scheduling", "realtime")
-        if sched_opt not in ("realtime", "normal"):
-            raise ConfigError(f"option scheduling={sched_opt!r}: expected realtime or normal")
-        scheduling = "normal" if sched_opt == "normal" else "realtime"
-    elif request.options:
-        raise ConfigError(
-            f"configuration {cfg.name} runs in one process: option "
-            f"{sorted(request.options)[0]!r} does not apply"
-        )
-    from link.emulation.compensation import parse_compensation
-
-    comp = parse_compensation(request.compensation)
-    if comp.kind != "none" and cfg.coupling == "direct":
-        raise ConfigError(
-            f"configuration {cfg.name} has no link: --compensation {request.compensation} "
-            "does not apply"
-        )
+    nodes = _node_options(cfg, request)
+    compensation = _compensation(cfg, request)
     from link.emulation.delay_values import spec_values
 
     n = n_exchanges(duration)
@@ -328,11 +289,77 @@ def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedR
         cycle=cycle,
         link=cfg.link,
         seed=request.seed,
-        model=model,
-        peer_timeout_s=peer_timeout,
+        model=nodes.model,
+        peer_timeout_s=nodes.peer_timeout_s,
         drivetrain=cfg.drivetrain,
-        can=bus,
-        compensation=comp.spec,
-        scheduling=scheduling,
+        can=nodes.bus,
+        compensation=compensation,
+        scheduling=nodes.scheduling,
     )
     return ResolvedRun(request=request, config=cfg, plan=plan)
+
+
+def _runnable_configuration(request: RunRequest) -> TestConfiguration:
+    """The configuration the request names, if it runs here in the request's mode."""
+    cfg = get_configuration(request.config, request.config_file)
+    reason = runnable_reason(cfg)
+    if reason is not None:
+        raise ConfigError(f"configuration {cfg.name} cannot run in this build: {reason}")
+    reason = mode_error(cfg, request.mode)
+    if reason is not None:
+        raise ConfigError(reason)
+    if request.mode != "accelerated" and cfg.coupling == "direct":
+        raise ConfigError(f"configuration {cfg.name}: mode {request.mode!r} needs the link nodes")
+    return cfg
+
+
+@dataclass(frozen=True)
+class _NodeOptions:
+    """What the request's ``--option``s make of a networked run's nodes (defaults otherwise)."""
+
+    model: Model = "fcev"
+    bus: BusSpec | None = None
+    peer_timeout_s: float = 10.0
+    scheduling: Literal["realtime", "normal"] = "realtime"
+
+
+def _node_options(cfg: TestConfiguration, request: RunRequest) -> _NodeOptions:
+    if cfg.coupling != "network":
+        if request.options:
+            raise ConfigError(
+                f"configuration {cfg.name} runs in one process: option "
+                f"{sorted(request.options)[0]!r} does not apply"
+            )
+        return _NodeOptions()
+    from link.plan.options import bench_bus, check_known, seconds_option
+
+    check_known(request.options)
+    model_opt = request.options.get("model", "fcev")
+    if model_opt not in ("fcev", "toy"):
+        raise ConfigError(f"option model={model_opt!r}: expected fcev or toy")
+    bus = bench_bus(cfg, request)
+    if bus is not None and request.mode == "accelerated":
+        raise ConfigError(f"xilbench run {cfg.name}: {accelerated_bench_error(bus)}")
+    peer_timeout = seconds_option(request.options, "peer_timeout_s", 10.0)
+    sched_opt = request.options.get("scheduling", "realtime")
+    if sched_opt not in ("realtime", "normal"):
+        raise ConfigError(f"option scheduling={sched_opt!r}: expected realtime or normal")
+    return _NodeOptions(
+        model="toy" if model_opt == "toy" else "fcev",
+        bus=bus,
+        peer_timeout_s=peer_timeout,
+        scheduling="normal" if sched_opt == "normal" else "realtime",
+    )
+
+
+def _compensation(cfg: TestConfiguration, request: RunRequest) -> str:
+    """The request's delay compensation, checked (a direct run has no link to compensate)."""
+    from link.emulation.compensation import parse_compensation
+
+    comp = parse_compensation(request.compensation)
+    if comp.kind != "none" and cfg.coupling == "direct":
+        raise ConfigError(
+            f"configuration {cfg.name} has no link: --compensation {request.compensation} "
+            "does not apply"
+        )
+    return comp.spec
