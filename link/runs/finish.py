@@ -64,10 +64,38 @@ def finish_run(
     writer: RunWriter, meta: RunMeta, outcome: RunOutcome, observer: RunObserver
 ) -> Path:
     """Write the tables and run.json, tell the observer, commit; raise if it was aborted."""
-    signals = outcome.signals
+    _write_tables(writer, outcome, observer)
+    _fill_meta(meta, outcome, observer)
+    complete = outcome.status == "complete"
+    observer.on_event(
+        "info" if complete else "error",
+        f"run {outcome.status}" + (f": {outcome.reason}" if outcome.reason else ""),
+    )
+    try:
+        observer.on_finish(outcome.status, outcome.reason)
+    except RunStoreError as err:
+        # The run's own files are whole; only the observer's (the recording) is not: the run
+        # keeps its status and run.json says why its recording is missing.
+        meta.extra["recording"] = {"written": False, "reason": str(err)}
+        observer.on_event("warning", str(err))
+    try:
+        writer.write_meta(meta)
+        path = writer.commit()
+    except RunStoreError as err:
+        raise RunStoreError(_kept(err, writer)) from err
+    if not complete:
+        raise RunAbortedError(
+            f"run {meta.run_id} aborted: {outcome.reason}; data kept in {path}", path
+        )
+    return path
+
+
+def _write_tables(writer: RunWriter, outcome: RunOutcome, observer: RunObserver) -> None:
+    """The tables from memory, after every journalled row is on disk; a write that fails
+    ends the run as failed, its rows kept for recovery."""
     try:
         writer.close_journal()  # every row on disk before the tables are written from memory
-        writer.write_table("signals", signals)
+        writer.write_table("signals", outcome.signals)
         writer.write_table("link", outcome.link)
         if outcome.health is not None:
             writer.write_table("health", outcome.health)
@@ -78,6 +106,11 @@ def finish_run(
         except RunStoreError as also:  # the recording's fate, in the same line
             text = f"{text}; {also}"
         raise RunStoreError(text) from err
+
+
+def _fill_meta(meta: RunMeta, outcome: RunOutcome, observer: RunObserver) -> None:
+    """run.json's fields from the outcome: status, times, link, health, hydrogen, trace."""
+    signals = outcome.signals
     simulated = float(signals["time_s"].iloc[-1]) if len(signals) else 0.0
     summary = link_summary(outcome.link)
     if outcome.link_model is not None:
@@ -108,28 +141,6 @@ def finish_run(
                 f"WLTP trace: {len(check.violations)} violations, {check.violation_time_s:.1f} s "
                 f"outside the band, RMSSE {check.rmsse_kmh:.2f} km/h",
             )
-    complete = outcome.status == "complete"
-    observer.on_event(
-        "info" if complete else "error",
-        f"run {outcome.status}" + (f": {outcome.reason}" if outcome.reason else ""),
-    )
-    try:
-        observer.on_finish(outcome.status, outcome.reason)
-    except RunStoreError as err:
-        # The run's own files are whole; only the observer's (the recording) is not: the run
-        # keeps its status and run.json says why its recording is missing.
-        meta.extra["recording"] = {"written": False, "reason": str(err)}
-        observer.on_event("warning", str(err))
-    try:
-        writer.write_meta(meta)
-        path = writer.commit()
-    except RunStoreError as err:
-        raise RunStoreError(_kept(err, writer)) from err
-    if not complete:
-        raise RunAbortedError(
-            f"run {meta.run_id} aborted: {outcome.reason}; data kept in {path}", path
-        )
-    return path
 
 
 def _check_lateness(health: dict[str, Any], observer: RunObserver) -> None:
