@@ -46,7 +46,15 @@ def test_every_entry_of_a_run_folder_is_private(tmp_path: Path, args: list[str])
     ramp = tmp_path / "ramp.csv"  # a bench run starts from standstill
     ramp.write_text("time_s,speed_kmh\n0,0\n0.5,0\n5.5,18\n20,18\n")
     args = [str(ramp) if a == "RAMP" else a for a in args]
-    run = run_folder(xilbench("run", *args, "--runs-dir", runs, "--quiet"))
+    proc = xilbench("run", *args, "--runs-dir", runs, "--quiet", check=False)
+    if proc.returncode == 2 and "watchdog timeout" in proc.stderr:
+        # A loaded host can stall a real-time bench run past the bench's 50 ms watchdog (the
+        # reason says which side went quiet); the aborted run's folder is written all the same
+        # and comes under the same policy, so its entries are what is checked.
+        run = Path(proc.stderr.rsplit("data kept in ", 1)[1].strip())
+    else:
+        assert proc.returncode == 0, proc.stderr
+        run = run_folder(proc)
     got = assert_private(run)
     expected = {"run.json", "signals.parquet", "link.parquet", "recording.rrd"}
     if args[0] != "A1":
