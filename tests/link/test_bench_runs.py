@@ -23,7 +23,10 @@ import pytest
 
 from tests.conftest import run_folder, xilbench
 
-pytestmark = pytest.mark.slow
+# Real-time bench runs (nodes, the bench's bridge and emulator in real-time classes) share one
+# test worker: two of them at once on a 2-core machine stall each other past the bench's 50 ms
+# watchdog or a node's start-up wait.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("realtime_bench")]
 
 BENCH_COLUMNS = ("bench_shaft_speed_rpm", "bench_drive_torque_nm", "bench_load_torque_nm")
 

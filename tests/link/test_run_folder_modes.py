@@ -37,7 +37,10 @@ def test_the_umask_alone_would_leave_files_readable(tmp_path: Path) -> None:
     [
         ["A1", "--duration", "30"],
         ["A2", "--duration", "30", "--option", "model=toy"],
-        ["B1", "--duration", "2", "--cycle", "RAMP"],
+        pytest.param(
+            ["B1", "--duration", "2", "--cycle", "RAMP"],
+            marks=pytest.mark.xdist_group("realtime_bench"),  # as tests/link/test_bench_runs.py
+        ),
     ],
     ids=["A1", "A2", "B1"],
 )
