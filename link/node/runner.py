@@ -40,6 +40,9 @@ GRACE_NS = 2_000_000_000
 """After the last exchange: how long to wait for packets in flight beyond the largest delay."""
 
 
+PEER_START_S = 30.0
+"""How long a node waits for its peer to appear before the handshake gives up."""
+
 class NodeRun:
     """The state of one run inside a node (threads: the loop, Zenoh callbacks, hold queue)."""
 
@@ -210,7 +213,10 @@ class NodeRun:
 
     def _handshake(self) -> None:
         """Peer's token seen → READY → START (or an abort); raises on a timeout."""
-        state, rid, timeout = self.state, self.plan.run_id, self.plan.peer_timeout_s
+        state, rid = self.state, self.plan.run_id
+        # The peer may still be starting (imports, compiled models: seconds on a loaded host);
+        # the run's peer timeout is for a peer that went quiet, not one not yet up.
+        timeout = max(self.plan.peer_timeout_s, PEER_START_S)
         with state.cond:
             if not state.cond.wait_for(
                 lambda: state.peer_seen or state.abort_reason is not None, timeout
