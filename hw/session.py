@@ -46,9 +46,9 @@ class BenchSession:
         self._stack = stack
         self.drivetrain = drivetrain
         self.bench = bench
-        """The embedded software bench this session started (its pids), or None."""
+        """The embedded software bench this BenchSession started (its pids), or None."""
         self.lockstep = lockstep
-        """The software bench in lock step this session started, or None."""
+        """The software bench in lock step this BenchSession started, or None."""
         # Started here, not "on a loopback server": a site may run its own software bench on
         # 127.0.0.1 and point the node at it; that one is not ours to stop.
         self.embedded = bench is not None or lockstep is not None
@@ -126,5 +126,5 @@ class BenchSession:
         return out
 
     def close(self) -> None:
-        """Zero torque, disconnect, and stop the embedded bench if this session started it."""
+        """Zero torque, disconnect, and stop the embedded bench if this BenchSession started it."""
         self._stack.close()
