@@ -9,7 +9,20 @@ from pathlib import Path
 
 import pytest
 
+from tests.wallclock import host_share
+
 os.environ.setdefault("RERUN_ANALYTICS", "0")
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> object:
+    """Under xdist, a ``wallclock`` test (setup and teardown included) runs with no other test
+    on the host; see tests/wallclock.py."""
+    run_id = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+    if run_id is None:  # one process: nothing runs beside the test anyway
+        return (yield)
+    with host_share(run_id, exclusive=item.get_closest_marker("wallclock") is not None):
+        return (yield)
 
 
 def xilbench(

@@ -4,6 +4,7 @@ LocalCluster and through a separately started scheduler, the report read back.""
 from __future__ import annotations
 
 import csv
+import json
 import socket
 import subprocess
 import sys
@@ -14,7 +15,7 @@ import pytest
 
 from analysis.curve import instability
 from console.cli import main
-from console.sweep import parse_grid
+from console.sweep import LOST_PEER, parse_grid
 from host.ports import free_port
 from sim.errors import ConfigError
 from tests.linkhelp import wait_until
@@ -101,9 +102,13 @@ def test_toy_sweep_on_a_local_cluster_finds_the_unstable_gain(tmp_path: Path, ca
     tbl = store.reader(index="rtt", contents=entity).to_arrow_table()
     values = tbl.column(f"{entity}:Scalars:scalars").combine_chunks().flatten().to_numpy()
     assert values.tolist() == pytest.approx([sd[r] for r in sorted(sd)])
-    # each run had its own nodes on its own ports, and all completed
-    runs = sorted((out / "runs").iterdir())
-    assert len(runs) == 1 + 3 + 3  # the baseline, then 3 points for each compensation
+    # Each run had its own nodes on its own ports, and all completed; a run whose node a loaded
+    # host starved is run once more by design, and only such an abort may stand beside them.
+    metas = [json.loads((run / "run.json").read_text()) for run in (out / "runs").iterdir()]
+    done = [m for m in metas if m["status"] == "complete"]
+    assert len(done) == 1 + 3 + 3  # the baseline, then 3 points for each compensation
+    retried = [m["reason"] for m in metas if m["status"] != "complete"]
+    assert all(any(t in reason for t in LOST_PEER) for reason in retried), retried
 
 
 @pytest.mark.slow

@@ -8,6 +8,7 @@ moves within seconds.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -15,7 +16,9 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -23,10 +26,10 @@ import pytest
 
 from tests.conftest import run_folder, xilbench
 
-# Real-time bench runs (nodes, the bench's bridge and emulator in real-time classes) share one
-# test worker: two of them at once on a 2-core machine stall each other past the bench's 50 ms
-# watchdog or a node's start-up wait.
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("realtime_bench")]
+# Real-time bench runs (nodes, the bench's bridge and emulator in real-time classes) have the
+# host to themselves: beside other tests a 2-core machine stalls them past the bench's 50 ms
+# watchdog or a node's start-up wait (tests/wallclock.py).
+pytestmark = [pytest.mark.slow, pytest.mark.wallclock]
 
 BENCH_COLUMNS = ("bench_shaft_speed_rpm", "bench_drive_torque_nm", "bench_load_torque_nm")
 
@@ -52,6 +55,41 @@ def _alive(pid: int) -> bool:
 def _all_pids(meta: dict) -> list[int]:
     pids = [int(site["pid"]) for site in meta["sites"] if site.get("pid")]
     return pids + [int(p) for p in meta["bench"]["embedded_pids"].values()]
+
+
+@contextlib.contextmanager
+def _cli(cmd: list[str], **kwargs: Any) -> Iterator[subprocess.Popen[str]]:
+    """``xilbench`` as a child with its output piped; killed if a test step fails, and its
+    pipes closed on every path (an unclosed pipe surfaces later as another test's warning)."""
+    with subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs
+    ) as proc:
+        try:
+            yield proc
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+
+
+def _started(proc: subprocess.Popen[str], runs: Path, wait_s: float = 90.0) -> str:
+    """Node II's log once its loop runs in real time; a run that ends or stalls first fails
+    with what the command and its nodes said."""
+    deadline = time.monotonic() + wait_s
+    text = ""
+    while time.monotonic() < deadline and proc.poll() is None:
+        logs = list(runs.glob(".*.partial/node-II.log")) if runs.exists() else []
+        text = logs[0].read_text() if logs else ""
+        if "started (realtime)" in text:
+            return text
+        time.sleep(0.1)
+    if proc.poll() is None:
+        proc.kill()
+    _, err = proc.communicate(timeout=30)
+    logs = (
+        {p.name: p.read_text()[-1500:] for p in runs.glob("*/node-*.log")} if runs.exists() else {}
+    )
+    raise AssertionError(f"the run did not start: exit {proc.returncode}\n{err[-3000:]}\n{logs}")
 
 
 def test_b1_real_time_with_the_embedded_bench(tmp_path: Path, ramp: Path) -> None:
@@ -93,26 +131,12 @@ def test_bench_kill_aborts_the_b2_run_with_data_kept(tmp_path: Path, ramp: Path)
     runs = tmp_path / "runs"
     cmd = [sys.executable, "-m", "console.cli", "run", "B2", "--cycle", str(ramp)]
     cmd += ["--duration", "15", "--runs-dir", str(runs), "--quiet"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        emulator = None
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and proc.poll() is None:
-            logs = list(runs.glob(".*.partial/node-II.log")) if runs.exists() else []
-            text = logs[0].read_text() if logs else ""
-            found = re.search(r"emulator pid (\d+)", text)
-            if found and "started (realtime)" in text:
-                emulator = int(found.group(1))
-                break
-            time.sleep(0.1)
-        assert emulator is not None, "the B2 run did not start"
+    with _cli(cmd) as proc:
+        found = re.search(r"emulator pid (\d+)", _started(proc, runs))
+        assert found, "node II did not log its emulator"
         time.sleep(2.5)  # real time: 2.5 s of the run, a few roundtrips of 0.4 s
-        os.kill(emulator, signal.SIGKILL)
+        os.kill(int(found.group(1)), signal.SIGKILL)
         out, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert proc.returncode != 0
     assert "Traceback" not in err
     run = run_folder(subprocess.CompletedProcess(cmd, proc.returncode, out, err))
@@ -273,23 +297,11 @@ def test_ctrl_c_stops_the_b1_run_in_order(tmp_path: Path, ramp: Path) -> None:
     cmd = [sys.executable, "-m", "console.cli", "run", "B1", "--cycle", str(ramp)]
     cmd += ["--duration", "15", "--runs-dir", str(runs), "--quiet"]
     # Its own session, as at a terminal: the test's process group is not the one interrupted.
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
-    )
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and proc.poll() is None:
-            logs = list(runs.glob(".*.partial/node-II.log")) if runs.exists() else []
-            if logs and "started (realtime)" in logs[0].read_text():
-                break
-            time.sleep(0.1)
+    with _cli(cmd, start_new_session=True) as proc:
+        _started(proc, runs)
         time.sleep(1.0)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert proc.returncode != 0 and "Traceback" not in err
     run = run_folder(subprocess.CompletedProcess(cmd, proc.returncode, out, err))
     meta = json.loads((run / "run.json").read_text())

@@ -39,7 +39,7 @@ def test_the_umask_alone_would_leave_files_readable(tmp_path: Path) -> None:
         ["A2", "--duration", "30", "--option", "model=toy"],
         pytest.param(
             ["B1", "--duration", "2", "--cycle", "RAMP"],
-            marks=pytest.mark.xdist_group("realtime_bench"),  # as tests/link/test_bench_runs.py
+            marks=pytest.mark.wallclock,  # as tests/link/test_bench_runs.py
         ),
     ],
     ids=["A1", "A2", "B1"],
