@@ -36,3 +36,7 @@ class RunAbortedError(XilbenchError):
     def __init__(self, message: str, run_dir: object = None) -> None:
         super().__init__(message)
         self.run_dir = run_dir
+
+
+class FmuError(XilbenchError):
+    """An FMU cannot be used or failed in a call (names the FMU and the call)."""

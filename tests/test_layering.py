@@ -8,6 +8,7 @@ Between xilbench's own packages (``ALLOWED``):
   children that die with their parent) imports only ``sim``;
 * ``store`` (the run folder) imports only ``sim``;
 * ``hw`` (the MiniHiL bench) imports only ``sim`` and ``host``;
+* ``fmu`` (FMUs through FMPy, an edge beside the models) imports only ``sim``;
 * ``link`` (nodes, run orchestration) may import ``sim``, ``host``, ``hw`` and ``store``, never
   ``analysis`` or ``console``;
 * ``analysis`` (statistics, transparency) may import ``sim`` and ``store``, never ``hw``,
@@ -46,9 +47,10 @@ ALLOWED: dict[str, frozenset[str]] = {
     "host": frozenset({"sim"}),
     "store": frozenset({"sim"}),
     "hw": frozenset({"sim", "host"}),
-    "link": frozenset({"sim", "host", "hw", "store"}),
+    "fmu": frozenset({"sim"}),
+    "link": frozenset({"sim", "host", "hw", "store", "fmu"}),
     "analysis": frozenset({"sim", "store"}),
-    "console": frozenset({"sim", "host", "store", "hw", "link", "analysis"}),
+    "console": frozenset({"sim", "host", "store", "hw", "fmu", "link", "analysis"}),
 }
 """Package -> the other project packages it may import."""
 
@@ -59,6 +61,7 @@ FORBIDDEN = {
     "store": ["textual", "zenoh", "can", "rerun", "cantools", "pandas", "pyarrow"],
     "analysis": ["textual", "zenoh", "can", "rerun"],
     "hw": ["textual", "zenoh", "rerun"],
+    "fmu": ["textual", "zenoh", "can", "rerun", "pandas"],
     "link": ["textual", "rerun"],
 }
 
