@@ -38,6 +38,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--configs-file", type=Path, help="a TOML file with more configurations")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
+        "--fmu",
+        action="append",
+        default=[],
+        metavar="ROLE=MAPPING.toml",
+        help="run an FMU as ROLE (I, II or drivetrain), bound by a mapping file (repeatable)",
+    )
+    p.add_argument(
         "--option",
         action="append",
         default=[],
@@ -98,6 +105,8 @@ def main(args: argparse.Namespace) -> int:
         gc.enable()
     gc.freeze()
 
+    from link.plan.fmus import parse_fmu_options
+
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(f"--duration must be positive, got {args.duration:g}")
     viewer = None if args.viewer in ("", "none") else args.viewer
@@ -124,6 +133,7 @@ def main(args: argparse.Namespace) -> int:
         can_channel=args.can_channel,
         can_bitrate=args.can_bitrate,
         compensation=args.compensation,
+        fmus=parse_fmu_options(args.fmu, "xilbench run"),
     )
     progress = ProgressBar(enabled=sys.stderr.isatty() and not args.quiet)
     # recording.rrd (and a viewer), with the group's baseline beside the run if one is marked

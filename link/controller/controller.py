@@ -112,6 +112,7 @@ class Controller:
             secret=self.secret,
             can_log=plan.can_log,
             bus=plan.can,
+            fmus=plan.fmu_mappings,
         )
         self.sealer = Sealer(self.secret.key, w.Sender.CTL)
 

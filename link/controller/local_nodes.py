@@ -33,8 +33,11 @@ class LocalNodes:
         secret: RunSecret,
         can_log: str | None = None,
         bus: BusSpec | None = None,
+        fmus: dict[str, str] | None = None,
     ) -> None:
         self.placement = placement
+        self.fmus = fmus or {}
+        """The FMUs' mapping files by role: on the command line of the node that runs them."""
         self.secret = secret
         self.can_log = can_log
         """Module II's CAN log (the run folder's ``can.blf``): given on its command line, as
@@ -71,6 +74,9 @@ class LocalNodes:
         if role == w.Role.II and self.bus is not None:
             cmd += ["--can-interface", self.bus.interface, "--can-channel", self.bus.channel]
             cmd += ["--can-bitrate", str(self.bus.bitrate)]
+        for fmu_role in ("I",) if role == w.Role.I else ("II", "drivetrain"):
+            if fmu_role in self.fmus:
+                cmd += ["--fmu", f"{fmu_role}={self.fmus[fmu_role]}"]
         return cmd
 
     def spawn(self, role: w.Role, listen: str | None, connect: list[str]) -> None:

@@ -149,6 +149,11 @@ def build_stepper(
         from link.coupling.toy import ToyI, ToyII
 
         return ToyI() if role == Role.I else ToyII()
+    if plan.fmu_mappings and not warmup:
+        from link.coupling.fmu_steppers import fmu_stepper
+
+        if (fmu := fmu_stepper(role, plan, ModuleIIStepper)) is not None:
+            return fmu
     if role == Role.I:
         return ModuleIStepper(plan)
     if plan.drivetrain == "bench" and not warmup:

@@ -110,3 +110,10 @@ def add_node_arguments(p: argparse.ArgumentParser) -> None:
     )
     add_can_options(p, "Module II's MiniHiL bench at this site (B1-B3)")
     p.add_argument("--can-log", type=Path, help="write the bench's CAN traffic here (.blf/.asc)")
+    p.add_argument(
+        "--fmu",
+        action="append",
+        default=[],
+        metavar="ROLE=MAPPING.toml",
+        help="run this FMU as ROLE (I on node I; II or drivetrain on node II), bound by a mapping",
+    )

@@ -48,6 +48,7 @@ from link.protocol.trust import Participant, trusted_session
 from sim.errors import ConfigError, LinkError, RunAbortedError, XilbenchError
 
 if TYPE_CHECKING:
+    from fmu.model import Binding
     from link.coupling.bench import BenchOptions
 
 
@@ -69,8 +70,11 @@ class Node:
         log: Callable[[str], None] | None = None,
         bench: BenchOptions | None = None,
         key: w.WireKey | None = None,
+        fmus: dict[str, Binding] | None = None,
     ) -> None:
         self.role = role
+        self.fmus = fmus or {}
+        """This site's own FMUs by role (``--fmu``), checked against each plan's."""
         self.key = key
         """The run's key (a node the controller started), or None: it comes in the HELLO
         (a node at another site, over its mutual-TLS session)."""
@@ -191,8 +195,15 @@ class Node:
         except XilbenchError as err:
             self._refuse(run_id, str(err), key)
             return
-        # Never a file path from the wire: the CAN log is this node's own --can-log.
-        plan = replace(plan, can_log=None)
+        from link.plan.fmus import site_mismatch
+
+        if (why := site_mismatch(plan.fmus, self.fmus, self.role.name)) is not None:
+            self._refuse(run_id, why, key)
+            return
+        # Never a file path from the wire: the CAN log is this node's own --can-log, the FMUs
+        # its own --fmu.
+        own = {role: str(b.mapping.path) for role, b in self.fmus.items()}
+        plan = replace(plan, can_log=None, fmu_mappings=own)
         with self._cond:
             if self._plan is None:
                 self._plan, self._plan_key = plan, key
@@ -263,9 +274,24 @@ def run_node(args: argparse.Namespace) -> int:
         )
         bench = BenchOptions(bus, args.can_log)
     node = Node(
-        w.Role[args.role], opts, bench=bench, key=secret.key if secret is not None else None
+        w.Role[args.role],
+        opts,
+        bench=bench,
+        key=secret.key if secret is not None else None,
+        fmus=node_fmus(args.role, args.fmu),
     )
     return node.serve(hello_timeout_s=args.wait, runs=args.runs)
+
+
+def node_fmus(role: str, options: list[str]) -> dict[str, Binding]:
+    """The node's own ``--fmu`` FMUs, read and bound before it comes up (one line if not)."""
+    from link.plan.fmus import NODE_ROLES, bind_role, parse_fmu_options
+
+    fmus = parse_fmu_options(options, f"xilbench node {role}")
+    for fmu_role in fmus:
+        if fmu_role not in NODE_ROLES[role]:
+            raise ConfigError(f"xilbench node {role}: --fmu {fmu_role} belongs to another node")
+    return {fmu_role: bind_role(fmu_role, path) for fmu_role, path in fmus.items()}
 
 
 def main(argv: list[str] | None = None) -> None:

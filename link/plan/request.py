@@ -43,6 +43,8 @@ class RunRequest:
     can_channel: str | None = None
     can_bitrate: int | None = None
     """[bit/s]"""
+    fmus: dict[str, Path] = field(default_factory=dict)
+    """FMUs by role (``I``, ``II``, ``drivetrain``): their mapping files (``--fmu``)."""
     compensation: str = "none"
     """Delay compensation at the coupling point (``link.emulation.compensation``): none, hold,
     predictor[:WINDOW_S] or model."""

@@ -11,7 +11,7 @@ checksums and refuses the run with one line if they differ. So a remote site nev
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any, Literal
 
 from link.plan.configs import TestConfiguration, get_configuration
@@ -65,6 +65,10 @@ class RunPlan:
     can_log: str | None = None
     """Where a local Module II node writes the bench's CAN traffic (``can.blf`` in the run
     folder); None for a remote node, whose file system the controller does not know."""
+    fmus: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """FMUs by role (``link.plan.fmus``): identity and what run.json records; never the FMU."""
+    fmu_mappings: dict[str, str] = field(default_factory=dict)
+    """This site's own mapping files by role (its ``--fmu``); never sent."""
     link_values: dict[str, Any] | None = None
     """The link model as values (``link.emulation.delay_values``): read from what ``link`` names on
     the
@@ -108,6 +112,7 @@ class RunPlan:
             "preset_checksum": self.preset.checksum(),
             "cycle_checksum": self.cycle.checksum(),
             "link_checksum": self.link_checksum(),
+            "fmus": self.fmus,
         }
 
     def link_checksum(self) -> str:
@@ -142,7 +147,7 @@ class RunPlan:
         """The plan a HELLO carries, checked key by key; checksum mismatches are refused."""
         if not isinstance(obj, dict):
             raise ConfigError("run plan: not an object")
-        known = {f.name for f in fields(cls)} - {"link_values"}
+        known = {f.name for f in fields(cls)} - {"link_values", "fmu_mappings"}
         known |= {"preset_checksum", "cycle_checksum", "link_checksum"}
         unknown = sorted(set(obj) - known)
         if unknown:
@@ -211,6 +216,9 @@ class RunPlan:
         from link.emulation.compensation import parse_compensation
 
         parse_compensation(self.compensation, "run plan: compensation")
+        from link.plan.fmus import check_entries
+
+        check_entries(self.fmus)
         if self.drivetrain == "bench" and self.mode == "accelerated" and self.can is not None:
             raise ConfigError(f"run plan: {accelerated_bench_error(self.can)}")
         if self.duration_s > self.cycle.duration_s + EXCHANGE_DT / 2:
@@ -249,7 +257,7 @@ class ResolvedRun:
     plan: RunPlan
 
 
-_NOT_SENT = ("can", "can_log", "link_values")
+_NOT_SENT = ("can", "can_log", "link_values", "fmu_mappings")
 """Fields a HELLO never carries: the bus and the CAN log are the node's own options (a local
 node gets them on its command line), the link goes as values."""
 
@@ -279,6 +287,9 @@ def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedR
     from link.emulation.delay_values import spec_values
 
     n = n_exchanges(duration)
+    from link.plan.fmus import resolve_fmus
+
+    fmus, mappings = resolve_fmus(request.fmus, cfg.drivetrain, nodes.model, cfg.name)
     plan = RunPlan(
         run_id=make_run_id(cfg.name),
         mode=request.mode,
@@ -295,6 +306,8 @@ def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedR
         can=nodes.bus,
         compensation=compensation,
         scheduling=nodes.scheduling,
+        fmus=fmus,
+        fmu_mappings=mappings,
     )
     return ResolvedRun(request=request, config=cfg, plan=plan)
 

@@ -40,6 +40,7 @@ def runs_in_one_process(plan: RunPlan, options: dict[str, str]) -> bool:
         and plan.link == "none"
         and plan.model == "fcev"
         and plan.can is None
+        and not plan.fmus  # an FMU Module I against the bench goes over the nodes
         and not set(PLACEMENT_OPTIONS) & set(options)
     )
 
@@ -49,6 +50,10 @@ def run_direct_plan(
 ) -> RunOutcome:
     if plan.drivetrain == "bench":
         return _run_with_bench(plan, observer, stop, journal)
+    if plan.fmus:
+        from link.runs.direct_fmu import run_direct_fmu
+
+        return run_direct_fmu(plan, observer, stop, journal)
     return _run(plan, observer, stop, journal)
 
 

@@ -1,0 +1,93 @@
+"""A node's module as an FMU (``fmu.roles``): Module I, Module II, or Module II on an FMU
+drivetrain. The mapping file is this site's own (``RunPlan.fmu_mappings``, from its
+``--fmu``), read again here and held to the identity the plan carries: the file must not
+have changed since the node was started."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from link.coupling.stepping import Coupling, Stepper
+from link.protocol.wire import Role
+from sim.errors import RunAbortedError, XilbenchError
+from sim.units import EXCHANGE_DT
+
+if TYPE_CHECKING:
+    from link.plan.runplan import RunPlan
+
+
+class Aborting:
+    """A stepper whose FMU fault (``FmuError``) ends the run (``RunAbortedError``), its
+    data kept, in the one line that names the FMU and the call."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.columns: tuple[str, ...] = inner.columns
+
+    def initial_output(self) -> Coupling | None:
+        return self._guard(self.inner.initial_output)
+
+    def step(self, incoming: Any) -> Coupling:
+        return self._guard(lambda: self.inner.step(incoming))
+
+    def step_block(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self._guard(lambda: self.inner.step_block(a, b))
+
+    def signals(self) -> dict[str, float]:
+        return self.inner.signals()
+
+    def health(self) -> dict[str, Any] | None:
+        return self.inner.health()
+
+    def close(self) -> None:
+        self.inner.close()
+
+    def _guard(self, fn: Callable[[], Any]) -> Any:
+        try:
+            return fn()
+        except RunAbortedError:
+            raise
+        except XilbenchError as err:
+            raise RunAbortedError(str(err)) from err
+
+
+def fmu_binding(plan: RunPlan, role: str) -> Any:
+    """This site's FMU of ``role``, bound and checked against the plan's identity."""
+    from pathlib import Path
+
+    from link.plan.fmus import bind_role, site_mismatch
+
+    binding = bind_role(role, Path(plan.fmu_mappings[role]))
+    node = "I" if role == "I" else "II"
+    own = {r: binding if r == role else None for r in (role,)}
+    why = site_mismatch({role: plan.fmus.get(role)}, own, node) if role in plan.fmus else None
+    if why is not None or role not in plan.fmus:
+        raise RunAbortedError(why or f"the run plan has no FMU {role}")
+    return binding
+
+
+def budget(plan: RunPlan, binding: Any) -> float | None:
+    """Real time: a doStep longer than this ends the run; virtual time: unchecked."""
+    if plan.mode != "realtime":
+        return None
+    return binding.mapping.step_budget_s or EXCHANGE_DT
+
+
+def fmu_stepper(role: Role, plan: RunPlan, module_ii: Callable[..., Stepper]) -> Stepper | None:
+    """The FMU stepper of ``role`` if this site runs one, else None; ``module_ii(plan,
+    drivetrain)`` builds Module II on the FMU drivetrain."""
+    from fmu.roles import FmuDrivetrain, FmuModule
+
+    if role == Role.I and "I" in plan.fmu_mappings:
+        b = fmu_binding(plan, "I")
+        return Aborting(FmuModule(b, budget_s=budget(plan, b)))
+    if role == Role.II and "II" in plan.fmu_mappings:
+        b = fmu_binding(plan, "II")
+        return Aborting(FmuModule(b, budget_s=budget(plan, b)))
+    if role == Role.II and "drivetrain" in plan.fmu_mappings:
+        b = fmu_binding(plan, "drivetrain")
+        return Aborting(module_ii(plan, FmuDrivetrain(b, budget_s=budget(plan, b))))
+    return None

@@ -1,0 +1,124 @@
+"""Configuration A1 with an FMU as Module I, Module II or the drivetrain: both modules' steppers
+(``link.coupling.steppers.build_stepper``) in this process, exchange after exchange, exactly
+as over a link with zero delay (``m2.advance(m1.advance(feedback))``, as ``link.runs.direct``).
+
+The columns are ``link.runs.direct.SIGNALS`` (a module column an FMU cannot provide is NaN)
+and then each FMU's ``[record]`` columns. An FMU fault ends the run with its one line; the
+exchanges before it are kept, and both modules are closed in every case.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pandas as pd
+
+from link.coupling.steppers import build_stepper
+from link.plan.runplan import RunPlan
+from link.protocol.wire import Role
+from link.record.observer import BATCH_SAMPLES, RunObserver, SampleBatch
+from link.runs.direct import SIGNALS
+from link.runs.direct_run import JOURNAL_PART, direct_tables
+from link.runs.finish import RunOutcome
+from sim.errors import XilbenchError
+from sim.modules import ModuleI, ModuleII
+from sim.units import EXCHANGE_DT, KMH_PER_MPS
+from sim.wltp import LiveTraceCheck
+from store.journal import Journal
+
+
+def run_direct_fmu(
+    plan: RunPlan, observer: RunObserver, stop: threading.Event, journal: Journal | None
+) -> RunOutcome:
+    m1 = build_stepper(Role.I, plan)
+    try:
+        m2 = build_stepper(Role.II, plan)
+    except BaseException:
+        m1.close()
+        raise
+    n1, n2 = len(ModuleI.SIGNALS), len(ModuleII.SIGNALS)
+    columns = (*SIGNALS, *m1.columns[n1:], *m2.columns[n2:])
+    n = plan.n_exchanges
+    data = np.zeros((n, len(columns)))
+    data[:, 0] = np.arange(n) * EXCHANGE_DT
+    live_check = LiveTraceCheck(data[:, 0], plan.cycle.speed_at(data[:, 0]) * KMH_PER_MPS)
+    done, fault = 0, None
+    wall0 = time.monotonic()
+    try:
+        feedback = m2.initial_output()
+        while done < n and fault is None and not stop.is_set():
+            start = done
+            try:
+                for k in range(start, min(start + BATCH_SAMPLES, n)):
+                    demand = m1.step(feedback)
+                    row1 = m1.signals()
+                    feedback = m2.step(demand)
+                    data[k, 1:] = _row(row1, m2.signals(), m1.columns, m2.columns, n1, n2)
+                    done = k + 1
+            except XilbenchError as err:
+                fault = str(err)
+            _publish(data[start:done], start, columns, journal, observer, live_check)
+    finally:
+        m1.close()
+        m2.close()
+    signals, link = direct_tables(pd.DataFrame(data[:done], columns=list(columns)))
+    complete = done == n
+    return RunOutcome(
+        status="complete" if complete else "aborted",
+        reason=None if complete else (fault or getattr(stop, "reason", "stopped by operator")),
+        signals=signals,
+        link=link,
+        wall_s=time.monotonic() - wall0,
+        meta={"energy": _energy(m1, m2)},
+    )
+
+
+def _row(
+    row1: dict[str, float],
+    row2: dict[str, float],
+    c1: tuple[str, ...],
+    c2: tuple[str, ...],
+    n1: int,
+    n2: int,
+) -> list[float]:
+    """One exchange's values after ``time_s``: Module I's, Module II's, rtt 0, the records."""
+    own = [row1[c] for c in c1[:n1]] + [row2[c] for c in c2[:n2]]
+    return [*own, 0.0, *(row1[c] for c in c1[n1:]), *(row2[c] for c in c2[n2:])]
+
+
+def _publish(
+    rows: np.ndarray,
+    start: int,
+    columns: tuple[str, ...],
+    journal: Journal | None,
+    observer: RunObserver,
+    live_check: LiveTraceCheck,
+) -> None:
+    if not len(rows):
+        return
+    if journal is not None:
+        journal.append_rows(JOURNAL_PART, columns, rows)
+    speed = rows[:, SIGNALS.index("vehicle_speed_mps")] * KMH_PER_MPS
+    for t, off in live_check.update(start, speed):
+        observer.on_event(
+            "warning", f"WLTP trace left the ±2 km/h band at {t:.2f} s ({off:+.1f} km/h)"
+        )
+    observer.on_samples(
+        SampleBatch(
+            time_s=rows[:, 0].copy(),
+            columns={name: rows[:, i].copy() for i, name in enumerate(columns) if i},
+        )
+    )
+
+
+def _energy(*steppers: object) -> dict[str, float]:
+    """The energy integrals of the built-in modules among ``steppers`` (an FMU has none)."""
+    out: dict[str, float] = {}
+    for stepper in steppers:
+        inner = getattr(stepper, "inner", stepper)
+        module = getattr(inner, "module", None)
+        if module is not None and hasattr(module, "energy"):
+            out.update(module.energy())
+    return out
