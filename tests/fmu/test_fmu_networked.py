@@ -1,0 +1,55 @@
+"""FMUs over the nodes: A2 with the project's Module II as an FMU against A2 built-in (same
+transparency levels, deviation RMS within 1e-6 of each signal's range), and a vehicle not
+ours as node II. The controller names the FMU; its local node gets it on its command line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.inputs import DEFAULT_SIGNALS
+from analysis.transparency import compare_runs
+from link.run import RunRequest, execute_run
+from store import StoredRun, load_run
+from tests.fmu.conftest import BuiltFmus
+
+pytestmark = pytest.mark.slow
+DURATION = 40.0
+
+
+def run(tmp: Path, config: str, fmus: dict[str, Path] | None = None, **kw: object) -> StoredRun:
+    req = RunRequest(
+        config=config, duration_s=DURATION, runs_dir=tmp / "runs", fmus=fmus or {}, **kw
+    )  # type: ignore[arg-type]
+    return load_run(execute_run(req, None, None))
+
+
+def test_a2_with_the_module_ii_fmu_matches_a2_builtin(tmp_path: Path, fmus: BuiltFmus) -> None:
+    base = run(tmp_path, "A1")
+    builtin = run(tmp_path, "A2")
+    fmu = run(tmp_path, "A2", {"II": fmus.module_ii_mapping})
+    assert builtin.status == fmu.status == "complete"
+    for signal in DEFAULT_SIGNALS:
+        ref, got = builtin.signals[signal].to_numpy(), fmu.signals[signal].to_numpy()
+        rms = float(np.sqrt(np.mean((got - ref) ** 2)))
+        assert rms <= 1e-6 * float(np.ptp(ref)), signal
+    assert "fmu_accel_mps2" in fmu.signals.columns
+    assert fmu.meta["plan"]["fmus"]["II"]["name"] == "XilModuleII"
+    levels = [compare_runs([r], base).levels() for r in (builtin, fmu)]
+    assert levels[0] == levels[1]
+
+
+def test_a_vehicle_not_ours_as_node_ii_lags_its_own_a1_run(tmp_path: Path, fmus: BuiltFmus) -> None:
+    a1 = run(tmp_path, "A1", {"II": fmus.simple_mapping})
+    a2 = run(tmp_path, "A2", {"II": fmus.simple_mapping})
+    assert a1.status == a2.status == "complete"
+    v1, v2 = a1.signals["vehicle_speed_mps"].to_numpy(), a2.signals["vehicle_speed_mps"]
+    ref = a2.signals["vehicle_speed_ref_mps"].to_numpy()
+    # A2's delay makes the speed lag, yet the driver keeps the car near the cycle.
+    assert not np.array_equal(v1, v2.to_numpy())
+    assert np.max(np.abs(v2.to_numpy() - ref)) < 2.0
+    t = a2.signals["time_s"].to_numpy()
+    assert t[np.argmax(v2.to_numpy() > 0.1)] > t[np.argmax(v1 > 0.1)]
+    assert a2.signals["motor_torque_nm"].isna().all()  # the mapping cannot provide it
