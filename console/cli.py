@@ -34,6 +34,7 @@ COMMANDS = (
     "study",
     "sweep",
     "runs",
+    "fmu",
 )
 
 

@@ -1,0 +1,163 @@
+"""Bad FMUs and bad mapping files: one line naming the FMU (and the call), exit status 2 from
+the command line, a run aborted with its data kept."""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from console.cli import main as cli
+from fmu.mapping import load_mapping, same_unit
+from fmu.model import read_fmu
+from link.run import RunRequest, execute_run
+from sim.errors import ConfigError, FmuError, RunAbortedError, XilbenchError
+from store import load_run
+from tests.fmu import models
+from tests.fmu.conftest import BuiltFmus
+
+
+def rezip(src: Path, dest: Path, drop: str = "", xml: bytes | None = None) -> Path:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w") as zout:
+        for item in zin.infolist():
+            if drop and item.filename.startswith(drop):
+                continue
+            data = zin.read(item)
+            if item.filename == "modelDescription.xml" and xml is not None:
+                data = xml
+            zout.writestr(item, data)
+    return dest
+
+
+def one_line(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
+    assert cli(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    return err
+
+
+def test_corrupt_and_truncated_archives_are_one_line(
+    tmp_path: Path, fmus: BuiltFmus, capsys: pytest.CaptureFixture[str]
+) -> None:
+    junk = tmp_path / "junk.fmu"
+    junk.write_bytes(b"PK\x03\x04 not really a zip")
+    truncated = tmp_path / "cut.fmu"
+    truncated.write_bytes(fmus.module_ii.read_bytes()[:5000])
+    for path in (junk, truncated, tmp_path / "absent.fmu"):
+        err = one_line(capsys, ["fmu", "inspect", str(path)])
+        assert f"FMU {path}" in err
+
+
+def test_a_missing_binary_and_a_wrong_kind_are_refused(tmp_path: Path, fmus: BuiltFmus) -> None:
+    no_bin = rezip(fmus.module_ii, tmp_path / "nobin.fmu", drop="binaries/")
+    with pytest.raises(FmuError, match=r"nobin.fmu: no binary for this platform.*linux64"):
+        read_fmu(no_bin)
+    xml = zipfile.ZipFile(fmus.module_ii).read("modelDescription.xml")
+    me = xml.replace(b"<CoSimulation ", b"<ModelExchange ")
+    with pytest.raises(FmuError, match=r"me.fmu: a model-exchange FMU; xilbench steps co-sim"):
+        read_fmu(rezip(fmus.module_ii, tmp_path / "me.fmu", xml=me))
+    v1 = xml.replace(b'fmiVersion="2.0"', b'fmiVersion="1.0"')
+    with pytest.raises(FmuError, match=r"v1.fmu: .*(FMI version|cannot be read)"):
+        read_fmu(rezip(fmus.module_ii, tmp_path / "v1.fmu", xml=v1))
+
+
+def test_mapping_errors_name_the_file_the_key_and_the_fmu(tmp_path: Path, fmus: BuiltFmus) -> None:
+    assert same_unit("N.m", "N·m") and same_unit("rpm", "1/min") and not same_unit("N", "N.m")
+
+    def bind(text: str) -> None:
+        path = tmp_path / "m.toml"
+        path.write_text(text.format(fmu=fmus.module_ii), encoding="utf-8")
+        from link.plan.fmus import bind_role
+
+        bind_role("II", path)
+
+    base = models.MODULE_II_MAPPING
+    with pytest.raises(ConfigError, match=r"m.toml: \[outputs\] 'motor_power_w': FMU .* no var"):
+        bind(base.replace('"edrive.P_el"', '"edrive.P_missing"'))
+    with pytest.raises(
+        ConfigError, match=r"'wheel_torque_nm' is in N.m but FMU .*'F_brake' is in N"
+    ):
+        bind(base.replace('wheel_torque_nm = "T_wheel"', 'wheel_torque_nm = "F_brake"'))
+    with pytest.raises(ConfigError, match=r"'T_wheel' has causality input .*expected output"):
+        bind(base.replace('"body.v"', '"T_wheel"', 1))
+    with pytest.raises(ConfigError, match=r"\[inputs\] has no 'brake_force_n'"):
+        bind(base.replace('brake_force_n = "F_brake"\n', ""))
+    with pytest.raises(ConfigError, match=r"unknown key 'extra'"):
+        bind("extra = 1\n" + base)
+    with pytest.raises(ConfigError, match=r"not valid TOML"):
+        bind(base[:40])
+    huge = tmp_path / "huge.toml"
+    huge.write_text(base + "#" * 300_000)
+    with pytest.raises(ConfigError, match=r"more than the 262,144 accepted"):
+        load_mapping(huge)
+    with pytest.raises(ConfigError, match=r"\[parameters\] 'body.m' must be a finite number"):
+        bind(base + '[parameters]\n"body.m" = nan\n')
+
+
+def fault_mapping(fmus: BuiltFmus, mode: int, at: float = 1.0) -> Path:
+    extra = f"[parameters]\nfault_mode = {mode}.0\nfault_t = {at}\n"
+    return fmus.mapping(f"fault{mode}.toml", models.MODULE_II_MAPPING, fmus.module_ii, extra)
+
+
+@pytest.mark.parametrize(
+    ("mode", "words"),
+    [(1, r"doStep failed at t = 1.00 s.*status 3 \(error\)"),
+     (4, r"doStep failed at t = 1.00 s.*status 4 \(fatal\)"),
+     (2, r"get outputs at t = 1.01 s: vehicle_speed_mps is nan")],
+)  # fmt: skip
+def test_an_fmu_failing_mid_run_aborts_it_with_its_data_kept(
+    tmp_path: Path, fmus: BuiltFmus, mode: int, words: str
+) -> None:
+    req = RunRequest(
+        config="A1", duration_s=5.0, runs_dir=tmp_path, fmus={"II": fault_mapping(fmus, mode)}
+    )
+    with pytest.raises(RunAbortedError, match=r"FMU XilModuleII \(XilModuleII.fmu\): " + words):
+        execute_run(req, None, None)
+    run = load_run(next(tmp_path.iterdir()))
+    assert run.status == "aborted" and "XilModuleII" in str(run.meta["reason"])
+    assert len(run.signals) == 100  # the exchanges before t = 1 s
+
+
+def test_an_fmu_that_cannot_be_instantiated_is_one_line(tmp_path: Path, fmus: BuiltFmus) -> None:
+    mapping = fmus.mapping("noinst.toml", models.MODULE_II_MAPPING, fmus.no_instance)
+    req = RunRequest(config="A1", duration_s=1.0, runs_dir=tmp_path, fmus={"II": mapping})
+    with pytest.raises(XilbenchError, match=r"XilModuleII-noinstance.fmu\): instantiate failed"):
+        execute_run(req, None, None)
+
+
+def test_fuzzed_model_descriptions_give_one_line_or_an_fmu(tmp_path: Path, fmus: BuiltFmus) -> None:
+    import random
+
+    xml = zipfile.ZipFile(fmus.module_ii).read("modelDescription.xml")
+    rnd = random.Random(22)
+    forged = [
+        b'<?xml version="1.0"?><!DOCTYPE a [<!ENTITY a "aaaa"><!ENTITY b "&a;&a;&a;">]>'
+        + xml[xml.index(b"<fmiModelDescription") :].replace(b'modelName="', b'modelName="&b;'),
+        xml.replace(b"<ModelVariables>", b"<ModelVariables>" + b"<x>" * 5000 + b"</x>" * 5000),
+        xml.replace(b'modelName="XilModuleII"', b'modelName="' + b"M" * 1_000_000 + b'"'),
+        b"",
+        b"\xff\xfe\x00<",
+        xml.replace(b'valueReference="0"', b'valueReference="-1"'),
+        xml.replace(b'valueReference="0"', b'valueReference="zero"'),
+        xml.replace(b"</ModelVariables>", b""),
+    ]
+    for _ in range(120):
+        cut = bytearray(xml[: rnd.randrange(len(xml))])
+        for _ in range(rnd.randrange(4)):
+            if cut:
+                cut[rnd.randrange(len(cut))] = rnd.randrange(256)
+        forged.append(bytes(cut))
+    for i, data in enumerate(forged):
+        path = rezip(fmus.module_ii, tmp_path / f"f{i}.fmu", xml=data)
+        try:
+            read_fmu(path)
+        except FmuError as err:
+            assert "\n" not in str(err) and str(path) in str(err)
+    big = io.BytesIO()
+    with zipfile.ZipFile(big, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("modelDescription.xml", b" " * (17 * 1024 * 1024))
+    (tmp_path / "big.fmu").write_bytes(big.getvalue())
+    with pytest.raises(FmuError, match=r"big.fmu: modelDescription.xml is 17,825,792 bytes"):
+        read_fmu(tmp_path / "big.fmu")
