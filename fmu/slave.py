@@ -50,7 +50,7 @@ class FmuSlave:
         if v3:
             from fmpy.fmi3 import FMU3Slave as Slave
         else:
-            from fmpy.fmi2 import FMU2Slave as Slave  # type: ignore[assignment]
+            from fmpy.fmi2 import FMU2Slave as Slave
         fmu = Slave(
             guid=info.guid,
             unzipDirectory=self._dir,

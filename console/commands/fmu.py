@@ -62,7 +62,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _guess_role(mapping: object) -> str:
-    """The role a mapping's inputs say: torque in -> II, speed in -> I, wheel speed -> drivetrain."""
+    """The role a mapping's inputs say: wheel speed -> drivetrain, speed -> I, else II."""
     inputs = getattr(mapping, "inputs", {})
     if "wheel_speed_radps" in inputs:
         return "drivetrain"

@@ -62,10 +62,10 @@ def fmu_binding(plan: RunPlan, role: str) -> Any:
 
     binding = bind_role(role, Path(plan.fmu_mappings[role]))
     node = "I" if role == "I" else "II"
-    own = {r: binding if r == role else None for r in (role,)}
-    why = site_mismatch({role: plan.fmus.get(role)}, own, node) if role in plan.fmus else None
-    if why is not None or role not in plan.fmus:
-        raise RunAbortedError(why or f"the run plan has no FMU {role}")
+    sent = {role: plan.fmus[role]} if role in plan.fmus else {}
+    why = site_mismatch(sent, {role: binding}, node)
+    if why is not None:
+        raise RunAbortedError(why)
     return binding
 
 
