@@ -12,6 +12,7 @@ import pytest
 from analysis.inputs import DEFAULT_SIGNALS
 from analysis.transparency import compare_runs
 from link.run import RunRequest, execute_run
+from sim.errors import RunAbortedError
 from store import StoredRun, load_run
 from tests.fmu.conftest import BuiltFmus
 
@@ -53,3 +54,24 @@ def test_a_vehicle_not_ours_as_node_ii_lags_its_own_a1_run(tmp_path: Path, fmus:
     t = a2.signals["time_s"].to_numpy()
     assert t[np.argmax(v2.to_numpy() > 0.1)] > t[np.argmax(v1 > 0.1)]
     assert a2.signals["motor_torque_nm"].isna().all()  # the mapping cannot provide it
+
+
+def test_a_step_past_its_real_time_budget_aborts_the_run_with_its_data(
+    tmp_path: Path, fmus: BuiltFmus
+) -> None:
+    from tests.fmu import models
+
+    hang = fmus.mapping(
+        "hang.toml",
+        models.MODULE_II_MAPPING,
+        fmus.module_ii,
+        "[parameters]\nfault_mode = 3.0\nfault_t = 0.5\n",  # doStep sleeps 50 ms from 0.5 s
+    )
+    req = RunRequest(
+        config="A2", duration_s=3.0, mode="realtime", runs_dir=tmp_path, fmus={"II": hang}
+    )
+    with pytest.raises(RunAbortedError, match=r"node II: FMU XilModuleII \(XilModuleII.fmu\): "
+                       r"doStep at t = 0.50 s took .* past its real-time budget of 10.0 ms"):  # fmt: skip
+        execute_run(req, None, None)
+    run = load_run(next(tmp_path.iterdir()))
+    assert run.status == "aborted" and 0 < len(run.signals) < 300
