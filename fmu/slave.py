@@ -20,6 +20,10 @@ from sim.errors import FmuError
 from sim.units import EXCHANGE_DT
 
 
+STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+"""FMI status codes; anything above warning ends the run."""
+
+
 class FmuSlave:
     """An instantiated, initialised co-simulation FMU (FMI 2.0 or 3.0)."""
 
@@ -74,6 +78,29 @@ class FmuSlave:
             self._call("set parameters", lambda: self._set(refs, values))
         self._call("exitInitializationMode", fmu.exitInitializationMode)
         self._v3 = v3
+        self._raw(fmu, v3)
+
+    def _raw(self, fmu: Any, v3: bool) -> None:
+        """The per-exchange calls straight through ctypes, on arrays made once (FMPy's own
+        wrappers build new arrays on every call: a third of an exchange's cost)."""
+        import ctypes
+
+        ref, real = ctypes.c_uint32, ctypes.c_double
+        self._in_refs = (ref * len(self._in))(*self._in)
+        self._in_vals = (real * len(self._in))()
+        self._out_refs = (ref * len(self._out))(*self._out)
+        self._out_vals = (real * len(self._out))()
+        prefix = "fmi3" if v3 else "fmi2"
+        names = ("SetFloat64", "GetFloat64") if v3 else ("SetReal", "GetReal")
+        self._c_set = fmu._functions[prefix + names[0]]
+        self._c_get = fmu._functions[prefix + names[1]]
+        self._c_step = fmu._functions[prefix + "DoStep"]
+        self._component = fmu.component
+        if v3:
+            flags = [ctypes.c_bool() for _ in range(3)]
+            self._v3_flags = flags
+            self._v3_last = ctypes.c_double()
+            self._v3_args = (*(ctypes.byref(f) for f in flags), ctypes.byref(self._v3_last))
 
     def _call(self, what: str, fn: Any) -> Any:
         try:
@@ -87,19 +114,37 @@ class FmuSlave:
 
     def read(self) -> list[float]:
         """The bound outputs, signals and recorded variables now (``Binding`` order)."""
-        values = self._call("get outputs", lambda: self._get(self._out))
-        self._check(values, "get outputs")
+        n = len(self._out)
+        args = (self._component, self._out_refs, n, self._out_vals)
+        status = self._c_get(*args, n) if self._v3 else self._c_get(*args)
+        if status > 1:
+            self._failed("get outputs", status)
+        values = self._out_vals[:]
+        for value in values:
+            if value - value != 0.0:  # NaN or infinite (cheaper than isfinite per value)
+                self._check(values, "get outputs")
         return values
 
     def step(self, inputs: Sequence[float]) -> list[float]:
         """One exchange: inputs (``Binding.inputs`` order) held over [t, t + 10 ms]."""
-        t = self.time_s
-        self._call("set inputs", lambda: self._set(self._in, list(inputs)))
+        t = self.k * EXCHANGE_DT
+        n = len(self._in)
+        self._in_vals[:] = inputs
+        args = (self._component, self._in_refs, n, self._in_vals)
+        status = self._c_set(*args, n) if self._v3 else self._c_set(*args)
+        if status > 1:
+            self._failed("set inputs", status)
         start = time.perf_counter()
-        result = self._call("doStep", lambda: self._fmu.doStep(t, EXCHANGE_DT))
+        if self._v3:
+            status = self._c_step(self._component, t, EXCHANGE_DT, True, *self._v3_args)
+        else:
+            status = self._c_step(self._component, t, EXCHANGE_DT, 1)
         took = time.perf_counter() - start
-        self.worst_step_s = max(self.worst_step_s, took)
-        if self._v3 and result[1]:  # terminateSimulation
+        if status > 1:
+            self._failed("doStep", status)
+        if took > self.worst_step_s:
+            self.worst_step_s = took
+        if self._v3 and self._v3_flags[1].value:  # terminateSimulation
             raise FmuError(f"{self.name}: doStep at t = {t:.2f} s asked to end the simulation")
         if self.budget_s is not None and took > self.budget_s:
             raise FmuError(
@@ -108,6 +153,12 @@ class FmuSlave:
             )
         self.k += 1
         return self.read()
+
+    def _failed(self, what: str, status: int) -> None:
+        label = STATUS[status] if 0 <= status < len(STATUS) else "illegal status"
+        raise FmuError(
+            f"{self.name}: {what} failed at t = {self.time_s:.2f} s: status {status} ({label})"
+        )
 
     def _check(self, values: Sequence[float], what: str) -> None:
         for (name, _), value in zip(

@@ -75,6 +75,7 @@ def build(
     *,
     fail_instantiate: bool = False,
     name: str | None = None,
+    resources: dict[str, bytes] | None = None,
 ) -> Path:
     """Compile ``body`` (defines ``model_init(Inst*)`` and ``model_step(Inst*, t, h)``) into
     ``dest/<name or identifier>.fmu``."""
@@ -96,4 +97,6 @@ def build(
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("modelDescription.xml", model_description(identifier, guid, variables))
         zf.write(so, f"binaries/linux64/{identifier}.so")
+        for file, data in (resources or {}).items():
+            zf.writestr(f"resources/{file}", data)
     return fmu

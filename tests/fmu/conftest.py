@@ -7,8 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from sim.cycles import load_cycle
 from sim.presets import load_preset
 from tests.fmu import models
+from tests.fmu.module_i_c import MODULE_I_MAPPING, module_i_fmu
 
 
 @dataclass(frozen=True)
@@ -22,6 +24,8 @@ class BuiltFmus:
     simple_mapping: Path
     no_instance: Path
     """Module II whose fmi2Instantiate fails."""
+    module_i_mapping: Path
+    """The project's Module I (on the WLTC class 3b cycle) as a C FMU."""
 
     def mapping(self, name: str, template: str, fmu: Path, extra: str = "") -> Path:
         """Another mapping file beside the FMUs (e.g. with fault parameters)."""
@@ -47,5 +51,10 @@ def fmus(tmp_path_factory: pytest.TempPathFactory) -> BuiltFmus:
         simple_mapping=models.write_mapping(d / "simple.toml", models.SIMPLE_MAPPING, simple),
         no_instance=models.module_ii_fmu(
             d, preset, fail_instantiate=True, name="XilModuleII-noinstance"
+        ),
+        module_i_mapping=models.write_mapping(
+            d / "module_i.toml",
+            MODULE_I_MAPPING,
+            module_i_fmu(d, preset, load_cycle("wltc-class3b")),
         ),
     )

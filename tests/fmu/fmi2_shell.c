@@ -9,7 +9,7 @@
 #include "fmi2Functions.h"
 #include "defs.h"
 
-typedef struct { double r[NV]; double t; } Inst;
+typedef struct { double r[NV]; double t; void* data; } Inst;
 #define R(name) (m->r[V_##name])
 #include "model.h"
 
@@ -26,9 +26,17 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     Inst* m = calloc(1, sizeof(Inst));
     static const double start[NV] = START;
     memcpy(m->r, start, sizeof start);
+#ifdef HAS_INSTANTIATE
+    if (!model_instantiate(m, res)) { free(m); return NULL; }
+#endif
     return m;
 }
-void fmi2FreeInstance(fmi2Component c) { free(c); }
+void fmi2FreeInstance(fmi2Component c) {
+#ifdef HAS_INSTANTIATE
+    model_free((Inst*)c);
+#endif
+    free(c);
+}
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1) {
     ((Inst*)c)->t = t0; return fmi2OK; }
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { return fmi2OK; }

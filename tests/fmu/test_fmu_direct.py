@@ -43,6 +43,18 @@ def test_module_ii_fmu_reproduces_the_builtin_a1_bit_for_bit(
     assert len(entry["sha256"]) == 64 and len(entry["mapping_sha256"]) == 64
 
 
+def test_both_modules_as_fmus_reproduce_the_builtin_a1_bit_for_bit(
+    tmp_path: Path, fmus: BuiltFmus, builtin: pd.DataFrame
+) -> None:
+    both = {"I": fmus.module_i_mapping, "II": fmus.module_ii_mapping}
+    run = load_run(a1(tmp_path, both))
+    got = run.signals
+    for column in builtin.columns:
+        np.testing.assert_array_equal(got[column].to_numpy(), builtin[column].to_numpy(), column)
+    assert run.meta["plan"]["fmus"]["I"]["missing_columns"] == []
+    assert run.meta["energy"] == {}  # an FMU has no energy integrals to report
+
+
 def test_drivetrain_fmu_reproduces_the_builtin_a1_bit_for_bit(
     tmp_path: Path, fmus: BuiltFmus, builtin: pd.DataFrame
 ) -> None:
