@@ -19,7 +19,6 @@ from fmu.model import Binding
 from sim.errors import FmuError
 from sim.units import EXCHANGE_DT
 
-
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 """FMI status codes; anything above warning ends the run."""
 
@@ -142,8 +141,7 @@ class FmuSlave:
         took = time.perf_counter() - start
         if status > 1:
             self._failed("doStep", status)
-        if took > self.worst_step_s:
-            self.worst_step_s = took
+        self.worst_step_s = max(self.worst_step_s, took)
         if self._v3 and self._v3_flags[1].value:  # terminateSimulation
             raise FmuError(f"{self.name}: doStep at t = {t:.2f} s asked to end the simulation")
         if self.budget_s is not None and took > self.budget_s:

@@ -70,8 +70,8 @@ def test_a_step_past_its_real_time_budget_aborts_the_run_with_its_data(
     req = RunRequest(
         config="A2", duration_s=3.0, mode="realtime", runs_dir=tmp_path, fmus={"II": hang}
     )
-    with pytest.raises(RunAbortedError, match=r"node II: FMU XilModuleII \(XilModuleII.fmu\): "
-                       r"doStep at t = 0.50 s took .* past its real-time budget of 10.0 ms"):  # fmt: skip
+    words = r"node II: FMU XilModuleII \(XilModuleII.fmu\): doStep at t = 0.50 s took .* past"
+    with pytest.raises(RunAbortedError, match=words + r" its real-time budget of 10.0 ms"):
         execute_run(req, None, None)
     run = load_run(next(tmp_path.iterdir()))
     assert run.status == "aborted" and 0 < len(run.signals) < 300
