@@ -128,7 +128,7 @@ class FmuSlave:
         """One exchange: inputs (``Binding.inputs`` order) held over [t, t + 10 ms]."""
         t = self.k * EXCHANGE_DT
         n = len(self._in)
-        self._in_vals[:] = inputs
+        self._in_vals[:] = list(inputs)
         args = (self._component, self._in_refs, n, self._in_vals)
         status = self._c_set(*args, n) if self._v3 else self._c_set(*args)
         if status > 1:

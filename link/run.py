@@ -28,7 +28,7 @@ from link.record.observer import (
 )
 from link.record.runjson import base_meta
 from link.runs.finish import finish_run
-from sim.errors import BenchError, ConfigError
+from sim.errors import BenchError, ConfigError, FmuError
 from store import RunMeta, RunWriter, new_run_id
 from store.journal import Journal
 
@@ -80,6 +80,12 @@ def execute_run(
         raise ConfigError(f"configuration {cfg.name}: unknown coupling {cfg.coupling!r}")
     from link.runs.direct_run import direct_sites, run_direct_plan
 
+    run_here = run_direct_plan
+    if plan.fmus:  # FMU modules: their steppers in this process
+        from link.runs.direct_fmu import run_direct_fmu
+
+        run_here = run_direct_fmu
+
     writer = RunWriter(request.runs_dir, plan.run_id)
     meta = base_meta(resolved)
     meta.plan = plan.summary()
@@ -91,9 +97,9 @@ def execute_run(
     )
     try:
         try:
-            outcome = run_direct_plan(plan, observer, stop, journal)
-        except BenchError:
-            # The software bench did not start (accelerated B1): nothing was run, nothing kept.
+            outcome = run_here(plan, observer, stop, journal)
+        except (BenchError, FmuError):
+            # The software bench or an FMU did not start: nothing was run, nothing kept.
             observer.on_finish("failed", None)
             writer.discard()
             raise

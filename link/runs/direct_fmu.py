@@ -30,7 +30,7 @@ from store.journal import Journal
 
 
 def run_direct_fmu(
-    plan: RunPlan, observer: RunObserver, stop: threading.Event, journal: Journal | None
+    plan: RunPlan, observer: RunObserver, stop: threading.Event, journal: Journal | None = None
 ) -> RunOutcome:
     m1 = build_stepper(Role.I, plan)
     try:

@@ -50,10 +50,7 @@ def run_direct_plan(
 ) -> RunOutcome:
     if plan.drivetrain == "bench":
         return _run_with_bench(plan, observer, stop, journal)
-    if plan.fmus:
-        from link.runs.direct_fmu import run_direct_fmu
 
-        return run_direct_fmu(plan, observer, stop, journal)
     return _run(plan, observer, stop, journal)
 
 

@@ -125,6 +125,7 @@ def test_an_fmu_that_cannot_be_instantiated_is_one_line(tmp_path: Path, fmus: Bu
     req = RunRequest(config="A1", duration_s=1.0, runs_dir=tmp_path, fmus={"II": mapping})
     with pytest.raises(XilbenchError, match=r"XilModuleII-noinstance.fmu\): instantiate failed"):
         execute_run(req, None, None)
+    assert list(tmp_path.iterdir()) == []  # nothing ran, nothing half-written is left
 
 
 def test_fuzzed_model_descriptions_give_one_line_or_an_fmu(tmp_path: Path, fmus: BuiltFmus) -> None:
