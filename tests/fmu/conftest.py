@@ -26,6 +26,8 @@ class BuiltFmus:
     """Module II whose fmi2Instantiate fails."""
     module_i_mapping: Path
     """The project's Module I (on the WLTC class 3b cycle) as a C FMU."""
+    simple3_mapping: Path
+    """The simple vehicle as an FMI 3.0 FMU."""
 
     def mapping(self, name: str, template: str, fmu: Path, extra: str = "") -> Path:
         """Another mapping file beside the FMUs (e.g. with fault parameters)."""
@@ -56,5 +58,10 @@ def fmus(tmp_path_factory: pytest.TempPathFactory) -> BuiltFmus:
             d / "module_i.toml",
             MODULE_I_MAPPING,
             module_i_fmu(d, preset, load_cycle("wltc-class3b")),
+        ),
+        simple3_mapping=models.write_mapping(
+            d / "simple3.toml",
+            models.SIMPLE_MAPPING,
+            models.simple_vehicle_fmu(d, fmi3=True, name="SimpleVehicle3"),
         ),
     )

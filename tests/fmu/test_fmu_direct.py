@@ -88,3 +88,11 @@ def test_a_vehicle_not_ours_runs_as_module_ii_and_follows_the_cycle(
         assert s[column].isna().all()
     # Not our vehicle: close to the built-in's speed trace, not equal.
     assert not np.array_equal(v, builtin["vehicle_speed_mps"].to_numpy())
+
+
+def test_an_fmi3_fmu_runs_as_its_fmi2_twin(tmp_path: Path, fmus: BuiltFmus) -> None:
+    two = load_run(a1(tmp_path / "2", {"II": fmus.simple_mapping}, duration=20.0))
+    three = load_run(a1(tmp_path / "3", {"II": fmus.simple3_mapping}, duration=20.0))
+    entry = three.meta["plan"]["fmus"]["II"]
+    assert entry["fmi_version"] == "3.0" and entry["guid"].startswith("{")
+    pd.testing.assert_frame_equal(two.signals, three.signals)
