@@ -13,6 +13,7 @@ files into it (the console's Rerun recorder writes ``recording.rrd``) and must c
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 from host.private_tmp import refuse_if_unsafe
@@ -27,7 +28,7 @@ from link.record.observer import (
     StopRequest,
 )
 from link.record.runjson import base_meta
-from link.runs.finish import finish_run
+from link.runs.finish import RunOutcome, finish_run
 from sim.errors import BenchError, ConfigError, FmuError
 from store import RunMeta, RunWriter, new_run_id
 from store.journal import Journal
@@ -43,6 +44,13 @@ __all__ = [
     "StopRequest",
     "execute_run",
 ]
+
+
+def _direct_fmu() -> Callable[..., RunOutcome]:
+    """A1 with FMU modules: their steppers in this process (``link.runs.direct_fmu``)."""
+    from link.runs.direct_fmu import run_direct_fmu
+
+    return run_direct_fmu
 
 
 def execute_run(
@@ -80,11 +88,7 @@ def execute_run(
         raise ConfigError(f"configuration {cfg.name}: unknown coupling {cfg.coupling!r}")
     from link.runs.direct_run import direct_sites, run_direct_plan
 
-    run_here = run_direct_plan
-    if plan.fmus:  # FMU modules: their steppers in this process
-        from link.runs.direct_fmu import run_direct_fmu
-
-        run_here = run_direct_fmu
+    run_here = _direct_fmu() if plan.fmus else run_direct_plan
 
     writer = RunWriter(request.runs_dir, plan.run_id)
     meta = base_meta(resolved)
