@@ -75,3 +75,26 @@ def test_a_step_past_its_real_time_budget_aborts_the_run_with_its_data(
         execute_run(req, None, None)
     run = load_run(next(tmp_path.iterdir()))
     assert run.status == "aborted" and 0 < len(run.signals) < 300
+
+
+def test_an_fmu_module_i_drives_the_bench_and_its_fault_stops_it_safely(
+    tmp_path: Path, fmus: BuiltFmus
+) -> None:
+    from tests.fmu.module_i_c import MODULE_I_MAPPING
+
+    builtin = run(tmp_path, "B1", mode="accelerated")
+    fmu = run(tmp_path, "B1", {"I": fmus.module_i_mapping}, mode="accelerated")
+    assert fmu.status == builtin.status == "complete"
+    for signal in ("vehicle_speed_mps", "fc_power_w", "bench_drive_torque_nm"):
+        np.testing.assert_array_equal(fmu.signals[signal], builtin.signals[signal], signal)
+    assert builtin.signals["vehicle_speed_mps"].max() > 1.0
+    fault = fmus.mapping("fault_i.toml", MODULE_I_MAPPING, fmus.module_i_mapping.with_name(
+        "XilModuleI.fmu"), "[parameters]\nfault_mode = 1.0\nfault_t = 20.0\n")  # fmt: skip
+    req = RunRequest(config="B1", duration_s=DURATION, mode="accelerated",
+                     runs_dir=tmp_path / "fault", fmus={"I": fault})  # fmt: skip
+    with pytest.raises(RunAbortedError, match=r"node I: FMU XilModuleI .*doStep failed at t = 20"):
+        execute_run(req, None, None)
+    aborted = load_run(next((tmp_path / "fault").iterdir()))
+    assert aborted.status == "aborted" and 1500 < len(aborted.signals) <= 2000
+    bench = aborted.meta["bench"]
+    assert bench["safe_stops"] and bench["faults_seen"] == []  # zero torque, no bench fault
