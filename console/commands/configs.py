@@ -17,8 +17,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def main(args: argparse.Namespace) -> int:
     configs = load_configurations(args.file)
-    head = ("config", "location", "roundtrip delay", "operating environment", "runs here")
-    rows = []
+    head: tuple[str, ...] = ("config", "location", "roundtrip delay", "operating environment",
+                             "runs here")  # fmt: skip
+    rows: list[tuple[str, ...]] = []
     for cfg in configs.values():
         reason = runnable_reason(cfg)
         rows.append(
@@ -34,6 +35,12 @@ def main(args: argparse.Namespace) -> int:
                 else "yes",
             )
         )
+    if any(cfg.fmus for cfg in configs.values()):  # a user's file names FMUs: show them
+        head = (*head, "FMUs")
+        rows = [
+            (*row, " ".join(f"{role}={Path(path).name}" for role, path in cfg.fmus) or "-")
+            for row, cfg in zip(rows, configs.values(), strict=True)
+        ]
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
     for row in [head, *rows]:
         print("  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())

@@ -42,6 +42,10 @@ class TestConfiguration:
     """``model``: in-wheel motor model; ``bench``: MiniHiL over CAN."""
     criterion: str
     """The configuration this one is compared against (A1 or B1 in the paper)."""
+    fmus: tuple[tuple[str, str], ...] = ()
+    """FMUs by role (``I``, ``II``, ``drivetrain``) and their mapping files, as a user's
+    configurations file names them (``fmus = { II = "vehicle.toml" }``, relative to it);
+    ``xilbench run --fmu`` adds to or overrides them."""
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -49,9 +53,11 @@ class TestConfiguration:
 
 def _parse(source: str, table: dict[str, Any]) -> dict[str, TestConfiguration]:
     out: dict[str, TestConfiguration] = {}
-    for name, row in table.items():
-        if not isinstance(row, dict):
+    for name, given in table.items():
+        if not isinstance(given, dict):
             raise ConfigError(f"{source}: [{name}] must be a table")
+        row = dict(given)
+        fmus = _fmus(source, name, row.pop("fmus", {}))
         unknown = sorted(set(row) - set(_FIELDS))
         if unknown:
             raise ConfigError(f"{source}: [{name}] unknown key {unknown[0]!r}")
@@ -64,11 +70,27 @@ def _parse(source: str, table: dict[str, Any]) -> dict[str, TestConfiguration]:
                 raise ConfigError(
                     f"{source}: [{name}].{key} = {row[key]!r}, expected one of {_CHOICES[key]}"
                 )
-        out[name] = TestConfiguration(name=name, **row)
+        out[name] = TestConfiguration(name=name, **row, fmus=fmus)
     for cfg in out.values():
         if cfg.criterion not in out:
             raise ConfigError(f"{source}: [{cfg.name}].criterion {cfg.criterion!r} is not defined")
     return out
+
+
+def _fmus(source: str, name: str, value: object) -> tuple[tuple[str, str], ...]:
+    """A configuration's ``fmus``: role -> mapping file, resolved against its file's folder."""
+    if not isinstance(value, dict):
+        raise ConfigError(f"{source}: [{name}].fmus must be a table of ROLE = MAPPING.toml")
+    out = []
+    for role, path in value.items():
+        if role not in ("I", "II", "drivetrain"):
+            raise ConfigError(
+                f"{source}: [{name}].fmus: {str(role)[:20]!r} is not I, II or drivetrain"
+            )
+        if not isinstance(path, str) or not 0 < len(path) <= 4096 or "\0" in path:
+            raise ConfigError(f"{source}: [{name}].fmus.{role} must name a mapping file")
+        out.append((role, str(Path(source).parent / path)))
+    return tuple(out)
 
 
 def _read_toml(path: Path) -> dict[str, Any]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 from link.plan.configs import TestConfiguration, get_configuration
@@ -289,7 +290,8 @@ def resolve(request: RunRequest, make_run_id: Callable[[str], str]) -> ResolvedR
     n = n_exchanges(duration)
     from link.plan.fmus import resolve_fmus
 
-    fmus, mappings = resolve_fmus(request.fmus, cfg.drivetrain, nodes.model, cfg.name)
+    chosen = {**{role: Path(path) for role, path in cfg.fmus}, **request.fmus}
+    fmus, mappings = resolve_fmus(chosen, cfg.drivetrain, nodes.model, cfg.name)
     plan = RunPlan(
         run_id=make_run_id(cfg.name),
         mode=request.mode,
