@@ -256,6 +256,7 @@ def run_node(args: argparse.Namespace) -> int:
     """Serve ``args.runs`` runs; 0 if all completed, 3 if one was aborted."""
     if not args.listen and not args.connect:
         raise ConfigError("node: give --listen and/or --connect endpoints")
+    fmus = node_fmus(args.role, args.fmu)  # read and checked before anything comes up
     secret = read_secret_fd(args.secret_fd) if args.secret_fd is not None else None
     opts = node_session(args, secret)
     if opts.tls is not None:
@@ -278,7 +279,7 @@ def run_node(args: argparse.Namespace) -> int:
         opts,
         bench=bench,
         key=secret.key if secret is not None else None,
-        fmus=node_fmus(args.role, args.fmu),
+        fmus=fmus,
     )
     return node.serve(hello_timeout_s=args.wait, runs=args.runs)
 

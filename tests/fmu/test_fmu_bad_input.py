@@ -162,3 +162,15 @@ def test_fuzzed_model_descriptions_give_one_line_or_an_fmu(tmp_path: Path, fmus:
     (tmp_path / "big.fmu").write_bytes(big.getvalue())
     with pytest.raises(FmuError, match=r"big.fmu: modelDescription.xml is 17,825,792 bytes"):
         read_fmu(tmp_path / "big.fmu")
+
+
+def test_bad_fmu_options_on_the_command_line_are_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    runs = ["--runs-dir", str(tmp_path)]
+    assert "expected ROLE=MAPPING.toml" in one_line(capsys, ["run", "A1", "--fmu", "III=x", *runs])
+    err = one_line(capsys, ["run", "A1", "--fmu", f"II={tmp_path / 'none.toml'}", *runs])
+    assert "none.toml: cannot read FMU mapping" in err
+    node = ["node", "II", "--listen", "tcp/127.0.0.1:1"]
+    assert "--fmu I belongs to another node" in one_line(capsys, [*node, "--fmu", "I=x.toml"])
+    assert list(tmp_path.iterdir()) == []
