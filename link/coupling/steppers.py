@@ -172,7 +172,7 @@ def build_stepper(
         )
     from sim.modules import ModelDrivetrain
 
-    if warmup and plan.drivetrain == "bench":
+    if warmup and (plan.drivetrain == "bench" or "drivetrain" in plan.fmu_mappings):
         # A bench's exchanges take ModuleII's path for a drivetrain that is not the model,
         # through other compiled kernels: the warm-up drives the model that way, or the run's
         # first exchange loads them (it held node II 0.4 s, 40 exchanges late, in real time).
