@@ -40,6 +40,10 @@ def test_a2_with_the_module_ii_fmu_matches_a2_builtin(tmp_path: Path, fmus: Buil
     assert fmu.meta["plan"]["fmus"]["II"]["name"] == "XilModuleII"
     levels = [compare_runs([r], base).levels() for r in (builtin, fmu)]
     assert levels[0] == levels[1]
+    # The drivetrain FMU on node II: the same arithmetic, the same run to the last bit.
+    drive = run(tmp_path, "A2", {"drivetrain": fmus.drivetrain_mapping})
+    for signal in DEFAULT_SIGNALS:
+        np.testing.assert_array_equal(drive.signals[signal], builtin.signals[signal], signal)
 
 
 def test_a_vehicle_not_ours_as_node_ii_lags_its_own_a1_run(tmp_path: Path, fmus: BuiltFmus) -> None:
