@@ -50,7 +50,6 @@ def run_direct_plan(
 ) -> RunOutcome:
     if plan.drivetrain == "bench":
         return _run_with_bench(plan, observer, stop, journal)
-
     return _run(plan, observer, stop, journal)
 
 
