@@ -46,8 +46,10 @@ def missing_columns(binding: Binding) -> list[str]:
 class FmuDrivetrain:
     """The in-wheel motors as an FMU (implements ``sim.coupling.Drivetrain``)."""
 
-    def __init__(self, binding: Binding, *, budget_s: float | None = None) -> None:
-        self.slave = FmuSlave(binding, "drivetrain", budget_s=budget_s)
+    def __init__(
+        self, binding: Binding, *, budget_s: float | None = None, hang_s: float | None = None
+    ) -> None:
+        self.slave = FmuSlave(binding, "drivetrain", budget_s=budget_s, hang_s=hang_s)
         self._inputs = [name for name, _ in binding.inputs]
 
     def exchange(self, command: DrivetrainCommand) -> DrivetrainState:
@@ -63,10 +65,12 @@ class FmuDrivetrain:
 class FmuModule:
     """Module I or Module II as an FMU (a node's stepper)."""
 
-    def __init__(self, binding: Binding, *, budget_s: float | None = None) -> None:
+    def __init__(
+        self, binding: Binding, *, budget_s: float | None = None, hang_s: float | None = None
+    ) -> None:
         self.binding = binding
         self.role = binding.role
-        self.slave = FmuSlave(binding, f"module{binding.role}", budget_s=budget_s)
+        self.slave = FmuSlave(binding, f"module{binding.role}", budget_s=budget_s, hang_s=hang_s)
         own = module_columns(self.role)
         record = tuple(c for c, _ in binding.record)
         self.columns: tuple[str, ...] = (*own, *record)

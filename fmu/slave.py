@@ -9,8 +9,11 @@ integer exchange count, never a running sum.
 from __future__ import annotations
 
 import math
+import os
 import shutil
+import sys
 import tempfile
+import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -26,7 +29,14 @@ STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 class FmuSlave:
     """An instantiated, initialised co-simulation FMU (FMI 2.0 or 3.0)."""
 
-    def __init__(self, binding: Binding, instance: str, *, budget_s: float | None = None) -> None:
+    def __init__(
+        self,
+        binding: Binding,
+        instance: str,
+        *,
+        budget_s: float | None = None,
+        hang_s: float | None = None,
+    ) -> None:
         self.binding = binding
         self.name = f"FMU {binding.info.model_name} ({binding.info.path.name})"
         self.k = 0
@@ -38,11 +48,31 @@ class FmuSlave:
         self._in = [vr for _, vr in binding.inputs]
         self._out = [vr for _, vr in (*binding.outputs, *binding.signals, *binding.record)]
         self._closed = False
+        self._in_call: tuple[str, float] | None = None
+        """The call under way and when it began (for the watchdog)."""
         try:
             self._open(instance)
         except BaseException:
             self.close()
             raise
+        if hang_s is not None:
+            threading.Thread(target=self._watch, args=(hang_s,), daemon=True).start()
+
+    def _watch(self, hang_s: float) -> None:
+        """A call that has not returned after ``hang_s`` is hung: native code cannot be
+        interrupted, so the process says so in one line and ends (a node: its controller
+        aborts the run with that line, data kept, and the peer's bench goes to zero)."""
+        while not self._closed:
+            time.sleep(min(0.1, hang_s / 10))
+            call = self._in_call
+            if call is not None and time.perf_counter() - call[1] > hang_s:
+                what, _ = call
+                sys.stderr.write(
+                    f"{self.name}: {what} at t = {self.time_s:.2f} s has not returned after "
+                    f"{hang_s:g} s (hung); this process ends\n"
+                )
+                sys.stderr.flush()
+                os._exit(3)
 
     def _open(self, instance: str) -> None:
         from fmpy import extract
@@ -134,10 +164,12 @@ class FmuSlave:
         if status > 1:
             self._failed("set inputs", status)
         start = time.perf_counter()
+        self._in_call = ("doStep", start)
         if self._v3:
             status = self._c_step(self._component, t, EXCHANGE_DT, True, *self._v3_args)
         else:
             status = self._c_step(self._component, t, EXCHANGE_DT, 1)
+        self._in_call = None
         took = time.perf_counter() - start
         if status > 1:
             self._failed("doStep", status)

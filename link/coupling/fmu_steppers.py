@@ -76,18 +76,28 @@ def budget(plan: RunPlan, binding: Any) -> float | None:
     return binding.mapping.step_budget_s or EXCHANGE_DT
 
 
-def fmu_stepper(role: Role, plan: RunPlan, module_ii: Callable[..., Stepper]) -> Stepper | None:
+def hang_limit(plan: RunPlan, binding: Any) -> float:
+    """How long one FMU call may take before the node calls it hung and ends: ten real-time
+    budgets (at least 1 s), or in virtual time the plan's peer timeout."""
+    step = budget(plan, binding)
+    return max(1.0, 10 * step) if step is not None else plan.peer_timeout_s
+
+
+def fmu_stepper(
+    role: Role, plan: RunPlan, module_ii: Callable[..., Stepper], *, watchdog: bool = True
+) -> Stepper | None:
     """The FMU stepper of ``role`` if this site runs one, else None; ``module_ii(plan,
-    drivetrain)`` builds Module II on the FMU drivetrain."""
+    drivetrain)`` builds Module II on the FMU drivetrain. ``watchdog``: a node's FMU ends its
+    process when a call hangs (``fmu.slave.FmuSlave``); not in A1's one process, which holds
+    the run folder."""
     from fmu.roles import FmuDrivetrain, FmuModule
 
-    if role == Role.I and "I" in plan.fmu_mappings:
-        b = fmu_binding(plan, "I")
-        return Aborting(FmuModule(b, budget_s=budget(plan, b)))
-    if role == Role.II and "II" in plan.fmu_mappings:
-        b = fmu_binding(plan, "II")
-        return Aborting(FmuModule(b, budget_s=budget(plan, b)))
-    if role == Role.II and "drivetrain" in plan.fmu_mappings:
-        b = fmu_binding(plan, "drivetrain")
-        return Aborting(module_ii(plan, FmuDrivetrain(b, budget_s=budget(plan, b))))
-    return None
+    fmu_role = {Role.I: ("I",), Role.II: ("II", "drivetrain")}[role]
+    chosen = next((r for r in fmu_role if r in plan.fmu_mappings), None)
+    if chosen is None:
+        return None
+    b = fmu_binding(plan, chosen)
+    limits = {"budget_s": budget(plan, b), "hang_s": hang_limit(plan, b) if watchdog else None}
+    if chosen == "drivetrain":
+        return Aborting(module_ii(plan, FmuDrivetrain(b, **limits)))
+    return Aborting(FmuModule(b, **limits))

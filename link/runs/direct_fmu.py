@@ -15,7 +15,9 @@ import time
 import numpy as np
 import pandas as pd
 
-from link.coupling.steppers import build_stepper
+from link.coupling.fmu_steppers import fmu_stepper
+from link.coupling.steppers import ModuleIIStepper, build_stepper
+from link.coupling.stepping import Stepper
 from link.plan.runplan import RunPlan
 from link.protocol.wire import Role
 from link.record.observer import BATCH_SAMPLES, RunObserver, SampleBatch
@@ -32,9 +34,9 @@ from store.journal import Journal
 def run_direct_fmu(
     plan: RunPlan, observer: RunObserver, stop: threading.Event, journal: Journal | None = None
 ) -> RunOutcome:
-    m1 = build_stepper(Role.I, plan)
+    m1 = _stepper(Role.I, plan)
     try:
-        m2 = build_stepper(Role.II, plan)
+        m2 = _stepper(Role.II, plan)
     except BaseException:
         m1.close()
         raise
@@ -73,6 +75,12 @@ def run_direct_fmu(
         wall_s=time.monotonic() - wall0,
         meta={"energy": _energy(m1, m2)},
     )
+
+
+def _stepper(role: Role, plan: RunPlan) -> Stepper:
+    """The module of ``role``: its FMU (no watchdog: this process holds the run folder; a
+    call that never returns is the operator's to end), or the built-in model."""
+    return fmu_stepper(role, plan, ModuleIIStepper, watchdog=False) or build_stepper(role, plan)
 
 
 def _row(

@@ -102,3 +102,24 @@ def test_an_fmu_module_i_drives_the_bench_and_its_fault_stops_it_safely(
     assert aborted.status == "aborted" and 1500 < len(aborted.signals) <= 2000
     bench = aborted.meta["bench"]
     assert bench["safe_stops"] and bench["faults_seen"] == []  # zero torque, no bench fault
+
+
+def test_an_fmu_call_that_never_returns_ends_its_node_and_the_run(
+    tmp_path: Path, fmus: BuiltFmus
+) -> None:
+    from tests.fmu import models
+
+    hang = fmus.mapping(
+        "forever.toml",
+        models.MODULE_II_MAPPING,
+        fmus.module_ii,
+        "[parameters]\nfault_mode = 5.0\nfault_t = 1.0\n",  # doStep sleeps an hour from 1 s
+    )
+    req = RunRequest(
+        config="A2", duration_s=6.0, mode="realtime", runs_dir=tmp_path, fmus={"II": hang}
+    )
+    words = r"lost node II .*XilModuleII.fmu\): doStep at t = 1.00 s has not returned after 1 s"
+    with pytest.raises(RunAbortedError, match=words):
+        execute_run(req, None, None)
+    run = load_run(next(tmp_path.iterdir()))
+    assert run.status == "aborted" and 100 <= len(run.signals) < 601  # ended early, data kept
