@@ -29,9 +29,14 @@ class BuiltFmus:
     simple3_mapping: Path
     """The simple vehicle as an FMI 3.0 FMU."""
 
-    def mapping(self, name: str, template: str, fmu: Path, extra: str = "") -> Path:
-        """Another mapping file beside the FMUs (e.g. with fault parameters)."""
-        return models.write_mapping(self.folder / name, template, fmu, extra)
+    def mapping(
+        self, name: str, template: str, fmu: Path, extra: str = "", budget: str = ""
+    ) -> Path:
+        """Another mapping file beside the FMUs (e.g. with fault parameters); ``budget``: a
+        top-level line such as ``step_budget_s = 0.03``."""
+        path = models.write_mapping(self.folder / name, template, fmu, extra)
+        path.write_text(budget + path.read_text(encoding="utf-8"), encoding="utf-8")
+        return path
 
 
 @pytest.fixture(scope="session")

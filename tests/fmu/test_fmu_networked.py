@@ -60,6 +60,11 @@ def test_a_vehicle_not_ours_as_node_ii_lags_its_own_a1_run(tmp_path: Path, fmus:
     assert a2.signals["motor_torque_nm"].isna().all()  # the mapping cannot provide it
 
 
+REALTIME = pytest.mark.xdist_group("realtime_bench")  # one real-time run at a time, as the bench's
+SLACK = "step_budget_s = 0.03\n"  # a loaded host's stall is no fault; the 50 ms sleep is
+
+
+@REALTIME
 def test_a_step_past_its_real_time_budget_aborts_the_run_with_its_data(
     tmp_path: Path, fmus: BuiltFmus
 ) -> None:
@@ -70,12 +75,13 @@ def test_a_step_past_its_real_time_budget_aborts_the_run_with_its_data(
         models.MODULE_II_MAPPING,
         fmus.module_ii,
         "[parameters]\nfault_mode = 3.0\nfault_t = 0.5\n",  # doStep sleeps 50 ms from 0.5 s
+        budget=SLACK,
     )
     req = RunRequest(
         config="A2", duration_s=3.0, mode="realtime", runs_dir=tmp_path, fmus={"II": hang}
     )
     words = r"node II: FMU XilModuleII \(XilModuleII.fmu\): doStep at t = 0.50 s took .* past"
-    with pytest.raises(RunAbortedError, match=words + r" its real-time budget of 10.0 ms"):
+    with pytest.raises(RunAbortedError, match=words + r" its real-time budget of 30.0 ms"):
         execute_run(req, None, None)
     run = load_run(next(tmp_path.iterdir()))
     assert run.status == "aborted" and 0 < len(run.signals) < 300
@@ -104,6 +110,7 @@ def test_an_fmu_module_i_drives_the_bench_and_its_fault_stops_it_safely(
     assert bench["safe_stops"] and bench["faults_seen"] == []  # zero torque, no bench fault
 
 
+@REALTIME
 def test_an_fmu_call_that_never_returns_ends_its_node_and_the_run(
     tmp_path: Path, fmus: BuiltFmus
 ) -> None:
@@ -114,6 +121,7 @@ def test_an_fmu_call_that_never_returns_ends_its_node_and_the_run(
         models.MODULE_II_MAPPING,
         fmus.module_ii,
         "[parameters]\nfault_mode = 5.0\nfault_t = 1.0\n",  # doStep sleeps an hour from 1 s
+        budget=SLACK,
     )
     req = RunRequest(
         config="A2", duration_s=6.0, mode="realtime", runs_dir=tmp_path, fmus={"II": hang}
