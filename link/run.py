@@ -13,6 +13,7 @@ files into it (the console's Rerun recorder writes ``recording.rrd``) and must c
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 from host.private_tmp import refuse_if_unsafe
@@ -27,8 +28,8 @@ from link.record.observer import (
     StopRequest,
 )
 from link.record.runjson import base_meta
-from link.runs.finish import finish_run
-from sim.errors import BenchError, ConfigError
+from link.runs.finish import RunOutcome, finish_run
+from sim.errors import BenchError, ConfigError, FmuError
 from store import RunMeta, RunWriter, new_run_id
 from store.journal import Journal
 
@@ -43,6 +44,13 @@ __all__ = [
     "StopRequest",
     "execute_run",
 ]
+
+
+def _direct_fmu() -> Callable[..., RunOutcome]:
+    """A1 with FMU modules: their steppers in this process (``link.runs.direct_fmu``)."""
+    from link.runs.direct_fmu import run_direct_fmu
+
+    return run_direct_fmu
 
 
 def execute_run(
@@ -80,6 +88,8 @@ def execute_run(
         raise ConfigError(f"configuration {cfg.name}: unknown coupling {cfg.coupling!r}")
     from link.runs.direct_run import direct_sites, run_direct_plan
 
+    run_here = _direct_fmu() if plan.fmus else run_direct_plan
+
     writer = RunWriter(request.runs_dir, plan.run_id)
     meta = base_meta(resolved)
     meta.plan = plan.summary()
@@ -91,9 +101,9 @@ def execute_run(
     )
     try:
         try:
-            outcome = run_direct_plan(plan, observer, stop, journal)
-        except BenchError:
-            # The software bench did not start (accelerated B1): nothing was run, nothing kept.
+            outcome = run_here(plan, observer, stop, journal)
+        except (BenchError, FmuError):
+            # The software bench or an FMU did not start: nothing was run, nothing kept.
             observer.on_finish("failed", None)
             writer.discard()
             raise

@@ -149,6 +149,11 @@ def build_stepper(
         from link.coupling.toy import ToyI, ToyII
 
         return ToyI() if role == Role.I else ToyII()
+    if plan.fmu_mappings and not warmup:
+        from link.coupling.fmu_steppers import fmu_stepper
+
+        if (fmu := fmu_stepper(role, plan, ModuleIIStepper)) is not None:
+            return fmu
     if role == Role.I:
         return ModuleIStepper(plan)
     if plan.drivetrain == "bench" and not warmup:
@@ -167,7 +172,7 @@ def build_stepper(
         )
     from sim.modules import ModelDrivetrain
 
-    if warmup and plan.drivetrain == "bench":
+    if warmup and (plan.drivetrain == "bench" or "drivetrain" in plan.fmu_mappings):
         # A bench's exchanges take ModuleII's path for a drivetrain that is not the model,
         # through other compiled kernels: the warm-up drives the model that way, or the run's
         # first exchange loads them (it held node II 0.4 s, 40 exchanges late, in real time).

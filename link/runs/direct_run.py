@@ -40,6 +40,7 @@ def runs_in_one_process(plan: RunPlan, options: dict[str, str]) -> bool:
         and plan.link == "none"
         and plan.model == "fcev"
         and plan.can is None
+        and not plan.fmus  # an FMU Module I against the bench goes over the nodes
         and not set(PLACEMENT_OPTIONS) & set(options)
     )
 
