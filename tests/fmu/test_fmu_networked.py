@@ -60,7 +60,7 @@ def test_a_vehicle_not_ours_as_node_ii_lags_its_own_a1_run(tmp_path: Path, fmus:
     assert a2.signals["motor_torque_nm"].isna().all()  # the mapping cannot provide it
 
 
-REALTIME = pytest.mark.xdist_group("realtime_bench")  # one real-time run at a time, as the bench's
+REALTIME = pytest.mark.wallclock  # the host to itself, as the bench's (tests/wallclock.py)
 SLACK = "step_budget_s = 0.03\n"  # a loaded host's stall is no fault; the 50 ms sleep is
 
 
