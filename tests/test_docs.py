@@ -167,7 +167,7 @@ def test_the_history_check_catches_history() -> None:
     assert REVISION.search("against d4789ba") and not REVISION.search("180001 rows, 0x100")
 
 
-PACKAGES = ("sim", "host", "store", "hw", "link", "analysis", "console")
+PACKAGES = ("sim", "host", "store", "hw", "fmu", "link", "analysis", "console")
 SOURCE_PATH = re.compile(rf"`((?:{'|'.join(PACKAGES)})/[\w/]+\.(?:py|toml|dbc))`")
 DOTTED = re.compile(rf"`((?:{'|'.join(PACKAGES)})\.[a-z_]\w*\.[a-z_]\w*)")
 
