@@ -29,6 +29,7 @@ from typing import TypeVar
 
 import numpy as np
 
+from analysis.decision import MIN_EPISODES
 from analysis.intervals import deviation_intervals
 
 DELAY_SAMPLES = 40
@@ -118,21 +119,24 @@ def calibrate(
         dfs.append(null.df)
         add("null_mean_reject", null.mean_p < alpha)
         add("null_mean_exact", np.abs(null.mean) > exact_cv)
-        add("null_high", null.rms_high < sigma)
-        add("null_low", null.rms_low > sigma)
+        # MIDDLE for too few independent episodes is never an error (as ``decide`` rules).
+        ok = null.episodes >= MIN_EPISODES
+        add("null_high", ok & (null.rms_high < sigma))
+        add("null_low", ok & (null.rms_low > sigma))
         add("null_sd_below", null.sd_high < sigma)
         add("null_sd_above", null.sd_low > sigma)
         if shift:
             shifted = deviation_intervals(x[:, :n] + SHIFT * sigma - b[:, :n], alpha)
             add("shift_mean_reject", shifted.mean_p < alpha)
-            add("shift_low", shifted.rms_low > sigma)
+            add("shift_low", (shifted.episodes >= MIN_EPISODES) & (shifted.rms_low > sigma))
         # run(t) = baseline(t − L): the run's samples are the baseline's, L samples later.
         base = b[:, DELAY_SAMPLES:]
         late = b[:, :n]
         delayed = deviation_intervals(late - base, alpha)
         add("delay_mean_reject", delayed.mean_p < alpha)
-        add("delay_low", delayed.rms_low > delay_rms / MARGIN)
-        add("delay_high", delayed.rms_high < delay_rms * MARGIN)
+        ok = delayed.episodes >= MIN_EPISODES
+        add("delay_low", ok & (delayed.rms_low > delay_rms / MARGIN))
+        add("delay_high", ok & (delayed.rms_high < delay_rms * MARGIN))
         done += rows
     rates = {k: v / pairs for k, v in counts.items()}
     rates.setdefault("shift_mean_reject", float("nan"))
@@ -250,11 +254,14 @@ def calibrate_floor(
         del rep
         for name, run in (("boundary", x + shift), ("twin", x)):
             iv = deviation_intervals(run - b, alpha)
-            *_, (low, high) = excess_bounds(iv.ms, iv.ms_se, iv.df, repeat_ms, alpha)
-            counts[f"{name}_high"] += float(np.sum(high < shift))
-            counts[f"{name}_low"] += float(np.sum(low > shift))
+            *_, (low, high) = excess_bounds(
+                iv.ms, iv.ms_se, iv.ms_df, iv.episodes, repeat_ms, alpha
+            )
+            ok = iv.episodes >= MIN_EPISODES
+            counts[f"{name}_high"] += float(np.sum(ok & (high < shift)))
+            counts[f"{name}_low"] += float(np.sum(ok & (low > shift)))
             if name == "twin":
-                counts["twin_high_without_floor"] += float(np.sum(iv.rms_high < shift))
+                counts["twin_high_without_floor"] += float(np.sum(ok & (iv.rms_high < shift)))
         done += rows
     return FloorRates(
         phi=phi, n=n, pairs=pairs, alpha=alpha, repeats=repeats,

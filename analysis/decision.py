@@ -13,6 +13,10 @@ LEVEL_RANK: dict[Level, float] = {"low": 0.0, "middle": 1.0, "high": 2.0}
 
 MIN_FLOOR_REPEATS = 3
 """Repeated baseline runs needed before their run-to-run deviation (the noise floor) is used."""
+MIN_EPISODES = 10.0
+"""Fewer effective independent episodes than this in the deviation's mean square (2 RMS⁴ /
+Var(RMS²): a few bursts, or a trace slow for its length): the level is MIDDLE, whatever the
+interval, because the interval's stated error rate no longer holds (``analysis.intervals``)."""
 
 
 def decision_rule(alpha: float) -> str:
@@ -22,8 +26,11 @@ def decision_rule(alpha: float) -> str:
         "Per signal and configuration, on the deviation trace d = run − baseline, with τ the "
         "signal's tolerance (its value and source are printed beside each level): the "
         f"quantity judged is the RMS of d; its {pct} % interval is autocorrelation-robust "
-        "(long-run variance by equal-weighted cosines, number of cosines ν from an AR(1) "
-        "plug-in; score-type bounds for the mean square). HIGH if the interval's upper bound is "
+        "(long-run variance of d² by equal-weighted cosines, their number ν from the memory "
+        "scale of d² itself (Politis–White), at most 16; bounds on the cube-root scale of the "
+        "mean square, for its right skew). With fewer than "
+        f"{MIN_EPISODES:.0f} effective independent episodes in the mean square the level is "
+        "MIDDLE (too few independent episodes). Otherwise HIGH if the interval's upper bound is "
         f"below τ (shown within τ: P(HIGH | RMS ≥ τ) ≤ {alpha:g}); LOW if its lower bound is "
         f"above τ (shown to exceed τ: P(LOW | RMS ≤ τ) ≤ {alpha:g}); MIDDLE otherwise, and the "
         "report says which bound is missing. Where the baseline's configuration was repeated "
@@ -66,11 +73,21 @@ def decide(
     df: float,
     alpha: float,
     unit: str,
+    episodes: float = float("inf"),
 ) -> LevelDecision:
-    """HIGH / LOW when the interval lies wholly below / above τ, MIDDLE otherwise."""
+    """HIGH / LOW when the interval lies wholly below / above τ, MIDDLE otherwise or when the
+    mean square rests on fewer than ``MIN_EPISODES`` effective independent episodes."""
     pct = f"{100 * (1 - 2 * alpha):.0f} %"
     interval = f"{quantity} {estimate:.4g} {unit}, {pct} CI [{low:.4g}, {high:.4g}]"
     tau = f"τ = {tol:g} {unit}"
+    if episodes < MIN_EPISODES:
+        return LevelDecision(
+            "middle", quantity, estimate, low, high, tol, tol_source, df,
+            f"{interval}: too few independent episodes ({episodes:.1f} < {MIN_EPISODES:.0f}) "
+            "for a verdict at its stated error rate",
+            f"the deviation's mean square rests on {episodes:.1f} effective independent "
+            "episodes: a longer run or more runs give more",
+        )  # fmt: skip
     if high < tol:
         return LevelDecision(
             "high", quantity, estimate, low, high, tol, tol_source, df,

@@ -8,19 +8,29 @@ the equal-weighted cosine estimator (EWC; Müller 2007, Lazarus, Lewis, Stock & 
 
     Λ_j = √(2/n) Σ_t y_t cos(π j (t − ½) / n),  j = 1..ν,      Ω̂ = (1/ν) Σ_j Λ_j²,
 
-under which √n (ȳ − μ) / √Ω̂ is Student t with ν degrees of freedom (fixed-ν asymptotics). The
-bandwidth ν is data-driven, an AR(1) plug-in in the spirit of Andrews (1991): an AR(1) fitted
-to d gives the spectrum's curvature at zero, and ν is the largest number of cosines whose
-bias on Ω stays within ``BIAS_MAX`` (few cosines for a slow trace, up to 0.4 n^⅔ for a fast
-one). For the mean, that bias is then removed rather than tolerated: Ω̂ is divided by its
-expectation relative to Ω under the same AR(1) (``plugin_bias``, at most ``BIAS_MAX``).
-The mean square (RMS²) is a positive, right-skewed average; its interval is the score-type
-one (the standard error in units of the hypothesised value), and its variance the larger of
-the EWC estimate on d² and Bartlett's Gaussian form (2/n) Σ_h γ_h² from the whole periodogram
-of d: with few cosines the EWC estimate shrinks together with RMS² in a quiet
-stretch, which alone makes "shown within τ" too easy (8 % instead of 5 % at φ = 0.999). The
-deviation SD's interval is the projection of the RMS and mean intervals (each at α/2):
-σ² = RMS² − mean². The error rates are measured in ``analysis.calibration``.
+under which √n (ȳ − μ) / √Ω̂ is Student t with ν degrees of freedom (fixed-ν asymptotics).
+
+*The mean.* ν is an AR(1) plug-in in the spirit of Andrews (1991): an AR(1) fitted to d gives
+the spectrum's curvature at zero, and ν is the largest number of cosines whose bias on Ω stays
+within ``BIAS_MAX``; that bias is then removed (``plugin_bias``, at most ``BIAS_MAX``).
+
+*The mean square (RMS², what the level judges).* A deviation a delay makes comes in bursts,
+and the lag-1 autocorrelation of d says nothing about how slowly the level of d² changes (a
+smooth 100 Hz trace has ρ̂₁ ≈ 1 whatever its memory). So ν is chosen for d² itself: its memory
+scale L = Ĝ/Ω̂ from the Politis–White automatic block-length estimator run on d²
+(``analysis.bandwidth``, the estimator of ``arch.bootstrap.optimal_block_length``), and ν the
+most cosines whose bias stays within ``MS_BIAS_MAX`` at that scale, at most ``NU_CAP``. The
+variance is the larger of the EWC estimate on d² and, as a guard for slow Gaussian-like
+traces, Bartlett's form (2/n) Σ_h γ_h² from the whole periodogram of d. Its information is
+stated as the effective number of independent episodes k = 2 RMS⁴ / Var(RMS²) (the χ² degrees
+of freedom of a mean square of that variance: n for white noise, about the number of bursts
+for a gated trace); below ``decision.MIN_EPISODES`` the level is MIDDLE. The bounds respect a
+mean square's right skew: on the cube-root scale (Wilson–Hilferty), (ms/μ)^⅓ within
+1 − q ± t_ν √q with q = 2/(9k). The noise-floor rule combines this skewed interval with the
+repeats' between-run interval by MOVER (``excess_bounds``). The deviation SD's interval is the
+projection of the RMS and mean intervals (each at α/2): σ² = RMS² − mean². The error rates
+are measured in ``analysis.calibration`` (AR(1) pairs) and ``analysis.calibration_family``
+(bursty, resonant, oscillating, long-memory and smooth traces).
 
 Every function works on the last axis and broadcasts over the leading ones, so the
 calibration (``analysis.calibration``) runs the very code a comparison runs, on many seeded
@@ -34,10 +44,21 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
+from analysis.bandwidth import block_length
 from analysis.fourier import cosine_coefficients, sum_squared_autocovariances
 
 BIAS_MAX = 0.02
-"""Largest relative bias of Ω̂ the plug-in bandwidth accepts (AR(1) approximation)."""
+"""Largest relative bias of Ω̂ the bandwidth rules accept."""
+MS_BIAS_MAX = 0.005
+"""The bias bound for the cosines of d²: tighter than the mean's, since the memory scale of a
+slow d² comes out short (the sample autocorrelation of a persistent series falls early), and
+with 2 % the rule took twice the cosines an AR(1) of φ = 0.999 allows (HIGH 8.5 %)."""
+NU_CAP = 16
+"""At most this many cosines of d²: beyond the spectral shapes a memory scale describes (a
+ringing or a long-memory d²), more cosines bias Ω̂ low, and past ~16 the t quantile gains
+nothing (t₁₆ is 6 % above the normal's)."""
+M_MAX_DIVISOR = 8
+"""The memory of d² is searched up to lag n / 8 (``analysis.bandwidth``)."""
 
 
 def nu_max(n: int) -> int:
@@ -109,9 +130,9 @@ class DeviationIntervals:
 
     n: int
     df: np.ndarray
-    """ν: degrees of freedom of the long-run variance (number of cosines)."""
+    """ν of the mean's long-run variance (number of cosines of d, AR(1) plug-in)."""
     rho: np.ndarray
-    """The AR(1) plug-in's lag-1 autocorrelation of d."""
+    """The mean's AR(1) plug-in: lag-1 autocorrelation of d."""
     mean: np.ndarray
     mean_se: np.ndarray
     mean_low: np.ndarray
@@ -122,21 +143,58 @@ class DeviationIntervals:
     ms: np.ndarray
     """Mean square of d (RMS²)."""
     ms_se: np.ndarray
-    """Standard error of ``ms`` (long-run variance of d²)."""
+    """Standard error of ``ms`` (long-run variance of d², ``ms_df`` cosines)."""
+    ms_df: np.ndarray
+    """ν of the long-run variance of d² (number of cosines, from d²'s own memory)."""
+    memory: np.ndarray
+    """Memory scale of d² in samples (Politis–White Ĝ/Ω̂ on d²)."""
+    episodes: np.ndarray
+    """Effective number of independent episodes in the mean square: 2 RMS⁴ / Var(RMS²), the
+    χ² degrees of freedom of a mean square with that variance (n for white Gaussian noise, the
+    number of bursts for a gated one). Below ``decision.MIN_EPISODES`` the level is MIDDLE."""
     rms_low: np.ndarray
     rms_high: np.ndarray
     sd_low: np.ndarray
     sd_high: np.ndarray
 
 
-def _ms_bounds(ms: np.ndarray, se: np.ndarray, cv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Score-type bounds of a positive mean: {μ : |m − μ| ≤ cv · μ · se/m}."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rel = np.where(ms > 0, se / np.where(ms > 0, ms, 1.0), 0.0)
-        w = cv * rel
-        low = ms / (1.0 + w)
-        high = np.where(w < 1.0, ms / np.where(w < 1.0, 1.0 - w, 1.0), np.inf)
-    return low, high
+def ms_bounds(
+    ms: np.ndarray, episodes: np.ndarray, cv: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of a positive mean square on the cube-root scale (Wilson–Hilferty): with k
+    effective episodes, (ms/μ)^⅓ ≈ 1 − q ± √q·N(0, 1), q = 2/(9k), the skew of a χ²_k/k
+    mean square. ``cv`` is the critical value (Student t on the cosines' ν: k is estimated)."""
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        q = np.where(np.isfinite(episodes), 2.0 / (9.0 * episodes), 0.0)
+        a, w = 1.0 - q, cv * np.sqrt(q)
+        low = ms / (a + w) ** 3
+        down = a - w
+        high = np.where(down > 0, ms / np.where(down > 0, down, 1.0) ** 3, np.inf)
+    return np.asarray(low), np.asarray(high)
+
+
+def ms_df(d2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """ν for the long-run variance of d² and d²'s memory scale L (samples): the most cosines
+    whose bias stays within ``MS_BIAS_MAX`` for an AR(1)-shaped spectrum of that scale,
+    ν = √(3 MS_BIAS_MAX) n / (π L) — the bias criterion of the mean's plug-in, with L measured
+    on d² itself instead of inferred from the lag-1 autocorrelation of d."""
+    n = d2.shape[-1]
+    memory = block_length(d2, m_max=max(1, n // M_MAX_DIVISOR)).memory
+    with np.errstate(divide="ignore"):
+        nu = np.sqrt(3.0 * MS_BIAS_MAX) * n / (np.pi * np.maximum(memory, 1e-12))
+    return np.clip(np.floor(nu), 2.0, float(min(NU_CAP, nu_max(n)))), memory
+
+
+def _sd_bounds(
+    ms_half: tuple[np.ndarray, np.ndarray], m_lo2: np.ndarray, m_hi2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """SD: σ² = RMS² − μ², projected from the RMS and mean intervals each at α/2."""
+    ms_lo2, ms_hi2 = ms_half
+    mu2_max = np.maximum(m_lo2 * m_lo2, m_hi2 * m_hi2)
+    mu2_min = np.where((m_lo2 <= 0) & (m_hi2 >= 0), 0.0, np.minimum(m_lo2 * m_lo2, m_hi2 * m_hi2))
+    return np.sqrt(np.clip(ms_lo2 - mu2_max, 0.0, None)), np.sqrt(
+        np.clip(ms_hi2 - mu2_min, 0.0, None)
+    )
 
 
 def deviation_intervals(d: np.ndarray, alpha: float) -> DeviationIntervals:
@@ -145,38 +203,38 @@ def deviation_intervals(d: np.ndarray, alpha: float) -> DeviationIntervals:
     n = d.shape[-1]
     rho = lag1_autocorrelation(d)
     nu = plugin_df(rho, n)
-    k = int(np.max(nu))
-    lam_d = cosine_coefficients(d, k)
-    lam_y = cosine_coefficients(d * d, k)
+    d2 = d * d
+    nu2, memory = ms_df(d2)
+    lam_d = cosine_coefficients(d, int(np.max(nu)))
+    lam_y = cosine_coefficients(d2, int(np.max(nu2)))
     mean = d.mean(axis=-1)
-    ms = np.einsum("...i,...i->...", d, d) / n
+    ms = d2.mean(axis=-1)
     # Rounding in the transforms is ~1e-16 of the trace: below 1e-9 of it, a standard error
     # is zero (a constant offset is known exactly).
     scale = np.sqrt(ms)
     mean_se = np.sqrt(ewc_variance(lam_d, nu) / plugin_bias(rho, nu, n) / n)
     mean_se = np.where(mean_se <= 1e-9 * scale, 0.0, mean_se)
-    # Var(RMS²) two ways, the larger kept: EWC on d² (no model, but its ν cosines of d² shrink
-    # with the level of d² in a quiet stretch: too small exactly when RMS² is) and the
-    # Gaussian form (2/n) Σ_h γ_h² of Bartlett, from the whole periodogram (scale-free,
-    # stable), plus the mean's part 4 mean² Var(mean).
-    var_gauss = 2.0 * sum_squared_autocovariances(d) / n
-    var_gauss += 4.0 * mean * mean * mean_se * mean_se
-    ms_se = np.sqrt(np.maximum(ewc_variance(lam_y, nu) / n, var_gauss))
+    # Var(RMS²) two ways, the larger kept: EWC on d² (no model) and, as a guard, Bartlett's
+    # Gaussian form (2/n) Σ_h γ_h² of d from its whole periodogram, plus the mean's part: with
+    # few cosines the EWC estimate shrinks together with RMS² in a quiet stretch of a slow
+    # trace (HIGH 12 % instead of ≤ 7.5 % at φ = 0.999 without it). A bursty d² has more
+    # variance than the Gaussian form, and there the EWC estimate is the larger.
+    var_gauss = 2.0 * sum_squared_autocovariances(d) / n + 4.0 * mean * mean * mean_se * mean_se
+    ms_se = np.sqrt(np.maximum(ewc_variance(lam_y, nu2) / n, var_gauss))
     ms_se = np.where(ms_se <= 1e-9 * ms, 0.0, ms_se)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        episodes = np.where(ms_se > 0, 2.0 * ms * ms / np.where(ms_se > 0, ms_se, 1.0) ** 2, np.inf)
     t_a = special.stdtrit(nu, 1.0 - alpha)
     t_half = special.stdtrit(nu, 1.0 - alpha / 2.0)
     with np.errstate(invalid="ignore", divide="ignore"):
         t = np.where(mean_se > 0, mean / np.where(mean_se > 0, mean_se, 1.0), 0.0)
         t = np.where((mean_se == 0) & (mean != 0), np.copysign(np.inf, mean), t)
     p = 2.0 * special.stdtr(nu, -np.abs(t))
-    rms_low, rms_high = (np.sqrt(b) for b in _ms_bounds(ms, ms_se, t_a))
-    # SD: σ² = RMS² − μ², projected from the RMS and mean intervals each at α/2.
-    ms_lo2, ms_hi2 = _ms_bounds(ms, ms_se, t_half)
-    m_lo2, m_hi2 = mean - t_half * mean_se, mean + t_half * mean_se
-    mu2_max = np.maximum(m_lo2 * m_lo2, m_hi2 * m_hi2)
-    mu2_min = np.where((m_lo2 <= 0) & (m_hi2 >= 0), 0.0, np.minimum(m_lo2 * m_lo2, m_hi2 * m_hi2))
-    sd_low = np.sqrt(np.clip(ms_lo2 - mu2_max, 0.0, None))
-    sd_high = np.sqrt(np.clip(ms_hi2 - mu2_min, 0.0, None))
+    rms_low, rms_high = (
+        np.sqrt(b) for b in ms_bounds(ms, episodes, special.stdtrit(nu2, 1.0 - alpha))
+    )
+    ms_half = ms_bounds(ms, episodes, special.stdtrit(nu2, 1.0 - alpha / 2.0))
+    sd_low, sd_high = _sd_bounds(ms_half, mean - t_half * mean_se, mean + t_half * mean_se)
     return DeviationIntervals(
         n=n,
         df=nu,
@@ -189,6 +247,9 @@ def deviation_intervals(d: np.ndarray, alpha: float) -> DeviationIntervals:
         mean_p=p,
         ms=ms,
         ms_se=ms_se,
+        ms_df=nu2,
+        memory=memory,
+        episodes=episodes,
         rms_low=rms_low,
         rms_high=rms_high,
         sd_low=sd_low,
@@ -211,14 +272,18 @@ class ExcessInterval:
 
 
 def excess_bounds(
-    ms: np.ndarray, ms_se: np.ndarray, df: np.ndarray, repeat_ms: np.ndarray, alpha: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Welch–Satterthwaite interval of RMS² − floor², vectorised: the configuration's mean
-    square with its long-run standard error, less the repeats' mean (last axis of
-    ``repeat_ms``: k ≥ 3 runs) with its between-run standard error.
+    ms: np.ndarray, ms_se: np.ndarray, df: np.ndarray, episodes: np.ndarray,
+    repeat_ms: np.ndarray, alpha: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """Interval of RMS² − floor², vectorised, by recovering the variances from each part's own
+    interval (MOVER; Zou & Donner 2008): the configuration's mean square with its skewed
+    (cube-root) bounds, less the repeats' mean (last axis of ``repeat_ms``: k ≥ 3 runs) with
+    its between-run t interval (k − 1 degrees of freedom). The skew of the run's mean square
+    carries over to the difference, which a symmetric Welch–Satterthwaite interval loses.
 
-    Returns (floor², its standard error, RMS² − floor², degrees of freedom, and the bounds of
-    √max(0, RMS² − floor²) as a pair) — see ``excess_interval``.
+    Returns (floor², its standard error, RMS² − floor², the Welch–Satterthwaite degrees of
+    freedom of the difference (reported), and the bounds of √max(0, RMS² − floor²) as a
+    pair) — see ``excess_interval``.
     """
     k = repeat_ms.shape[-1]
     floor = repeat_ms.mean(axis=-1)
@@ -228,21 +293,25 @@ def excess_bounds(
     with np.errstate(invalid="ignore", divide="ignore"):
         den = v_c * v_c / df + v_f * v_f / (k - 1)
         dof = np.where(den > 0, v * v / np.where(den > 0, den, 1.0), df)
-    cv = special.stdtrit(dof, 1.0 - alpha)
+    low1, high1 = ms_bounds(ms, episodes, special.stdtrit(df, 1.0 - alpha))
+    half_f = special.stdtrit(k - 1, 1.0 - alpha) * np.sqrt(v_f)
     e = ms - floor
-    half = cv * np.sqrt(v)
-    bounds = np.sqrt(np.clip(e - half, 0.0, None)), np.sqrt(np.clip(e + half, 0.0, None))
+    with np.errstate(invalid="ignore"):
+        lo = e - np.hypot(ms - low1, half_f)
+        hi = e + np.hypot(high1 - ms, half_f)
+    bounds = np.sqrt(np.clip(lo, 0.0, None)), np.sqrt(np.clip(hi, 0.0, None))
     return floor, np.sqrt(v_f), e, dof, np.stack(bounds)
 
 
 def excess_interval(
-    ms: float, ms_se: float, df: float, repeat_ms: np.ndarray, alpha: float
+    ms: float, ms_se: float, df: float, episodes: float, repeat_ms: np.ndarray, alpha: float
 ) -> ExcessInterval:
     """``excess_bounds`` of one configuration."""
     floor, floor_se, e, dof, (low, high) = excess_bounds(
         np.asarray(ms, float),
         np.asarray(ms_se, float),
         np.asarray(df, float),
+        np.asarray(episodes, float),
         np.asarray(repeat_ms, float),
         alpha,
     )

@@ -48,8 +48,11 @@ METHOD = (
     "Beyond the paper: epsilon-squared for H, Vargha–Delaney A per pair, RMSE and NRMSE "
     "(RMSE / baseline range), best-aligning lag by cross-correlation, autocorrelation-robust "
     "intervals of the deviation's RMS, SD and mean (long-run variance by equal-weighted "
-    "cosines with an AR(1) plug-in number of cosines ν, t with ν degrees of freedom; "
-    "calibrated on AR(1) pairs, see analysis.calibration), the level as a test of the RMS "
+    "cosines, t with ν degrees of freedom: for the mean ν from an AR(1) plug-in on d, for the "
+    "RMS ν from the Politis–White memory scale of d² and cube-root bounds of the mean square, "
+    "MIDDLE below 10 effective independent episodes; calibrated on AR(1) pairs and a family "
+    "of bursty, resonant, smooth and long-memory traces, see analysis.calibration and "
+    "analysis.calibration_family), the level as a test of the RMS "
     "against the tolerance, and the noise floor from repeated baseline runs."
 )
 FEW_DF = 10
@@ -211,10 +214,10 @@ def _compare_signal(
             repeat_ms=repeat_ms, tolerance=tolerance, alpha=alpha, dt=dt, unit=unit,
         )  # fmt: skip
         devs.append(dev)
-        if dev.mean_test.df < FEW_DF:
+        if dev.decision.df < FEW_DF:
             weaknesses.append(
-                f"{s}, {c}: the deviation's interval rests on ν = {dev.mean_test.df:.0f} degrees "
-                "of freedom (a slow trace for its length): wide, so MIDDLE is likely"
+                f"{s}, {c}: the deviation RMS's interval rests on ν = {dev.decision.df:.0f} "
+                "degrees of freedom (a slow trace for its length): wide, so MIDDLE is likely"
             )
     return SignalResult(
         signal=s,
@@ -253,18 +256,18 @@ def _deviation(
     tau = tolerance.value
     err = error_metrics(x, b, tau)
     iv = deviation_intervals(x - b, alpha)
-    df = float(iv.df)
+    df, episodes = float(iv.ms_df), float(iv.episodes)
     if repeat_ms is not None:
-        ex = excess_interval(float(iv.ms), float(iv.ms_se), df, repeat_ms, alpha)
+        ex = excess_interval(float(iv.ms), float(iv.ms_se), df, episodes, repeat_ms, alpha)
         decision = decide(
             "deviation RMS beyond the noise floor", math.sqrt(max(ex.excess_ms, 0.0)),
             ex.low, ex.high, tol=tau, tol_source=tolerance.source, df=ex.df, alpha=alpha,
-            unit=unit,
+            unit=unit, episodes=episodes,
         )  # fmt: skip
     else:
         decision = decide(
             "deviation RMS", err.rmse, float(iv.rms_low), float(iv.rms_high), tol=tau,
-            tol_source=tolerance.source, df=df, alpha=alpha, unit=unit,
+            tol_source=tolerance.source, df=df, alpha=alpha, unit=unit, episodes=episodes,
         )  # fmt: skip
     return ConfigDeviation(
         config=c,

@@ -69,11 +69,13 @@ def test_vectorised_rows_equal_single_series() -> None:
 
 
 def test_excess_over_the_noise_floor() -> None:
-    ex = excess_interval(4.0, 0.1, 50.0, np.array([1.0, 1.1, 0.9]), ALPHA)
+    ex = excess_interval(4.0, 0.1, 16.0, 3200.0, np.array([1.0, 1.1, 0.9]), ALPHA)
     assert ex.floor_ms == pytest.approx(1.0) and ex.excess_ms == pytest.approx(3.0)
     assert ex.low < np.sqrt(3.0) < ex.high
-    none = excess_interval(1.0, 0.1, 50.0, np.array([1.0, 1.1, 0.9]), ALPHA)
+    none = excess_interval(1.0, 0.1, 16.0, 200.0, np.array([1.0, 1.1, 0.9]), ALPHA)
     assert none.low == 0.0
+    # The run's skew carries over: the excess (RMS² − floor²) reaches further up than down.
+    assert ex.high**2 - 3.0 > 3.0 - ex.low**2
 
 
 @pytest.mark.parametrize("phi", [0.9, 0.99, 0.999])

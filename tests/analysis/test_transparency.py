@@ -56,10 +56,11 @@ def test_levels_follow_the_rule(runs: dict[str, Path]) -> None:
     res = rep.results[SPEED]
     by = {d.config: d for d in res.deviations}
     assert by["A2"].lag.lag_s == pytest.approx(0.4)
-    # 30 s of a delayed drive-cycle trace: a slow deviation, few degrees of freedom, an
-    # interval that contains τ; the report says what is missing for either side.
+    # 30 s of a delayed drive-cycle trace: a slow deviation whose mean square rests on a few
+    # independent episodes (a handful of accelerations); the report says so.
     a2 = by["A2"].decision
-    assert a2.low < 0.5556 <= a2.high and "upper bound" in a2.missing
+    assert a2.low < 0.5556 <= a2.high
+    assert "too few independent episodes" in a2.reason and "episodes" in a2.missing
     assert by["A3"].errors.mean_diff == pytest.approx(1.5)
     assert by["A3"].vd_a > 0.5  # shifted up: A3 tends to be larger than A1
     assert by["A4"].decision.low == pytest.approx(0.8)  # an offset is known exactly
@@ -90,8 +91,10 @@ def test_group_tests_agree_with_scipy_on_the_loaded_runs(runs: dict[str, Path]) 
 
 
 def test_a_delay_is_low_although_the_mean_hardly_moves(tmp_path: Path) -> None:
-    base = write_synthetic_run(tmp_path, "b-A1", "A1", n=N)
-    late = write_synthetic_run(tmp_path, "l-A2", "A2", n=N, delay_s=2.0)
+    # 120 s: 30 s of these traces hold too few independent episodes for any verdict (MIDDLE).
+    n = 12_001
+    base = write_synthetic_run(tmp_path, "b-A1", "A1", n=n)
+    late = write_synthetic_run(tmp_path, "l-A2", "A2", n=n, delay_s=2.0)
     tol = load_tolerances(overrides={"fc_power_w": 60.0})
     rep = compare_runs([load_run(late)], load_run(base), signals=["fc_power_w"], tolerances=tol)
     dev = rep.results["fc_power_w"].deviations[0]

@@ -1,0 +1,42 @@
+"""The vectorised Politis–White block length is ``arch``'s, and its memory scale reads d²."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.bandwidth import block_length
+from analysis.calibration import ar1
+from analysis.intervals import deviation_intervals
+
+
+def test_block_length_equals_arch() -> None:
+    from arch.bootstrap import optimal_block_length
+
+    rng = np.random.default_rng(1)
+    x = np.concatenate(
+        [ar1(rng, 2, 30_001, 0.99) ** 2, ar1(rng, 1, 5000, 0.5), rng.standard_normal((1, 500))],
+        axis=None,
+    )
+    series = [x[:60_002].reshape(2, -1), x[60_002:65_002][None], x[65_002:][None]]
+    for y in series:
+        ref = optimal_block_length(y.T).to_numpy()
+        ours = block_length(y)
+        np.testing.assert_allclose(ours.stationary, ref[:, 0], rtol=1e-9)
+        np.testing.assert_allclose(ours.circular, ref[:, 1], rtol=1e-9)
+
+
+def test_memory_scale_of_an_ar1() -> None:
+    """Ĝ/Ω̂ ≈ 2φ/(1 − φ²) for an AR(1) (≈ 9.5 at φ = 0.9)."""
+    rng = np.random.default_rng(2)
+    memory = block_length(ar1(rng, 50, 30_001, 0.9), m_max=3750).memory
+    assert float(np.median(memory)) == pytest.approx(1.8 / 0.19, rel=0.15)
+
+
+@pytest.mark.parametrize("n", [10, 11, 40])
+def test_short_and_degenerate_traces_are_defined(n: int) -> None:
+    rng = np.random.default_rng(n)
+    for d in (rng.standard_normal(n), np.zeros(n), np.full(n, 2.0)):
+        iv = deviation_intervals(d, 0.05)
+        assert 0.0 <= float(iv.rms_low) <= float(np.sqrt(iv.ms)) <= float(iv.rms_high)
+        assert float(iv.ms_df) >= 2.0
