@@ -55,11 +55,12 @@ class BlockLength:
 
     @property
     def memory(self) -> np.ndarray:
-        """|Ĝ| / Ω̂ in samples; infinite where Ω̂ ≤ 0 (no usable scale: fewest cosines)."""
+        """|Ĝ| / Ω̂ in samples; infinite where Ω̂ ≤ 0 (no usable scale: fewest cosines), and 0
+        for a constant series (nothing varies, nothing is remembered)."""
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(
-                self.lrv > 0, np.abs(self.g) / np.where(self.lrv > 0, self.lrv, 1), np.inf
-            )
+            scale = np.abs(self.g) / np.where(self.lrv > 0, self.lrv, 1.0)
+        flat = (self.lrv == 0) & (self.g == 0)
+        return np.where(self.lrv > 0, scale, np.where(flat, 0.0, np.inf))
 
 
 def _first_quiet_run(abs_acorr: np.ndarray, cv: float, kn: int) -> np.ndarray:

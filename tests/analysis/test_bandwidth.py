@@ -40,3 +40,6 @@ def test_short_and_degenerate_traces_are_defined(n: int) -> None:
         iv = deviation_intervals(d, 0.05)
         assert 0.0 <= float(iv.rms_low) <= float(np.sqrt(iv.ms)) <= float(iv.rms_high)
         assert float(iv.ms_df) >= 2.0
+    # Nothing varies in d² (identical traces, a constant offset): no memory, all cosines.
+    flat = deviation_intervals(np.full(n, 2.0), 0.05)
+    assert float(flat.ms_df) == min(16, max(2, int(0.4 * n ** (2 / 3))))
