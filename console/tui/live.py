@@ -157,7 +157,7 @@ class LiveModel:
 
     @property
     def rtt(self) -> RttStats:
-        return self.link.rtt
+        return self.link.stats()
 
     @property
     def spikes(self) -> int:

@@ -35,10 +35,11 @@ class RttStats:
 
 
 class RttHistogram:
-    """Quantiles of all roundtrip delays so far in constant time per update.
+    """Approximate quantiles of all roundtrip delays so far in constant time per update.
 
-    Log-spaced bins from 1 µs to 100 s, 1.5 % wide: a p99 to within 1.5 % is plenty on a
-    screen, and sorting 180,001 values at every update would take the run's time.
+    Log-spaced bins from 1 µs to 100 s, 1.5 % wide: good enough for the spike threshold
+    (a median within 1.5 %), not for a figure on screen: a 1.5 % bin at 400 ms is 6 ms wide,
+    wider than the spread of a steady link, so a p99 read from it can fall below the mean.
     """
 
     EDGES = np.geomspace(1e-6, 100.0, 1201)
@@ -62,6 +63,47 @@ class RttHistogram:
         return float(np.sqrt(self.EDGES[k - 1] * self.EDGES[k]))  # the bin's geometric centre
 
 
+class RttSamples:
+    """Exact quantiles of all roundtrip delays so far, as ``numpy.quantile`` (linear) gives
+    them and as run.json reports them (``link.record.runjson``).
+
+    New values wait unsorted and are merged into one sorted array only when a quantile is
+    read (a few times a second on screen), so an update costs an append, and a read one
+    merge of O(n) (memory-bound: about a millisecond for a 30-minute run's 180,001 values).
+    """
+
+    def __init__(self) -> None:
+        self._sorted = np.empty(0)
+        self._pending: list[np.ndarray] = []
+
+    def add(self, values: np.ndarray) -> None:
+        self._pending.append(np.asarray(values, dtype=float))
+
+    def __len__(self) -> int:
+        return len(self._sorted) + sum(len(p) for p in self._pending)
+
+    def _merge(self) -> np.ndarray:
+        if self._pending:
+            new = np.sort(np.concatenate(self._pending))
+            self._pending = []
+            if len(new) * 8 > len(self._sorted):  # many new values: one sort of all is cheaper
+                self._sorted = np.sort(np.concatenate([self._sorted, new]), kind="stable")
+            else:
+                self._sorted = np.insert(self._sorted, np.searchsorted(self._sorted, new), new)
+        return self._sorted
+
+    def quantile(self, q: float) -> float | None:
+        x = self._merge()
+        if not len(x):
+            return None
+        h = (len(x) - 1) * q
+        i = int(np.floor(h))
+        j = min(i + 1, len(x) - 1)
+        a, b, t = float(x[i]), float(x[j]), h - i
+        # numpy's lerp: from the nearer end, so that the result stays within [a, b]
+        return a + (b - a) * t if t < 0.5 else b - (b - a) * (1 - t)
+
+
 @dataclass
 class LinkView:
     """Roundtrip statistics over the whole run, the plot window of the echoes, link spikes."""
@@ -71,6 +113,9 @@ class LinkView:
     window: tuple[np.ndarray, np.ndarray] | None = None
     """Networked runs: (send time, roundtrip) of the echoed packets in the plot window."""
     _hist: RttHistogram = field(default_factory=RttHistogram, repr=False)
+    _exact: RttSamples = field(default_factory=RttSamples, repr=False)
+    _final: bool = False
+    """run.json's statistics arrived: they stand (they count lost packets too)."""
     _sum: float = 0.0
     _in_spike: bool = False
 
@@ -79,6 +124,7 @@ class LinkView:
         never came back, which the live stream cannot); the newest live value is kept."""
         if not isinstance(summary, dict):
             return
+        self._final = True
 
         def num(key: str) -> float | None:
             v = summary.get(key)
@@ -91,6 +137,12 @@ class LinkView:
             received=int(num("received") or 0),
             lost=int(num("lost") or 0),
         )
+
+    def stats(self) -> RttStats:
+        """The roundtrip statistics, with the exact p99 of every echo so far."""
+        if not self._final and len(self._exact):
+            self.rtt.p99_s = self._exact.quantile(0.99)
+        return self.rtt
 
     def append_window(self, t: np.ndarray, rtt: np.ndarray) -> None:
         if self.window is not None:
@@ -115,10 +167,10 @@ class LinkView:
         if not len(got):
             return []
         self._hist.add(got)
+        self._exact.add(got)
         self._sum += float(got.sum())
         self.rtt.current_s = float(got[-1])
         self.rtt.mean_s = self._sum / self.rtt.received
-        self.rtt.p99_s = self._hist.quantile(0.99)
         median = self._hist.quantile(0.5) or 0.0
         threshold = max(3 * median, median + SPIKE_MIN_S)
         over = (rtt > threshold) & ~lost

@@ -5,9 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from console.tui.live import LiveModel
-from console.tui.live_link import RttHistogram
+from console.tui.live_link import RttHistogram, RttSamples
 from console.tui.messages import RunStarted, RunUpdated
 from console.tui.observer import TuiObserver
 from link.run import SampleBatch
@@ -92,6 +93,33 @@ def test_rtt_quantiles_from_histogram_match_numpy() -> None:
     zeros = RttHistogram()
     zeros.add(np.zeros(5))
     assert zeros.quantile(0.99) == 0.0 and RttHistogram().quantile(0.5) is None
+
+
+def test_live_p99_is_numpys_percentile_of_the_same_echoes() -> None:
+    """A steady A2 link (402 ms ± 1 ms): the p99 on screen is the exact 99th percentile of
+    the echoes so far, never below the mean (a 1.5 % histogram bin is 6 ms wide there)."""
+    rng = np.random.default_rng(7)
+    rtt = 0.402 + 0.0006 * rng.standard_normal(3000)
+    m = LiveModel()
+    m.begin("A2", "realtime", networked=True)
+    seen: list[np.ndarray] = []
+    for k, part in enumerate(np.array_split(rtt, 60)):
+        m.ingest_link([batch(50 * k, len(part), rtt_s=part)])
+        seen.append(part)
+        if k % 7 == 0:  # read on screen now and then, between updates
+            got = np.concatenate(seen)
+            assert m.rtt.p99_s == pytest.approx(np.percentile(got, 99), rel=1e-12, abs=0)
+            assert m.rtt.p99_s >= m.rtt.mean_s  # type: ignore[operator]
+    assert m.rtt.p99_s == pytest.approx(np.percentile(rtt, 99), rel=1e-12, abs=0)
+    assert m.rtt.received == 3000
+    m.link_summary({"mean_s": 0.402, "p99_s": 0.40298, "received": 3001, "lost": 0})
+    assert m.rtt.p99_s == 0.40298  # run.json's figure stands at the end
+    for q in (0.0, 0.5, 0.99, 1.0):
+        exact = RttSamples()
+        exact.add(rtt[:1000])
+        exact.add(rtt[1000:])
+        assert exact.quantile(q) == pytest.approx(np.quantile(rtt, q), rel=1e-12, abs=0)
+    assert RttSamples().quantile(0.99) is None
 
 
 def test_observer_throttles_and_drains_losslessly() -> None:
