@@ -10,6 +10,7 @@ from textual.app import ComposeResult
 from textual.containers import Grid, Horizontal, Vertical
 from textual.widgets import DataTable, Input, Label, Select, Static
 
+from console.tui.setup_checks import Problem, duration_problem, preset_problem, seed_problem
 from link.plan.configs import TestConfiguration
 
 if TYPE_CHECKING:
@@ -92,7 +93,8 @@ class SetupPane(Vertical):
                     "default", placeholder="default | paper | file.toml", id="preset", compact=True
                 )
                 yield Label("Seed")
-                yield Input("0", id="seed", type="integer", compact=True)
+                # Text, not type="integer": that one drops letters without a word.
+                yield Input("0", id="seed", compact=True)
                 yield Label("Remote endpoint")
                 yield Input(
                     placeholder="tcp/host:7447 (two-site configs)", id="endpoint", compact=True
@@ -141,6 +143,33 @@ class SetupPane(Vertical):
     def on_select_changed(self, event: Select.Changed) -> None:
         if event.select.id == "mode":
             self._show(self.selected)  # say at once whether this mode can run
+        elif event.select.id == "cycle":
+            self.check_fields()  # the duration's bound is the cycle's length
+
+    def on_input_changed(self, event: Input.Changed) -> None:
+        if event.input.id in ("duration", "seed", "preset"):
+            self.check_fields()
+
+    def problems(self, load: bool = False) -> list[Problem]:
+        """What is wrong with the typed options now (``load``: read the preset in full)."""
+        value = {n: self.query_one(f"#{n}", Input).value for n in ("duration", "seed", "preset")}
+        found = (
+            duration_problem(value["duration"], str(self.query_one("#cycle", Select).value)),
+            seed_problem(value["seed"]),
+            preset_problem(value["preset"], load=load),
+        )
+        return [p for p in found if p is not None]
+
+    def check_fields(self, load: bool = False) -> list[Problem]:
+        """Mark the fields that are wrong and say the first problem under the options."""
+        problems = self.problems(load)
+        bad = {p.field for p in problems}
+        for name in ("duration", "seed", "preset"):
+            self.query_one(f"#{name}", Input).set_class(name in bad, "-bad")
+        box = self.query_one("#options")
+        box.border_subtitle = f"[b]{problems[0].short}[/]" if problems else ""
+        box.set_class(bool(problems), "-problem")
+        return problems
 
     @property
     def mode(self) -> str:
@@ -185,18 +214,12 @@ class SetupPane(Vertical):
         refused = refusal(cfg, self.mode)
         if refused is not None:
             raise ConfigError(refused)
+        problems = self.check_fields(load=True)
+        if problems:
+            raise ConfigError(problems[0].words)
         text = self.query_one("#duration", Input).value.strip()
-        try:
-            duration = float(text) if text else None
-        except ValueError as err:
-            raise ConfigError(f"run options: duration {text!r} is not a number of seconds") from err
-        if duration is not None and duration <= 0:
-            raise ConfigError(f"run options: duration must be positive, got {text}")
-        seed_text = self.query_one("#seed", Input).value.strip() or "0"
-        try:
-            seed = int(seed_text)
-        except ValueError as err:
-            raise ConfigError(f"run options: seed {seed_text!r} is not an integer") from err
+        duration = float(text) if text else None
+        seed = int(self.query_one("#seed", Input).value.strip())
         options = {}
         endpoint = self.query_one("#endpoint", Input)
         if not endpoint.disabled and endpoint.value.strip():
