@@ -239,6 +239,8 @@ class LiveModel:
 
     def series(self, name: str) -> tuple[np.ndarray, np.ndarray] | None:
         """(time_s, values) of ``name`` in the plot window, or ``None`` if the run lacks it."""
+        if name == "rtt_s" and not self.networked:
+            return None  # a direct run's rtt_s column is zeros: it has no roundtrip at all
         if name == "rtt_s" and self.link.window is not None:
             return self.link.window
         return self.window.series(name)
@@ -280,7 +282,7 @@ class LiveModel:
         cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in names if n in EVERY}
         if self.deviation is not None:
             self.deviation.add(t, cols)
-        if "rtt_s" in cols:
+        if "rtt_s" in cols and self.networked:  # (a direct run's column is zeros)
             lines += self.link.ingest(t, cols["rtt_s"], cols.get("link_lost"))
         for name, v in last.items():
             if name.startswith(("health_", "loop_")):

@@ -124,6 +124,8 @@ COUPLING_TITLES = (
 )
 """The torque plot's title in a compensated run, longest first (the one that fits is shown)."""
 
+NO_LINK_TITLES = ("Roundtrip delay — no link in this run", "Roundtrip — no link", "no link")
+
 
 def fitting(titles: tuple[str, ...], width: int) -> str:
     """The first of ``titles`` that fits a plot ``width`` cells wide: plotext leaves out a
@@ -287,6 +289,8 @@ class LivePane(Vertical):
             plt.title(f"{title} [{unit}]{refs}{tail}")
             coupled = key == "torque" and model.compensated
             plot.titles = tuple(t + tail for t in COUPLING_TITLES) if coupled else ()
+            if key == "rtt" and not model.networked and model.state != "idle":
+                plot.titles = NO_LINK_TITLES  # a direct run: no roundtrip to draw at all
             lo, hi = np.inf, -np.inf
             for name, color in zip(names, LINE_COLORS, strict=False):
                 series = model.series(name)

@@ -66,7 +66,7 @@ def test_wltp_violation_events_are_counted() -> None:
 
 def test_rtt_stats_loss_and_spikes() -> None:
     m = LiveModel()
-    m.begin("A2", "accelerated")
+    m.begin("A2", "accelerated", networked=True)  # A2 is networked: it has a link
     rtt = np.full(1000, 0.4)
     rtt[::100] = np.nan  # 10 lost
     rtt[510:513] = 2.0  # one spike episode
