@@ -53,19 +53,47 @@ def compare(run_ref: str | Path, baseline_ref: str | Path, runs_dir: Path) -> Co
 
     run = load_run(run_ref, runs_dir)
     baseline = load_run(baseline_ref, runs_dir)
+    # The console has no --truncate to give: runs of different lengths are compared over
+    # their common first span, and the verdict says so before anything else.
+    span = length_note(run, baseline)
     # The project's tolerances (<runs_dir>/tolerances.toml) apply here as on the command line.
-    report = compare_runs([run], baseline, tolerances=load_tolerances(project_tolerances(runs_dir)))
+    report = compare_runs(
+        [run],
+        baseline,
+        tolerances=load_tolerances(project_tolerances(runs_dir)),
+        truncate=bool(span),
+    )
     from console.comparison_artefact import save_comparison
 
     saved = save_comparison(report, runs_dir)  # its own folder: run folders stay as they were
     return ComparisonView(
         title=f"{run.run_id} ({run.config}) vs baseline {baseline.run_id} ({baseline.config})",
-        verdict=verdict_text(report, run.config),
+        verdict=span + verdict_text(report, run.config),
         tables=result_tables(report),
         boxes=box_data([(f"{baseline.config} base", baseline), (run.config, run)]),
         report_md=render(report, "md"),
         rule=report.decision_rule,
         saved=saved,
+    )
+
+
+def _length_s(run: StoredRun) -> tuple[int, float]:
+    """Samples of the run's signals and the time they span (0 s without signals)."""
+    if not run.has("signals"):
+        return 0, 0.0
+    t = run.table("signals", ["time_s"])["time_s"].to_numpy(float)
+    return len(t), float(t[-1] - t[0]) if len(t) else 0.0
+
+
+def length_note(run: StoredRun, baseline: StoredRun) -> str:
+    """``""`` for runs of one length; else the line that opens the verdict."""
+    (n_run, s_run), (n_base, s_base) = _length_s(run), _length_s(baseline)
+    if n_run == n_base:
+        return ""
+    common = s_run if n_run < n_base else s_base
+    return (
+        f"on the common first {common:.1f} s only (run {s_run:.1f} s, baseline "
+        f"{s_base:.1f} s): the rest of the longer one is not compared\n"
     )
 
 

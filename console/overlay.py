@@ -46,6 +46,8 @@ class Baseline:
     """Signal -> values by exchange index (row k is at k · EXCHANGE_DT)."""
     tolerances: dict[str, float] = field(default_factory=dict)
     middle_factor: float = 2.0
+    span_note: str = ""
+    """Set when the baseline's length is not the run's: what the overlay then compares."""
 
     def __len__(self) -> int:
         return min((len(v) for v in self.columns.values()), default=0)
@@ -149,10 +151,12 @@ class DeviationTracker:
 
 
 def load_baseline(
-    runs_dir: Path, config: TestConfiguration, cycle: str
+    runs_dir: Path, config: TestConfiguration, cycle: str, duration_s: float | None = None
 ) -> tuple[Baseline | None, str]:
-    """The baseline to overlay for a run of ``config`` on ``cycle``, and a line saying so (or
-    why there is none). Never raises: a missing or unreadable baseline only means no overlay."""
+    """The baseline to overlay for a run of ``config`` on ``cycle`` lasting ``duration_s``
+    (``None``: the whole cycle), and a line saying so (or why there is none). A baseline of
+    another length is overlaid on the common span, and the line says so. Never raises: a
+    missing or unreadable baseline only means no overlay."""
     from console.baselines import load_baselines
     from store import load_run
 
@@ -175,14 +179,36 @@ def load_baseline(
     if signals is None or not len(signals):
         return None, f"baseline {run_id} has no signals to overlay"
     tolerances, factor = _tolerances(run.info.preset)
+    base_s = (len(signals) - 1) * EXCHANGE_DT
+    run_s = _run_length_s(cycle, duration_s)
+    span = ""
+    if run_s is not None and abs(run_s - base_s) > EXCHANGE_DT / 2:
+        span = (
+            f"baseline {run_id} is {base_s:.1f} s long, this run {run_s:.1f} s: overlaid and "
+            f"Δrms over the common first {min(run_s, base_s):.1f} s only (as Compare does)"
+        )
     base = Baseline(
         run_id=run_id,
         config=run.config,
         columns={c: signals[c].to_numpy(np.float64) for c in cols},
         tolerances=tolerances,
         middle_factor=factor,
+        span_note=span,
     )
-    return base, f"baseline {run_id} ({run.config}) overlaid; Δrms: running RMSE live − baseline"
+    note = f"baseline {run_id} ({run.config}) overlaid; Δrms: running RMSE live − baseline"
+    return base, span or note
+
+
+def _run_length_s(cycle: str, duration_s: float | None) -> float | None:
+    """The run's simulated span in s (``None`` if its cycle does not load: the run says why)."""
+    if duration_s is not None:
+        return (round(duration_s / EXCHANGE_DT)) * EXCHANGE_DT
+    from sim.cycles import load_cycle
+
+    try:
+        return float(load_cycle(cycle).duration_s)
+    except XilbenchError:
+        return None
 
 
 LIVE_MIDDLE_FACTOR = 2.0

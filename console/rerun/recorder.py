@@ -273,7 +273,9 @@ def recorder_for(request: RunRequest) -> RerunRecorder:
     except XilbenchError:
         config = None  # the run's own checks will say what is wrong with the file
     baseline, note = (
-        load_baseline(request.runs_dir, config, request.cycle) if config else (None, None)
+        load_baseline(request.runs_dir, config, request.cycle, request.duration_s)
+        if config
+        else (None, None)
     )
     return RerunRecorder(
         viewer_url=viewer, extra_rrd=request.rrd, config=config, baseline=baseline,

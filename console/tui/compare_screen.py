@@ -39,6 +39,7 @@ class CompareScreen(Screen[None]):
         super().__init__()
         self.run_id, self.baseline_id, self.runs_dir = run_id, baseline_id, runs_dir
         self.view: ComparisonView | None = None
+        self.failure: str | None = None
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -65,6 +66,7 @@ class CompareScreen(Screen[None]):
             self.app.call_from_thread(self._show, view)
 
     def _failed(self, text: str) -> None:
+        self.failure = text
         self.query_one("#verdict", Static).update(f"[b red]comparison failed:[/] {text}")
         self.notify(text, title="Compare", severity="error")
 
@@ -94,7 +96,8 @@ class CompareScreen(Screen[None]):
 
     def action_export(self) -> None:
         if self.view is None or not self.view.report_md:
-            self.notify("no report to export", severity="warning")
+            why = f": the comparison failed ({self.failure})" if self.failure else " yet"
+            self.notify(f"no report to export{why}", severity="warning")
             return
         path = self.runs_dir / "reports" / f"compare-{self.run_id}-vs-{self.baseline_id}.md"
         try:

@@ -27,6 +27,7 @@ from console.tui.run_stop import RunStopping
 from sim.errors import RunAbortedError, XilbenchError
 
 if TYPE_CHECKING:
+    from console.overlay import Baseline
     from console.viewer import ViewerServer
     from link.run import RunObserver, RunRequest, StopRequest
 
@@ -116,7 +117,9 @@ class RunControl(RunStopping):
         nodes = {"I+II": "in-process"} if cfg.coupling == "direct" else {}
         from console.overlay import load_baseline
 
-        baseline, baseline_note = load_baseline(self.runs_dir, cfg, request.cycle)
+        baseline, baseline_note = load_baseline(
+            self.runs_dir, cfg, request.cycle, request.duration_s
+        )
         self.model.begin(
             request.config,
             request.mode,
@@ -142,7 +145,7 @@ class RunControl(RunStopping):
         self._held_lines = []
         self._markers = 0
         self.action_tab("live")
-        self.live_pane.show(self.model, self._start_lines(request, baseline_note))
+        self.live_pane.show(self.model, self._start_lines(request, baseline, baseline_note))
         self.refresh_bindings()
         observers = [self.observer] if recorder is None else [self.observer, recorder]
         # Start the run once the Live tab is on screen: its first layout and paint then do
@@ -168,11 +171,14 @@ class RunControl(RunStopping):
             )
         return None
 
-    def _start_lines(self, request: RunRequest, baseline_note: str) -> list[LogLine]:
+    def _start_lines(
+        self, request: RunRequest, baseline: Baseline | None, baseline_note: str
+    ) -> list[LogLine]:
         """The event log's first lines: what starts, its baseline, where it streams."""
+        odd_length = baseline is not None and bool(baseline.span_note)
         lines = [
             LogLine("info", f"starting {request.config} ({request.mode})", 0.0),
-            LogLine("info", baseline_note, 0.0),
+            LogLine("warning" if odd_length else "info", baseline_note, 0.0),
         ]
         if self.viewer_server is not None and request.viewer == self.viewer_server.grpc_url:
             lines.append(LogLine("info", f"Rerun web viewer: {self.viewer_server.web_url}", 0.0))
