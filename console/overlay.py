@@ -195,7 +195,11 @@ def load_baseline(
         middle_factor=factor,
         span_note=span,
     )
-    note = f"baseline {run_id} ({run.config}) overlaid; Δrms: running RMSE live − baseline"
+    note = (
+        f"baseline {run_id} ({run.config}) overlaid; Δrms: running RMSE live − baseline, "
+        "its level so far from the RMSE alone (the verdict in Compare tests the RMS with "
+        "its confidence interval)"
+    )
     return base, span or note
 
 

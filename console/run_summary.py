@@ -52,8 +52,7 @@ class RunSummary:
     def duration_text(self) -> str:
         if self.simulated_s is None:
             return "?" if self.planned_s is None else f"{self.planned_s:g} s"
-        m, s = divmod(round(self.simulated_s), 60)
-        return f"{m}:{s:02d}" if m else f"{self.simulated_s:.1f} s"
+        return f"{self.simulated_s:.1f} s"  # one format beside the Live tab's seconds
 
 
 def _name(value: Any) -> str:

@@ -18,15 +18,16 @@ from textual_plotext import PlotextPlot
 
 from console.comparison_view import ComparisonView, compare
 from sim.errors import XilbenchError
-from sim.units import KMH_PER_MPS
 from store.files import write_text_atomic
 
 UNITS = {
-    "vehicle_speed_mps": ("Speed", KMH_PER_MPS, "km/h"),
-    "fc_power_w": ("FC power", 1e-3, "kW"),
-    "battery_power_w": ("Battery power", 1e-3, "kW"),
+    "vehicle_speed_mps": ("Speed", 1.0, "m/s"),
+    "fc_power_w": ("FC power", 1.0, "W"),
+    "battery_power_w": ("Battery power", 1.0, "W"),
     "motor_torque_nm": ("Motor torque", 1.0, "N·m"),
 }
+"""The box plots in the units of the tables and the verdict beside them (the analysis's SI
+units): one unit per quantity on this screen."""
 
 
 class CompareScreen(Screen[None]):

@@ -102,6 +102,9 @@ class LiveModel:
     violations: int = 0
     window: PlotWindow = field(default_factory=PlotWindow, repr=False)
     """The last minute of the plotted signals (``console.tui.live_window``)."""
+    pace_origin: tuple[float, float] | None = None
+    """(clock, sim time) when the first samples arrived: a real-time run's pace is measured
+    from there (its start-up, compiling and connecting, is not lateness)."""
 
     # -- lifecycle ------------------------------------------------------------------------
     def begin(
@@ -211,6 +214,15 @@ class LiveModel:
         return min(1.0, self.sim_time_s / self.duration_s) if self.duration_s > 0 else 0.0
 
     @property
+    def pace_lag_s(self) -> float | None:
+        """Seconds the simulated time trails the wall clock since the first samples."""
+        if self.pace_origin is None:
+            return None
+        c0, s0 = self.pace_origin
+        end = self.finished_at if self.finished_at is not None else self.clock()
+        return max(0.0, (end - c0) - (self.sim_time_s - s0))
+
+    @property
     def realtime_factor(self) -> float | None:
         wall = self.wall_time_s
         return self.sim_time_s / wall if wall > 0 and self.sim_time_s > 0 else None
@@ -277,6 +289,8 @@ class LiveModel:
         t = np.concatenate([b.time_s for b in batches])
         self.samples += len(t)
         self.sim_time_s = float(t[-1])
+        if self.pace_origin is None:
+            self.pace_origin = (self.clock(), self.sim_time_s)
         kept = (*PLOTTED, *COUPLING) if self.compensated else PLOTTED
         self.window.add(batches, [n for n in kept if n in names])
         cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in names if n in EVERY}

@@ -48,17 +48,62 @@ def _fmt_ms(seconds: float | None) -> str:
 BASELINE_COLOR = "orange"
 COUPLING_COLORS = ("gray", "magenta")
 """A compensated run's torque demand at Module II as received, then as used (predicted)."""
-LEVEL_MARK = {"high": "H", "middle": "M", "low": "L"}
+SHORT_TITLES = {
+    "speed": ("Speed",),
+    "fc": ("FC power", "FC"),
+    "battery": ("Battery",),
+    "soc": ("SOC",),
+    "torque": ("Torque",),
+    "rtt": ("RTT",),
+}
+"""A plot's names when its whole title does not fit (80 columns: some 26 cells a plot)."""
 
 
-def _deviation(model: LiveModel, name: str, scale: float) -> str:
-    """`` · Δrms 0.12 H``: the running RMSE against the baseline and the level so far."""
+def _deviation(model: LiveModel, name: str, scale: float, unit: str) -> tuple[str, ...]:
+    """The Δrms tails, longest first: the running RMSE against the baseline with its unit
+    and the level it gives so far (the live rule is the RMSE alone; the verdict at the end
+    tests the RMS with its confidence interval, hence "so far")."""
     tracker = model.deviation
     rmse = tracker.rmse(name) if tracker is not None else None
     if tracker is None or rmse is None:
-        return ""
-    level = tracker.level(name)
-    return f" · Δrms {rmse * scale:.3g}" + (f" {LEVEL_MARK[level]}" if level else "")
+        return ("",)
+    value = f"{rmse * scale:.3g} {unit}"
+    level = (tracker.level(name) or "").upper()
+    if not level:
+        return (f" · Δrms {value}", f" Δ{value}")
+    return (
+        f" · Δrms {value}, {level} so far",
+        f" · Δrms {value} {level} so far",
+        f" · Δrms {value} {level}",
+        f" Δ{value} {level}",
+    )
+
+
+def plot_titles(key: str, model: LiveModel, note: str) -> tuple[str, ...]:
+    """A plot's titles, longest first (``Plot.titles``: the first that fits is shown)."""
+    title, names, scale, unit = PLOTS[key]
+    refs = " · ref grey" if len(names) > 1 and model.baseline is None else ""
+    tails = _deviation(model, names[0], scale, unit)
+    if key == "torque" and model.compensated:
+        heads: tuple[str, ...] = COUPLING_TITLES
+    else:
+        heads = (f"{title} [{unit}]{refs}", f"{title} [{unit}]", title, *SHORT_TITLES[key])
+    return tuple(dict.fromkeys(h + t + note for t in tails for h in heads))
+
+
+def pace_text(model: LiveModel) -> str:
+    """A real-time run: on pace or how far behind; an accelerated one: its real-time factor."""
+    if model.mode == "realtime":
+        lag = model.pace_lag_s
+        if lag is None:
+            return "real time"
+        return "on pace" if lag < PACE_SLACK_S else f"late {lag:.1f} s"
+    return f"RTF {_fmt_rtf(model.realtime_factor)}"
+
+
+PACE_SLACK_S = 1.0
+"""A real-time run whose simulated time trails the wall clock by less (its data arrive a
+quarter second apart, each batch up to a quarter second old) is on pace."""
 
 
 def _fmt_rtf(rtf: float | None) -> str:
@@ -127,10 +172,22 @@ COUPLING_TITLES = (
 NO_LINK_TITLES = ("Roundtrip delay — no link in this run", "Roundtrip — no link", "no link")
 
 
-def fitting(titles: tuple[str, ...], width: int) -> str:
-    """The first of ``titles`` that fits a plot ``width`` cells wide: plotext leaves out a
-    title of more than width − 2 characters altogether."""
-    return next((t for t in titles if len(t) <= width - 2), titles[-1])
+def fitting(titles: tuple[str, ...], width: int, reserve: int = 0) -> str:
+    """The first of ``titles`` that fits a plot ``width`` cells wide whose y tick labels and
+    axis take ``reserve`` cells: plotext centres a title on the canvas and leaves it out
+    altogether if it runs past either edge, so the shortest is cut if need be."""
+
+    def fits(n: int) -> bool:
+        start = reserve + (width - 1 - reserve) // 2 - n // 2  # as plotext places it
+        return start >= 0 and start + n <= width
+
+    fit = next((t for t in titles if fits(len(t))), None)
+    if fit is not None:
+        return fit
+    n = len(titles[-1])
+    while n > 1 and not fits(n):
+        n -= 1
+    return titles[-1][: n - 1] + "…"
 
 
 def _line(
@@ -172,6 +229,8 @@ class Plot(PlotextPlot):
     """Bumped by whoever changes the data (``LivePane._plot``)."""
     titles: tuple[str, ...] = ()
     """Titles to choose from, longest first: the first that fits the width is shown."""
+    reserve = 0
+    """Cells the y tick labels and the axis take on the left (the canvas is right of them)."""
     build_s: ClassVar[float] = 0.0
     """CPU seconds all plots have spent building pictures (the console paces plots by it)."""
 
@@ -180,7 +239,7 @@ class Plot(PlotextPlot):
         if self._cache is None or self._cache[0] != key:
             start = time.thread_time()
             if self.titles:
-                self.plt.title(fitting(self.titles, self.size.width))
+                self.plt.title(fitting(self.titles, self.size.width, self.reserve))
             self._cache = (key, super().render())
             Plot.build_s += time.thread_time() - start
         return self._cache[1]
@@ -241,10 +300,9 @@ class LivePane(Vertical):
             head += f" · {model.mode}"
         self.query_one("#run-status", Readout).update(head)
         self.query_one("#progress", ProgressBar).update(progress=model.progress)
-        rtf = model.realtime_factor
         self.query_one("#run-times", Readout).update(
             f"sim  {model.sim_time_s:8.2f} / {model.duration_s:.0f} s\n"
-            f"wall {model.wall_time_s:8.2f} s   RTF {_fmt_rtf(rtf)}"
+            f"wall {model.wall_time_s:8.2f} s  {pace_text(model)}"
         )
         note = model.phase
         self.query_one("#run-note", Readout).update(f"[yellow]{note}[/]" if note else "")
@@ -276,7 +334,7 @@ class LivePane(Vertical):
         return text + (f"\n{second}" if second else "")
 
     def _plot(self, model: LiveModel) -> None:
-        for key, (title, names, scale, unit) in PLOTS.items():
+        for key, (_title, names, scale, _unit) in PLOTS.items():
             plot = self.query_one(f"#plot-{key}", Plot)
             if not plot.display:  # the other page on a short terminal: not drawn at all
                 continue
@@ -284,13 +342,10 @@ class LivePane(Vertical):
             plt.clear_data()
             missing = all(model.series(n) is None for n in names)
             note = " — not in this run" if missing and model.samples else ""
-            refs = " · ref grey" if len(names) > 1 and model.baseline is None else ""
-            tail = f"{_deviation(model, names[0], scale)}{note}"
-            plt.title(f"{title} [{unit}]{refs}{tail}")
-            coupled = key == "torque" and model.compensated
-            plot.titles = tuple(t + tail for t in COUPLING_TITLES) if coupled else ()
+            plot.titles = plot_titles(key, model, note)
             if key == "rtt" and not model.networked and model.state != "idle":
                 plot.titles = NO_LINK_TITLES  # a direct run: no roundtrip to draw at all
+            plt.title(plot.titles[0])
             lo, hi = np.inf, -np.inf
             for name, color in zip(names, LINE_COLORS, strict=False):
                 series = model.series(name)
@@ -306,7 +361,9 @@ class LivePane(Vertical):
                 y0, y1, decimals = nice_range(lo, hi)
                 ticks = [y0, (y0 + y1) / 2, y1]
                 plt.ylim(y0, y1)
-                plt.yticks(ticks, [f"{round(v, decimals) + 0.0:.{decimals}f}" for v in ticks])
+                labels = [f"{round(v, decimals) + 0.0:.{decimals}f}" for v in ticks]
+                plt.yticks(ticks, labels)
+                plot.reserve = max(len(label) for label in labels) + 1
             plot.version += 1
             plot.refresh()
 

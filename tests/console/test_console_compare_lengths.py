@@ -18,14 +18,14 @@ from console.tui.app import XilbenchApp
 from console.tui.compare_screen import CompareScreen
 from link.plan.configs import load_configurations
 from sim.errors import ConfigError
-from tests.console.console_helpers import write_run
+from tests.console.console_helpers import screen_text, write_run
 
 BASE, SHORT = "20261213-080000-A1-aaaa", "20261213-080100-A1-bbbb"
 
 
 @pytest.fixture
 def runs(make_run: Callable[..., Path], tmp_path: Path) -> Path:
-    make_run(BASE, n=3001)  # 30 s
+    make_run(BASE, n=6001)  # 60 s
     make_run(SHORT, n=301, offset=0.1)  # 3 s
     set_baseline(tmp_path / "runs", "A1", BASE)
     return tmp_path / "runs"
@@ -34,10 +34,10 @@ def runs(make_run: Callable[..., Path], tmp_path: Path) -> Path:
 def test_compare_of_other_lengths_is_over_the_common_span(runs: Path) -> None:
     view = compare(SHORT, BASE, runs)
     first = view.verdict.splitlines()[0]
-    assert first.startswith("on the common first 3.0 s only (run 3.0 s, baseline 30.0 s)")
+    assert first.startswith("on the common first 3.0 s only (run 3.0 s, baseline 60.0 s)")
     assert "A1: speed " in view.verdict and view.report_md  # a report to export
     assert "compared the common first 301 samples" in view.report_md
-    write_run(runs, "20261213-080200-A1-cccc", n=3001, offset=0.05)
+    write_run(runs, "20261213-080200-A1-cccc", n=6001, offset=0.05)
     same = compare("20261213-080200-A1-cccc", BASE, runs)
     assert same.verdict.startswith("A1: speed ")
 
@@ -47,11 +47,11 @@ def test_live_overlay_of_another_length_says_so(runs: Path) -> None:
     base, note = load_baseline(runs, cfg, "wltc-class3b", 3.0)
     assert base is not None and base.span_note == note
     assert note == (
-        f"baseline {BASE} is 30.0 s long, this run 3.0 s: overlaid and Δrms over the common "
+        f"baseline {BASE} is 60.0 s long, this run 3.0 s: overlaid and Δrms over the common "
         "first 3.0 s only (as Compare does)"
     )
-    base, note = load_baseline(runs, cfg, "wltc-class3b", 30.0)
-    assert base is not None and not base.span_note and note.endswith("live − baseline")
+    base, note = load_baseline(runs, cfg, "wltc-class3b", 60.0)
+    assert base is not None and not base.span_note and "its level so far" in note
 
 
 def refuse_run(*_args: Any) -> Path:
@@ -68,10 +68,12 @@ async def test_compare_and_export_from_the_console(runs: Path, size: tuple[int, 
         await app.workers.wait_for_complete()
         await pilot.pause()
         log = "\n".join(s.text for s in app.query_one("#log", RichLog).lines)
-        assert f"baseline {BASE} is 30.0 s long, this run 3.0 s" in log
+        assert f"baseline {BASE} is 60.0 s long, this run 3.0 s" in log
         await pilot.press("3")
         table = app.query_one("#runs-table", DataTable)
         assert table.row_count == 2
+        # one duration format on screen, as on the Live tab (not "1:00" beside "3.0 s")
+        assert "60.0 s" in screen_text(app) and "1:00" not in screen_text(app)
         await pilot.press("c")  # newest first: the 3 s run
         await pilot.pause()
         assert isinstance(app.screen, CompareScreen)
@@ -79,6 +81,10 @@ async def test_compare_and_export_from_the_console(runs: Path, size: tuple[int, 
         await pilot.pause()
         verdict = str(app.screen.query_one("#verdict").render())
         assert "on the common first 3.0 s only" in verdict
+        # the box plots in the units of the tables and the verdict beside them (m/s, W)
+        titles = [str(p.plt._active.monitor.title) for p in app.screen.query(".box")]
+        assert titles[:2] == ["Speed [m/s]", "FC power [W]"], titles
+        assert "km/h" not in screen_text(app)
         await pilot.press("x")
         await pilot.pause()
         assert [str(n.message) for n in app._notifications][-1].startswith("report written to")

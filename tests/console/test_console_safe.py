@@ -215,7 +215,7 @@ async def test_live_screen_is_readable(tmp_path: Path, size: tuple[int, int]) ->
         for expected in (
             "B2 · running · realtime",
             "sim     29.99 / 600 s",
-            "RTT   now 400.1 mean 400.0 p99 401.2 ms loss 0.00%",
+            "RTT   now 400.1 mean 400.0 p99 401.0 ms loss 0.00%",
             "bench shaft 1264 rpm  drive +3.20  load -1.10 N·m",
             "windings  41.2 /  39.9 °C · driving",
             "WLTP 1",

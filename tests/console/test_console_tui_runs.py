@@ -137,7 +137,7 @@ async def test_bad_preset_is_a_notification_not_a_crash(tmp_path: Path) -> None:
         await set_field(app, "duration", "2")
         await pilot.press("s")
         await finish(app, pilot)
-        assert app.model.state == "failed"
+        assert app.model.state == "idle"  # refused in Setup, before anything starts
         assert any("no-such-preset" in n for n in notes(app)), notes(app)
         assert list(iter_runs(tmp_path)) == []
         await set_field(app, "preset", "default")  # the console still works

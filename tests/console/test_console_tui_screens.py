@@ -49,3 +49,79 @@ async def test_a1_shows_no_link_and_no_roundtrip(tmp_path: Path, size: tuple[int
         # the plot's title says so (as much of it as fits the plot's width)
         want = "Roundtrip — no link" if size == (80, 24) else "Roundtrip delay — no link in this"
         assert want in screen
+
+
+def fill_a1_baseline(app: Any) -> None:
+    """An accelerated A1 30 s in beside a baseline of the same cycle (its traces offset)."""
+    from console.overlay import Baseline
+
+    t = np.arange(3000) * 0.01
+    cols = {
+        "vehicle_speed_mps": 5 + np.sin(t), "fc_power_w": 2e4 + 0 * t,
+        "battery_power_w": 1e3 * np.sin(t), "battery_soc_pct": 60 - 1e-5 * t,
+        "motor_torque_nm": 50 * np.sin(t),
+    }  # fmt: skip
+    tol = {"vehicle_speed_mps": 0.556, "fc_power_w": 1e3, "battery_power_w": 500.0,
+           "motor_torque_nm": 5.0}  # fmt: skip
+    base = Baseline("20261213-070000-A1-base", "A1", cols, tol)
+    m = app.model
+    m.begin("A1", "accelerated", {"I+II": "in-process"}, baseline=base)
+    m.clock = lambda: (m.started_at or 0.0) + 3.0
+    m.started("20261213-080000-A1-aaaa", Path("runs/x"), 600.0)
+    live = {k: v + {"battery_power_w": 800.0, "motor_torque_nm": 4.0}.get(k, 0.1)
+            for k, v in cols.items()}  # fmt: skip
+    live["vehicle_speed_ref_mps"] = cols["vehicle_speed_mps"]
+    m.ingest([SampleBatch(t, live)], [])
+    app.action_tab("live")
+    app.live_pane.show(m, [])
+
+
+@SIZES
+async def test_plot_titles_name_the_deviation_with_unit_and_level_word(
+    tmp_path: Path, size: tuple[int, int]
+) -> None:
+    app = XilbenchApp(runs_dir=tmp_path)
+    async with app.run_test(size=size) as pilot:
+        await pilot.pause()
+        fill_a1_baseline(app)
+        await pilot.pause()
+        screen = screen_text(app)
+        # every plot on screen shows its title: a level as a word, Δrms with its unit
+        assert "Δ800 W" not in screen  # (the display unit, not the signal's)
+        if size[0] < 100:  # some 26 cells a plot: short names, the level still a word
+            for title in ("Speed Δ0.36 km/h HIGH", "FC Δ0.0001 kW HIGH", "Battery Δ0.8 kW MIDDLE"):
+                assert title in screen, title
+        else:
+            for title in ("Speed · Δrms 0.36 km/h, HIGH so far",
+                          "FC · Δrms 0.0001 kW, HIGH so far",
+                          "Battery · Δrms 0.8 kW, MIDDLE so far",
+                          "Torque · Δrms 4 N·m, HIGH so far"):  # fmt: skip
+                assert title in screen, title
+        assert "RTF 10.0×" in screen  # accelerated: its real-time factor
+
+
+def fill_b2_paced(app: Any, lag_s: float) -> None:
+    """A real-time B2 that started 5 s ago (start-up) and now trails the wall by ``lag_s``."""
+    from tests.console.console_helpers import fill_b2
+
+    fill_b2(app)  # 30 s simulated; its clock stands at the start
+    m = app.model
+    m.pace_origin = (m.started_at - 30.0, 0.0)  # first samples 30 s of wall time ago
+    m.clock = lambda: (m.started_at or 0.0) + lag_s
+    app.live_pane.show(m, [])
+
+
+@SIZES
+async def test_real_time_run_says_on_pace_or_how_late(
+    tmp_path: Path, size: tuple[int, int]
+) -> None:
+    app = XilbenchApp(runs_dir=tmp_path)
+    async with app.run_test(size=size) as pilot:
+        await pilot.pause()
+        fill_b2_paced(app, 0.3)
+        await pilot.pause()
+        screen = screen_text(app)
+        assert "on pace" in screen and "RTF" not in screen
+        fill_b2_paced(app, 2.5)
+        await pilot.pause()
+        assert "late 2.5 s" in screen_text(app)
