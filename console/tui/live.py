@@ -187,20 +187,6 @@ class LiveModel:
             )
         return self.reason or ""
 
-    @property
-    def bench_state(self) -> str:
-        """The bench as the operator needs it: fault, zero torque (stopped), driving, idle."""
-        if not self.has_bench:
-            return "no bench"
-        if self.bench_fault:
-            return "fault, zero torque"
-        if not self.active or self.state == "stopping":
-            return "zero torque" if self.state != "idle" else "—"
-        if not self.bench:
-            return "connecting"
-        cmd = abs(self.bench.get("bench_drive_torque_cmd_nm", 0.0))
-        return "driving" if cmd > 0.01 else "idle (0 N·m)"
-
     # -- derived values -------------------------------------------------------------------
     @property
     def wall_time_s(self) -> float:
@@ -212,15 +198,6 @@ class LiveModel:
     @property
     def progress(self) -> float:
         return min(1.0, self.sim_time_s / self.duration_s) if self.duration_s > 0 else 0.0
-
-    @property
-    def pace_lag_s(self) -> float | None:
-        """Seconds the simulated time trails the wall clock since the first samples."""
-        if self.pace_origin is None:
-            return None
-        c0, s0 = self.pace_origin
-        end = self.finished_at if self.finished_at is not None else self.clock()
-        return max(0.0, (end - c0) - (self.sim_time_s - s0))
 
     @property
     def realtime_factor(self) -> float | None:
@@ -323,3 +300,26 @@ class LiveModel:
                     worst = max(self.health.get(f"{node} worst ms", 0.0), 1e3 * float(values.max()))
                     self.health[f"{node} worst ms"] = round(worst, 1)
         return lines
+
+
+def pace_lag_s(model: LiveModel) -> float | None:
+    """Seconds the simulated time trails the wall clock since the first samples."""
+    if model.pace_origin is None:
+        return None
+    c0, s0 = model.pace_origin
+    end = model.finished_at if model.finished_at is not None else model.clock()
+    return max(0.0, (end - c0) - (model.sim_time_s - s0))
+
+
+def bench_state(model: LiveModel) -> str:
+    """The bench as the operator needs it: fault, zero torque (stopped), driving, idle."""
+    if not model.has_bench:
+        return "no bench"
+    if model.bench_fault:
+        return "fault, zero torque"
+    if not model.active or model.state == "stopping":
+        return "zero torque" if model.state != "idle" else "—"
+    if not model.bench:
+        return "connecting"
+    cmd = abs(model.bench.get("bench_drive_torque_cmd_nm", 0.0))
+    return "driving" if cmd > 0.01 else "idle (0 N·m)"

@@ -15,7 +15,7 @@ from textual.widgets import ProgressBar, RichLog
 from textual_plotext import Plot as Plotext
 from textual_plotext import PlotextPlot
 
-from console.tui.live import PLOTS, LiveModel, LogLine
+from console.tui.live import PLOTS, LiveModel, LogLine, bench_state, pace_lag_s
 
 MAX_POINTS = 150
 """Points per plotted line: a plot is about 30 cells (60 braille dots) wide at 100 columns,
@@ -94,7 +94,7 @@ def plot_titles(key: str, model: LiveModel, note: str) -> tuple[str, ...]:
 def pace_text(model: LiveModel) -> str:
     """A real-time run: on pace or how far behind; an accelerated one: its real-time factor."""
     if model.mode == "realtime":
-        lag = model.pace_lag_s
+        lag = pace_lag_s(model)
         if lag is None:
             return "real time"
         return "on pace" if lag < PACE_SLACK_S else f"late {lag:.1f} s"
@@ -128,7 +128,7 @@ def bench_lines(model: LiveModel) -> tuple[str, str]:
     )
     second = (
         f"      windings {_fixed(b('bench_drive_winding_c'), '5.1f')} / "
-        f"{_fixed(b('bench_load_winding_c'), '5.1f')} °C · {model.bench_state}"
+        f"{_fixed(b('bench_load_winding_c'), '5.1f')} °C · {bench_state(model)}"
     )
     return first, second
 
