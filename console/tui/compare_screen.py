@@ -94,6 +94,21 @@ class CompareScreen(Screen[None]):
             table.add_columns(*[Text(str(c)) for c in frame.columns])
             for row in frame.itertuples(index=False):
                 table.add_row(*[Text(_cell(v)) for v in row])
+        # (a DataTable knows its width once it has laid out its rows: after a frame or two)
+        self.set_timer(0.2, self._hint_wide_tables)
+
+    def on_resize(self) -> None:
+        self.set_timer(0.2, self._hint_wide_tables)
+
+    def _hint_wide_tables(self) -> None:
+        """A table wider than the screen scrolls sideways: say so on its border, and give the
+        first such table the keys (← → scroll it, Tab goes to the next)."""
+        wide = [t for t in self.query(".cmp-table").results(DataTable) if _is_wide(t)]
+        for table in self.query(".cmp-table").results(DataTable):
+            hint = "wider than the screen: ← → scroll (Tab: next table)"
+            table.border_subtitle = hint if table in wide else ""
+        if wide and not isinstance(self.focused, DataTable):
+            wide[0].focus()
 
     def action_export(self) -> None:
         if self.view is None or not self.view.report_md:
@@ -107,6 +122,10 @@ class CompareScreen(Screen[None]):
             self.notify(str(err), severity="error")
             return
         self.notify(f"report written to {path}", title="Export")
+
+
+def _is_wide(table: DataTable[Text]) -> bool:
+    return table.virtual_size.width > table.scrollable_content_region.width
 
 
 def _cell(value: object) -> str:

@@ -272,7 +272,7 @@ class LivePane(Vertical):
         with Horizontal(id="live-top"):
             with Vertical(id="run-box") as box:
                 box.border_title = "Run"
-                yield Readout("no run yet — choose a configuration and press s", id="run-status")
+                yield Readout("no run yet: s in Setup (1)", id="run-status")
                 yield ProgressBar(total=1.0, show_eta=False, id="progress")
                 yield Readout("", id="run-times")
                 yield Readout("", id="run-note")

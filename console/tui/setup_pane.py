@@ -19,7 +19,8 @@ from link.plan.runnable import default_mode, mode_error, runnable_reason
 from sim.errors import ConfigError
 
 CYCLES = ("wltc-class3b", "wltc-class3a", "wltc-class2", "wltc-class1")
-MODES: tuple[tuple[str, Mode], ...] = (("accelerated", "accelerated"), ("real time", "realtime"))
+MODES: tuple[tuple[str, Mode], ...] = (("accel.", "accelerated"), ("real time", "realtime"))
+"""Shown as the Runs table words them: "accelerated" did not fit its select at 80 columns."""
 COMPENSATIONS = (("off", "none"), ("predict", "predictor"), ("model", "model"))
 """Delay compensation at the coupling point (``link.emulation.compensation``)."""
 
@@ -90,33 +91,29 @@ class SetupPane(Vertical):
                 yield Input(placeholder="whole cycle", id="duration", compact=True)
                 yield Label("Preset")
                 yield Input(
-                    "default", placeholder="default | paper | file.toml", id="preset", compact=True
+                    "default", placeholder="default|paper|x.toml", id="preset", compact=True
                 )
                 yield Label("Seed")
                 # Text, not type="integer": that one drops letters without a word.
                 yield Input("0", id="seed", compact=True)
                 yield Label("Remote endpoint")
-                yield Input(
-                    placeholder="tcp/host:7447 (two-site configs)", id="endpoint", compact=True
-                )
+                yield Input(placeholder="tcp/host:7447", id="endpoint", compact=True)
                 yield Label("CAN interface")
-                yield Input(placeholder="software bench | socketcan:can0", id="can", compact=True)
+                yield Input(placeholder="software|if:channel", id="can", compact=True)
                 yield Label("Rerun viewer")
-                yield Input(
-                    placeholder="none | serve | rerun+http://…/proxy", id="viewer", compact=True
-                )
+                yield Input(placeholder="none|serve|URL", id="viewer", compact=True)
 
     def on_mount(self) -> None:
         table: DataTable[str] = self.query_one("#configs", DataTable)
-        # "Here" second: on 80 columns the environment is cut, not whether it runs.
-        table.add_columns("Config", "Here", "Location", "Roundtrip delay", "Operating environment")
+        # "Here" second; the environment short ("Selected" spells it out): 80 columns hold all.
+        table.add_columns("Config", "Here", "Location", "Roundtrip delay", "Environment")
         for cfg in self.configs.values():
             table.add_row(
                 cfg.name,
                 _here(cfg),
                 cfg.location,
                 cfg.delay,
-                cfg.environment,
+                short_environment(cfg.environment),
                 key=cfg.name,
             )
         self._show(self.selected)
@@ -181,7 +178,10 @@ class SetupPane(Vertical):
             details.update("no configuration")
             return
         refused = refusal(cfg, self.mode)
-        if refused is not None:
+        if cfg.coupling == "direct" and self.mode == "realtime" and runnable_reason(cfg) is None:
+            # the whole sentence comes as a notice on s; the box has one line for it
+            runs = "[b red]no[/] — accelerated only"
+        elif refused is not None:
             runs = f"[b red]no[/] — {refused}"
         elif default_mode(cfg) == "realtime":
             runs = (
@@ -257,6 +257,11 @@ class SetupPane(Vertical):
     def _compensation(self) -> str:
         select = self.query_one("#compensation", Select)
         return "none" if select.disabled else str(select.value)
+
+
+def short_environment(text: str) -> str:
+    """Table 8's operating environment in a few letters ("sim + MiniHiL")."""
+    return text.replace("Simulation environment", "sim").replace(" with ", " + ")
 
 
 def _here(cfg: TestConfiguration) -> str:

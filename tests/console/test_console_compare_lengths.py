@@ -89,3 +89,29 @@ async def test_compare_and_export_from_the_console(runs: Path, size: tuple[int, 
         await pilot.pause()
         assert [str(n.message) for n in app._notifications][-1].startswith("report written to")
         assert list((runs / "reports").glob(f"compare-{SHORT}-vs-{BASE}.md"))
+
+
+@pytest.mark.parametrize("size", [(80, 24), (120, 36)])
+async def test_a_wide_compare_table_scrolls_sideways_and_says_so(
+    runs: Path, size: tuple[int, int]
+) -> None:
+    app = XilbenchApp(runs_dir=runs)
+    async with app.run_test(size=size) as pilot:
+        app.push_screen(CompareScreen(SHORT, BASE, runs))
+        await app.workers.wait_for_complete()
+        for _ in range(40):  # the tables, then their widths (a frame or two later)
+            await pilot.pause(0.05)
+            tables = list(app.screen.query(".cmp-table").results(DataTable))
+            if tables and tables[0].border_subtitle is not None:
+                break
+        (table, *_) = tables
+        wide = table.virtual_size.width > table.scrollable_content_region.width
+        assert wide or size[0] >= 100  # at 80 columns its 13 columns cannot fit
+        if wide:
+            assert "← → scroll" in str(table.border_subtitle)
+            assert app.focused is table
+            await pilot.press(*["right"] * 12)
+            await pilot.pause()
+            assert table.scroll_x > 0  # the level column at the right end can be reached
+        else:
+            assert not table.border_subtitle

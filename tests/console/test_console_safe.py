@@ -125,7 +125,7 @@ async def test_a1_in_real_time_is_refused_in_setup_with_its_reason(tmp_path: Pat
         app.query_one("#mode", Select).value = "realtime"
         await pilot.pause()
         details = str(app.query_one("#config-details").render())
-        assert "runs here    no — A1 runs both modules in one process" in details
+        assert "runs here    no — accelerated only\n" in details + "\n"  # fits its box
         await pilot.press("s")
         await pilot.pause()
         (note,) = notes(app)

@@ -125,3 +125,37 @@ async def test_real_time_run_says_on_pace_or_how_late(
         fill_b2_paced(app, 2.5)
         await pilot.pause()
         assert "late 2.5 s" in screen_text(app)
+
+
+@SIZES
+async def test_nothing_is_clipped_or_wrapped(tmp_path: Path, size: tuple[int, int]) -> None:
+    from textual.widgets import Select
+    from textual.widgets._toast import Toast
+
+    from tests.console.console_helpers import fill_b2
+
+    app = XilbenchApp(runs_dir=tmp_path)
+    async with app.run_test(size=size, notifications=True) as pilot:
+        await pilot.pause()
+        screen = screen_text(app)
+        for whole in ("Environment", "sim + MiniHiL", "accel.  ", "wltc-class3b",
+                      "none|serve|URL", "software|if:channel", "default"):  # fmt: skip
+            assert whole in screen, whole
+        app.query_one("#mode", Select).value = "realtime"
+        await pilot.pause()
+        assert "runs here    no — accelerated only" in screen_text(app)  # inside its box
+        fill_b2(app)
+        m = app.model  # two nodes, one of them late: the longest loop line there is
+        m.health.update({"II late": 3.0, "II worst ms": 25.9, "I worst ms": 12.4})
+        app.live_pane.show(m, [])
+        await pilot.pause()
+        rows = screen_text(app).splitlines()
+        (k,) = [i for i, row in enumerate(rows) if "loop  I late" in row]
+        assert "bench shaft" in rows[k + 1]  # the loop line did not wrap onto the next row
+        assert "Speed [km/h]" in screen_text(app)  # and the plots keep their titles
+        app.notify("run 20261213-080000-B2-aaaa complete", title="Run")
+        await pilot.pause(0.2)
+        await pilot.pause()
+        (toast,) = app.screen.query(Toast)
+        log = app.query_one("#log").region
+        assert not toast.region.overlaps(log)  # the newest events stay readable

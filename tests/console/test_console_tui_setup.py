@@ -31,7 +31,7 @@ async def test_table8_details_and_not_yet_configs(tmp_path: Path) -> None:
         table = app.query_one("#configs", DataTable)
         assert table.row_count == 7
         assert [str(c.label) for c in table.columns.values()] == [
-            "Config", "Here", "Location", "Roundtrip delay", "Operating environment",
+            "Config", "Here", "Location", "Roundtrip delay", "Environment",
         ]  # fmt: skip
         assert "runs here    yes" in text(app, "#config-details")
         await pilot.press(*["down"] * 4)  # B1: the bench only runs in real time
