@@ -32,6 +32,7 @@ LATE_S = 0.001
 
 _NODE_EVENT = re.compile(r"^(?:node|peer) (?P<name>\S+) (?P<state>online|offline)\b")
 _NODE_STARTED = re.compile(r"^started node (?P<name>\S+) \(pid (?P<pid>\d+)\)")
+_RUN_STARTED = re.compile(r"^run \S+ started\b")
 
 # The signals the live view plots (run-folder names, ARCHITECTURE.md), display unit and scale.
 PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
@@ -102,6 +103,8 @@ class LiveModel:
     violations: int = 0
     window: PlotWindow = field(default_factory=PlotWindow, repr=False)
     """The last minute of the plotted signals (``console.tui.live_window``)."""
+    stage: str = ""
+    """What a starting run is doing now (from its events: nodes started, online, started)."""
     pace_origin: tuple[float, float] | None = None
     """(clock, sim time) when the first samples arrived: a real-time run's pace is measured
     from there (its start-up, compiling and connecting, is not lateness)."""
@@ -174,11 +177,8 @@ class LiveModel:
     def phase(self) -> str:
         """One line on what the run is doing now (empty while it simply runs)."""
         if self.state == "starting" or (self.state == "running" and not self.samples):
-            return (
-                "starting — nodes starting, compiling models"
-                if self.networked
-                else "starting — compiling models"
-            )
+            default = "nodes starting, compiling models" if self.networked else "compiling models"
+            return f"starting {self.wall_time_s:.0f} s — {self.stage or default}"
         if self.state == "stopping":
             return (
                 "stopping — bench to zero torque, then saving"
@@ -249,9 +249,13 @@ class LiveModel:
             m = _NODE_EVENT.match(text)
             if m:
                 self.nodes[m["name"]] = m["state"]
+                self.stage = "nodes up, handshake"
             m = _NODE_STARTED.match(text)
             if m:
                 self.nodes[m["name"]] = f"started (pid {m['pid']})"
+                self.stage = "nodes starting, compiling their models"
+            if _RUN_STARTED.match(text):
+                self.stage = "started, kernels warming up (first exchange)"
             if text.startswith(WLTP_EVENT):
                 self.violations += 1
             if self.bench_fault is None and "bench fault" in text:

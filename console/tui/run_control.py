@@ -24,6 +24,7 @@ from console.tui.live_pane import Plot
 from console.tui.messages import RunFinished, RunStarted, RunUpdated
 from console.tui.observer import TuiObserver
 from console.tui.run_stop import RunStopping
+from console.tui.setup_pane import refusal
 from sim.errors import RunAbortedError, XilbenchError
 
 if TYPE_CHECKING:
@@ -106,11 +107,33 @@ class RunControl(RunStopping):
 
     # -- start ----------------------------------------------------------------------------
     def action_start(self) -> None:
+        """Check the form at once; if it holds, show the Live tab "starting" before the
+        slow part (the models' modules, the preset, the recorder: seconds on a first run),
+        so that `s` answers within a frame."""
         if self.model.active:
             self.notify("a run is already going: stop it first (t)", severity="warning")
             return
+        pane = self.setup_pane
+        cfg = pane.selected
+        if cfg is None or pane.problems() or refusal(cfg, pane.mode) is not None:
+            self._prepare_request()  # it says why (a notice), and nothing starts
+            return
+        direct = cfg.coupling == "direct"
+        nodes = {"I+II": "in-process"} if direct else {}
+        self.model.begin(cfg.name, pane.mode, nodes, networked=not direct)
+        self.model.stage = "checking the options, loading the models"
+        self.live_pane.clear()
+        self.action_tab("live")
+        self.live_pane.show(self.model, [])
+        self._start_ticks()
+        self.call_after_refresh(self._start_prepared)
+
+    def _start_prepared(self) -> None:
         prepared = self._prepare_request()
-        if prepared is None:
+        if prepared is None:  # (a preset file that does not load): back to Setup, as it was
+            self.model.state = "idle"
+            self.action_tab("setup")
+            self.refresh_bindings()
             return
         request, recorder = prepared
         cfg = self.configs[request.config]
@@ -120,6 +143,7 @@ class RunControl(RunStopping):
         baseline, baseline_note = load_baseline(
             self.runs_dir, cfg, request.cycle, request.duration_s
         )
+        since = self.model.started_at
         self.model.begin(
             request.config,
             request.mode,
@@ -130,7 +154,8 @@ class RunControl(RunStopping):
             compensation=request.compensation,
             motors=_motors(request.preset),
         )
-        self.live_pane.clear()
+        self.model.started_at = since  # the wall time counts from `s`
+        self.model.stage = "nodes starting" if cfg.coupling != "direct" else "compiling models"
         # In real time the screen follows within a quarter second; an accelerated run's
         # numbers change faster than anyone reads them, and each update costs the run.
         interval = self.update_interval_s
@@ -144,7 +169,6 @@ class RunControl(RunStopping):
         self._last_plot = self.clock()  # (again when the run has started: on_run_started)
         self._held_lines = []
         self._markers = 0
-        self.action_tab("live")
         self.live_pane.show(self.model, self._start_lines(request, baseline, baseline_note))
         self.refresh_bindings()
         observers = [self.observer] if recorder is None else [self.observer, recorder]
@@ -270,6 +294,17 @@ class RunControl(RunStopping):
         self.live_pane.show(self.model, lines, plots=plots)
         if drained.newest_arrival is not None:
             self.display_lags.append(self.clock() - drained.newest_arrival)
+
+    def _start_ticks(self) -> None:
+        """While a run starts nothing arrives for seconds: its clock and stage go on."""
+
+        def tick() -> None:
+            if self.model.state != "starting" and (self.model.samples or not self.model.active):
+                timer.stop()
+                return
+            self.live_pane.show(self.model, [], plots=False)
+
+        timer = self.set_interval(0.5, tick)
 
     def on_run_finished(self, message: RunFinished) -> None:
         self._refresh_live([])

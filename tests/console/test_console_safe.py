@@ -111,7 +111,8 @@ async def test_start_switches_to_live_and_says_it_is_compiling(tmp_path: Path) -
         await pilot.press("s")
         await pilot.pause()
         assert app.query_one(TabbedContent).active == "live"
-        assert str(app.query_one("#run-note").render()) == "starting — compiling models"
+        note = str(app.query_one("#run-note").render())
+        assert note.startswith("starting ") and note.endswith(" s — compiling models"), note
         release.set()
         await app.workers.wait_for_complete()
         await pilot.pause()
