@@ -14,7 +14,7 @@ from console.overlay import (
     DEVIATION_SIGNALS,
     OVERLAY_SIGNALS,
 )
-from console.rerun.names import TIMELINE
+from console.rerun.names import TIMELINE, entity_for
 from sim.errors import XilbenchError
 
 if TYPE_CHECKING:
@@ -30,7 +30,10 @@ LIVE_WINDOW_S = 60.0
 
 _VIEWS = (
     ("Speed [m/s]", ("vehicle_speed_mps", "vehicle_speed_ref_mps")),
-    ("Powers [W]", ("fc_power_w", "battery_power_w", "motor_power_w")),
+    # (one power a view: the three beside their baselines and deviations were nine legends)
+    ("Fuel cell power [W]", ("fc_power_w",)),
+    ("Battery power [W]", ("battery_power_w",)),
+    ("Motor power [W]", ("motor_power_w",)),
     ("Torque [N·m]", ("motor_torque_nm", "motor_torque_total_nm", "torque_demand_nm")),
     ("Battery SOC [%]", ("battery_soc_pct",)),
     ("Temperatures [°C]", ("battery_temp_c", "bench_drive_winding_c", "bench_load_winding_c")),
@@ -95,7 +98,7 @@ def _is_bench(config: object) -> bool:
 
 
 def _view_entities(signal: str) -> list[str]:
-    out = [f"+ /signals/{signal}"]
+    out = [f"+ {entity_for(signal)}"]
     if signal in OVERLAY_SIGNALS:
         out.append(f"+ /baseline/{signal}")
     if signal in DEVIATION_SIGNALS:
@@ -158,14 +161,29 @@ def blueprint(
             name=name,
             origin="/",
             contents=[
-                e for s in signals for e in (_view_entities(s) if baseline else [f"+ /signals/{s}"])
+                e
+                for s in signals
+                for e in (_view_entities(s) if baseline else [f"+ {entity_for(s)}"])
             ],
             time_ranges=ranges,
         )
         for name, signals in (*_VIEWS, *(_BENCH_VIEWS if bench else ()))
     ]
-    views.append(rrb.TimeSeriesView(name="Roundtrip delay [s]", origin="/link", time_ranges=ranges))
-    views.append(rrb.TimeSeriesView(name="Loop health", origin="/health", time_ranges=ranges))
+    # The data ages are /link entities too, but have their own view ("Data age [s]").
+    ages = [f"- {entity_for(s)}" for s in ("demand_age_s", "feedback_age_s")]
+    views.append(
+        rrb.TimeSeriesView(
+            name="Roundtrip delay [s]",
+            origin="/link",
+            contents=["+ /link/**", *ages],
+            time_ranges=ranges,
+        )
+    )
+    views.append(
+        rrb.TimeSeriesView(
+            name="Loop health: lateness, compute time [s]", origin="/health", time_ranges=ranges
+        )
+    )
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Grid(*views), rrb.TextLogView(name="Events", origin="/events"), row_shares=[4, 1]

@@ -22,3 +22,11 @@ def entity_for(signal: str) -> str:
     if signal.startswith("health_"):
         return f"/health/{signal.removeprefix('health_')}"
     return f"/signals/{signal}"
+
+
+_UNITS = (("_mps", "m/s"), ("_w", "W"), ("_nm", "N·m"), ("_pct", "%"), ("_s", "s"))
+
+
+def unit_of(signal: str) -> str:
+    """The unit of a signal from its name's suffix (``fc_power_w`` → ``W``), for event text."""
+    return next((unit for suffix, unit in _UNITS if signal.endswith(suffix)), "")

@@ -96,6 +96,8 @@ class RerunRecorder:
         """Why the run folder has no recording (one line), or None."""
         self._space: RecordingSpace | None = None
         self._run_id = ""
+        self._said = ""
+        """The newest event's text."""
 
     def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
         self._run_id = run_id
@@ -210,6 +212,7 @@ class RerunRecorder:
             self._viewer.send_all()
 
     def on_event(self, level: Literal["info", "warning", "error"], text: str) -> None:
+        self._said = text
         self.mark(level, text, self._last_time)
 
     def mark(self, level: str, text: str, sim_time_s: float) -> None:
@@ -229,7 +232,9 @@ class RerunRecorder:
             self._file.send_all()
         if self._viewer is not None:
             self._viewer.send_all()
-        self.on_event("info", f"run {status}" + (f": {reason}" if reason else ""))
+        ending = f"run {status}" + (f": {reason}" if reason else "")
+        if self._said != ending:  # the run says how it ended itself (link.runs.finish): once
+            self.on_event("info", ending)
         if self.live is not None:
             with contextlib.suppress(RuntimeError):  # a viewer gone is not the run's fault
                 self.live.flush()

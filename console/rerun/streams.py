@@ -23,7 +23,7 @@ from sim.units import EXCHANGE_DT
 if TYPE_CHECKING:
     pass
 
-from console.rerun.names import entity_for
+from console.rerun.names import entity_for, unit_of
 
 FILE_CHUNK_SAMPLES = 6000
 
@@ -196,19 +196,31 @@ class _Stream:
             self.hold(SampleBatch(t[worst], {f"deviation_{name}/value": dev[worst]}))
             t_r, r = t[at], rmse[at]
             ok = np.isfinite(r)
-            if not ok.any():
-                continue
-            t_r, r = t_r[ok], r[ok]
-            self.hold(SampleBatch(t_r, {f"deviation_{name}/rmse": r}))
-            code = self.baseline.level_codes(name, r)
-            if code is None:
-                continue
-            before = LEVELS.index(self.levels[name]) if name in self.levels else -1
-            changes = np.flatnonzero(code != np.concatenate([[before], code[:-1]]))
-            for i in changes.tolist():  # an event where the level so far changes
-                level = self.levels[name] = LEVELS[code[i]]
-                text = f"level so far {name}: {level.upper()} (RMSE {r[i]:.4g} vs baseline)"
-                send_events(self.rec, [float(t_r[i])], [text], ["info"])
+            if ok.any():
+                self.hold(SampleBatch(t_r[ok], {f"deviation_{name}/rmse": r[ok]}))
+            self._level_events(name, t, rmse)
+
+    def _level_events(self, name: str, t: np.ndarray, rmse: np.ndarray) -> None:
+        """An event where a signal's level so far changes, judged at every exchange: so the
+        run's file and a viewer (which get the samples in other chunks, and thinned) tell
+        the same story, event for event."""
+        assert self.baseline is not None
+        ok = np.isfinite(rmse)
+        t_r, r = t[ok], rmse[ok]
+        code = self.baseline.level_codes(name, r) if len(r) else None
+        if code is None:
+            return
+        before = LEVELS.index(self.levels[name]) if name in self.levels else -1
+        changes = np.flatnonzero(code != np.concatenate([[before], code[:-1]]))
+        unit = unit_of(name)
+        tau = self.baseline.tolerances[name]
+        for i in changes.tolist():
+            level = self.levels[name] = LEVELS[code[i]]
+            text = (
+                f"level so far {name}: {level.upper()} (RMSE {r[i]:.4g} {unit} vs "
+                f"τ {tau:.4g} {unit}, against baseline {self.baseline.run_id})"
+            )
+            send_events(self.rec, [float(t_r[i])], [text], ["info"])
 
 
 def send_batch(rec: rr.RecordingStream, time_s: np.ndarray, columns: dict[str, np.ndarray]) -> None:
