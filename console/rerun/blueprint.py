@@ -71,6 +71,11 @@ TABLE9_ENTITY = "/link/table9_mean_s"
 """The configuration's Table 9 mean roundtrip, a reference line in the roundtrip view."""
 
 
+def drawn_signals(bench: bool = False) -> frozenset[str]:
+    """The signals the views draw: all a live viewer gets (the run's files get all signals)."""
+    return frozenset(n for _, names in (*_VIEWS, *(_BENCH_VIEWS if bench else ())) for n in names)
+
+
 def reference_rtt_s(config: object) -> float | None:
     """The mean roundtrip the configuration's link model is fitted to (Table 9), in s, or
     ``None`` without a link. ``config`` is a ``TestConfiguration`` or run.json's ``config``."""

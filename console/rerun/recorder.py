@@ -32,6 +32,7 @@ from console.rerun.blueprint import (
     LIVE_WINDOW_S,
     _is_bench,
     blueprint,
+    drawn_signals,
     reference_rtt_s,
     style_baseline,
     style_reference,
@@ -39,6 +40,7 @@ from console.rerun.blueprint import (
 from console.rerun.streams import (
     FILE_CHUNK_SAMPLES,
     LIVE_MAX_SAMPLES,
+    LIVE_MIN_STEP,
     LIVE_SEND_S,
     OVERLAY_EVERY,
     _Stream,
@@ -134,6 +136,8 @@ class RerunRecorder:
                 overlay_every=OVERLAY_EVERY,
                 reference=reference,
                 baseline=self.baseline,
+                min_step=LIVE_MIN_STEP,
+                only=drawn_signals(_is_bench(self.config)),
             )
         for stream in (self.rec, self.live):
             if stream is not None and reference is not None:

@@ -31,7 +31,7 @@ FILE_CHUNK_SAMPLES = 6000
 """Samples per entity sent at once into the run's files (60 s of a run's signals)."""
 
 
-LIVE_SEND_S = 0.25
+LIVE_SEND_S = 0.5
 
 
 """With a viewer: held samples go out to it this often (wall time). An accelerated run makes a
@@ -39,6 +39,12 @@ batch every millisecond, and a send per batch made streaming cost four fifths of
 speed; each send is some forty ``send_columns`` (~0.5 ms each on the run's thread), and the
 web viewer trails the stream by over a second anyway."""
 
+
+LIVE_RATE_HZ = 20.0
+"""A viewer gets each signal at most at 20 Hz of simulated time (every 5th exchange): a 60 s
+window is then 1,200 points a series, more than a plot is wide, and a viewer on the run's own
+two cores (a browser without a GPU) keeps up; the run's files get every exchange."""
+LIVE_MIN_STEP = max(1, round(1 / (LIVE_RATE_HZ * EXCHANGE_DT)))
 
 LIVE_MAX_SAMPLES = 200
 
@@ -59,12 +65,13 @@ speed (nine more full-rate entities beside some thirty signals); the baseline ha
 exchange in its own run, and ``compare`` uses all of them."""
 
 
-def every_nth(n: int, at_most: int | None) -> np.ndarray | slice:
-    """Which of ``n`` consecutive samples to send so that at most ``at_most`` go: every k-th,
-    the newest always (all of them without a limit)."""
-    if at_most is None or n <= at_most:
+def every_nth(n: int, at_most: int | None, min_step: int = 1) -> np.ndarray | slice:
+    """Which of ``n`` consecutive samples to send so that at most ``at_most`` go, and no more
+    than every ``min_step``-th: every k-th, the newest always (all without a limit)."""
+    step = max(min_step, math.ceil(n / at_most) if at_most is not None else 1)
+    if step <= 1:
         return slice(None)
-    return np.arange(n - 1, -1, -math.ceil(n / at_most))[::-1]
+    return np.arange(n - 1, -1, -step)[::-1]
 
 
 def worst_of_bins(values: np.ndarray, step: int) -> np.ndarray:
@@ -118,9 +125,15 @@ class _Stream:
         overlay_every: int,
         reference: float | None,
         baseline: Baseline | None,
+        min_step: int = 1,
+        only: frozenset[str] | None = None,
     ) -> None:
         self.rec = rec
         self.at_most = at_most
+        self.min_step = min_step
+        """A viewer: at most every ``min_step``-th exchange (``LIVE_RATE_HZ``)."""
+        self.only = only
+        """A viewer: only the signals its views draw (``None``: all, the run's files)."""
         self.overlay_every = overlay_every
         self.reference = reference
         self.baseline = baseline
@@ -162,7 +175,7 @@ class _Stream:
         block = held.take()
         if block is not None:
             t, columns = block
-            keep = every_nth(len(t), self.at_most)
+            keep = every_nth(len(t), self.at_most, self.min_step)
             send_batch(self.rec, t[keep], {n: v[keep] for n, v in columns.items()})
 
     def send_signals(self) -> None:
@@ -171,8 +184,9 @@ class _Stream:
         if block is None:
             return
         t, columns = block
-        keep = every_nth(len(t), self.at_most)
-        send_batch(self.rec, t[keep], {n: v[keep] for n, v in columns.items()})
+        keep = every_nth(len(t), self.at_most, self.min_step)
+        drawn = columns if self.only is None else {n: columns[n] for n in columns if n in self.only}
+        send_batch(self.rec, t[keep], {n: v[keep] for n, v in drawn.items()})
         if self.reference is not None:  # with the samples, never ahead of them
             ends = np.array([t[0], t[-1]])
             self.hold(SampleBatch(ends, {"link_table9_mean_s": np.full(2, self.reference)}))

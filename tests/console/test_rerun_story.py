@@ -89,3 +89,44 @@ def test_live_and_recorded_level_events_are_the_same(
     assert levels == [e for e in live_events if e[1].startswith("level so far")]
     for events in (file_events, live_events):
         assert [text for _, text in events].count("run complete") == 1
+
+
+def streamed_scalars(path: Path, entity: str) -> np.ndarray:
+    """The sim times (s) of one entity's rows in what a viewer saved."""
+    import rerun as rr
+    from rerun.error_utils import RerunWarning
+
+    times: list[float] = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RerunWarning)
+        chunks = list(rr.chunk.RrdReader(str(path)).stream().to_chunks())
+    for chunk in chunks:
+        if str(chunk.entity_path) == entity and not chunk.is_static:
+            d = chunk.to_record_batch().to_pydict()
+            times += [t.total_seconds() for t in d["sim_time"] if t is not None]
+    return np.sort(np.array(times))
+
+
+def test_a_viewer_gets_the_drawn_signals_at_20_hz_the_file_all(
+    tmp_path: Path,
+    saving_viewer: SavingViewer,  # noqa: F811
+) -> None:
+    from tests.console.console_helpers import read_scalars
+
+    now = [0.0]
+    rec = RerunRecorder(viewer_url=saving_viewer.url, check_viewer=False, clock=lambda: now[0])
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    rec.on_start("20261213-080000-A1-aaaa", run_dir, 10.0)
+    for lo in range(0, 1000, 10):  # a real-time run: 0.1 s of samples every 0.1 s
+        t = np.arange(lo, lo + 10) * 0.01
+        now[0] = float(t[-1])
+        rec.on_samples(SampleBatch(t, {"vehicle_speed_mps": 5 + t, "h2_mass_flow_gps": t}))
+    rec.on_finish("complete", None)
+    saving_viewer.stop()
+    speed = streamed_scalars(saving_viewer.out, "/signals/vehicle_speed_mps")
+    assert len(speed) and np.allclose(np.diff(speed), 0.05)  # 20 Hz, the newest always
+    assert speed[-1] == 9.99
+    assert not len(streamed_scalars(saving_viewer.out, "/signals/h2_mass_flow_gps"))  # no view
+    t_file, _ = read_scalars(run_dir / "recording.rrd", "/signals/h2_mass_flow_gps")
+    assert len(t_file) == 1000  # the run's file: every signal, every exchange
