@@ -32,6 +32,7 @@ from console.rerun.blueprint import (
     LIVE_WINDOW_S,
     _is_bench,
     blueprint,
+    drawn_signals,
     reference_rtt_s,
     style_baseline,
     style_reference,
@@ -39,6 +40,7 @@ from console.rerun.blueprint import (
 from console.rerun.streams import (
     FILE_CHUNK_SAMPLES,
     LIVE_MAX_SAMPLES,
+    LIVE_MIN_STEP,
     LIVE_SEND_S,
     OVERLAY_EVERY,
     _Stream,
@@ -96,6 +98,8 @@ class RerunRecorder:
         """Why the run folder has no recording (one line), or None."""
         self._space: RecordingSpace | None = None
         self._run_id = ""
+        self._said = ""
+        """The newest event's text."""
 
     def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
         self._run_id = run_id
@@ -132,6 +136,8 @@ class RerunRecorder:
                 overlay_every=OVERLAY_EVERY,
                 reference=reference,
                 baseline=self.baseline,
+                min_step=LIVE_MIN_STEP,
+                only=drawn_signals(_is_bench(self.config)),
             )
         for stream in (self.rec, self.live):
             if stream is not None and reference is not None:
@@ -210,6 +216,7 @@ class RerunRecorder:
             self._viewer.send_all()
 
     def on_event(self, level: Literal["info", "warning", "error"], text: str) -> None:
+        self._said = text
         self.mark(level, text, self._last_time)
 
     def mark(self, level: str, text: str, sim_time_s: float) -> None:
@@ -229,7 +236,9 @@ class RerunRecorder:
             self._file.send_all()
         if self._viewer is not None:
             self._viewer.send_all()
-        self.on_event("info", f"run {status}" + (f": {reason}" if reason else ""))
+        ending = f"run {status}" + (f": {reason}" if reason else "")
+        if self._said != ending:  # the run says how it ended itself (link.runs.finish): once
+            self.on_event("info", ending)
         if self.live is not None:
             with contextlib.suppress(RuntimeError):  # a viewer gone is not the run's fault
                 self.live.flush()
@@ -273,7 +282,9 @@ def recorder_for(request: RunRequest) -> RerunRecorder:
     except XilbenchError:
         config = None  # the run's own checks will say what is wrong with the file
     baseline, note = (
-        load_baseline(request.runs_dir, config, request.cycle) if config else (None, None)
+        load_baseline(request.runs_dir, config, request.cycle, request.duration_s)
+        if config
+        else (None, None)
     )
     return RerunRecorder(
         viewer_url=viewer, extra_rrd=request.rrd, config=config, baseline=baseline,

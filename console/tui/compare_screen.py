@@ -18,15 +18,16 @@ from textual_plotext import PlotextPlot
 
 from console.comparison_view import ComparisonView, compare
 from sim.errors import XilbenchError
-from sim.units import KMH_PER_MPS
 from store.files import write_text_atomic
 
 UNITS = {
-    "vehicle_speed_mps": ("Speed", KMH_PER_MPS, "km/h"),
-    "fc_power_w": ("FC power", 1e-3, "kW"),
-    "battery_power_w": ("Battery power", 1e-3, "kW"),
+    "vehicle_speed_mps": ("Speed", 1.0, "m/s"),
+    "fc_power_w": ("FC power", 1.0, "W"),
+    "battery_power_w": ("Battery power", 1.0, "W"),
     "motor_torque_nm": ("Motor torque", 1.0, "N·m"),
 }
+"""The box plots in the units of the tables and the verdict beside them (the analysis's SI
+units): one unit per quantity on this screen."""
 
 
 class CompareScreen(Screen[None]):
@@ -39,6 +40,7 @@ class CompareScreen(Screen[None]):
         super().__init__()
         self.run_id, self.baseline_id, self.runs_dir = run_id, baseline_id, runs_dir
         self.view: ComparisonView | None = None
+        self.failure: str | None = None
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -65,6 +67,7 @@ class CompareScreen(Screen[None]):
             self.app.call_from_thread(self._show, view)
 
     def _failed(self, text: str) -> None:
+        self.failure = text
         self.query_one("#verdict", Static).update(f"[b red]comparison failed:[/] {text}")
         self.notify(text, title="Compare", severity="error")
 
@@ -91,10 +94,26 @@ class CompareScreen(Screen[None]):
             table.add_columns(*[Text(str(c)) for c in frame.columns])
             for row in frame.itertuples(index=False):
                 table.add_row(*[Text(_cell(v)) for v in row])
+        # (a DataTable knows its width once it has laid out its rows: after a frame or two)
+        self.set_timer(0.2, self._hint_wide_tables)
+
+    def on_resize(self) -> None:
+        self.set_timer(0.2, self._hint_wide_tables)
+
+    def _hint_wide_tables(self) -> None:
+        """A table wider than the screen scrolls sideways: say so on its border, and give the
+        first such table the keys (← → scroll it, Tab goes to the next)."""
+        wide = [t for t in self.query(".cmp-table").results(DataTable) if _is_wide(t)]
+        for table in self.query(".cmp-table").results(DataTable):
+            hint = "wider than the screen: ← → scroll (Tab: next table)"
+            table.border_subtitle = hint if table in wide else ""
+        if wide and not isinstance(self.focused, DataTable):
+            wide[0].focus()
 
     def action_export(self) -> None:
         if self.view is None or not self.view.report_md:
-            self.notify("no report to export", severity="warning")
+            why = f": the comparison failed ({self.failure})" if self.failure else " yet"
+            self.notify(f"no report to export{why}", severity="warning")
             return
         path = self.runs_dir / "reports" / f"compare-{self.run_id}-vs-{self.baseline_id}.md"
         try:
@@ -103,6 +122,10 @@ class CompareScreen(Screen[None]):
             self.notify(str(err), severity="error")
             return
         self.notify(f"report written to {path}", title="Export")
+
+
+def _is_wide(table: DataTable[Text]) -> bool:
+    return table.virtual_size.width > table.scrollable_content_region.width
 
 
 def _cell(value: object) -> str:

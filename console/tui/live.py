@@ -32,6 +32,7 @@ LATE_S = 0.001
 
 _NODE_EVENT = re.compile(r"^(?:node|peer) (?P<name>\S+) (?P<state>online|offline)\b")
 _NODE_STARTED = re.compile(r"^started node (?P<name>\S+) \(pid (?P<pid>\d+)\)")
+_RUN_STARTED = re.compile(r"^run \S+ started\b")
 
 # The signals the live view plots (run-folder names, ARCHITECTURE.md), display unit and scale.
 PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
@@ -102,6 +103,11 @@ class LiveModel:
     violations: int = 0
     window: PlotWindow = field(default_factory=PlotWindow, repr=False)
     """The last minute of the plotted signals (``console.tui.live_window``)."""
+    stage: str = ""
+    """What a starting run is doing now (from its events: nodes started, online, started)."""
+    pace_origin: tuple[float, float] | None = None
+    """(clock, sim time) when the first samples arrived: a real-time run's pace is measured
+    from there (its start-up, compiling and connecting, is not lateness)."""
 
     # -- lifecycle ------------------------------------------------------------------------
     def begin(
@@ -157,7 +163,7 @@ class LiveModel:
 
     @property
     def rtt(self) -> RttStats:
-        return self.link.rtt
+        return self.link.stats()
 
     @property
     def spikes(self) -> int:
@@ -171,11 +177,8 @@ class LiveModel:
     def phase(self) -> str:
         """One line on what the run is doing now (empty while it simply runs)."""
         if self.state == "starting" or (self.state == "running" and not self.samples):
-            return (
-                "starting — nodes starting, compiling models"
-                if self.networked
-                else "starting — compiling models"
-            )
+            default = "nodes starting, compiling models" if self.networked else "compiling models"
+            return f"starting {self.wall_time_s:.0f} s — {self.stage or default}"
         if self.state == "stopping":
             return (
                 "stopping — bench to zero torque, then saving"
@@ -183,20 +186,6 @@ class LiveModel:
                 else ("stopping — saving the data so far")
             )
         return self.reason or ""
-
-    @property
-    def bench_state(self) -> str:
-        """The bench as the operator needs it: fault, zero torque (stopped), driving, idle."""
-        if not self.has_bench:
-            return "no bench"
-        if self.bench_fault:
-            return "fault, zero torque"
-        if not self.active or self.state == "stopping":
-            return "zero torque" if self.state != "idle" else "—"
-        if not self.bench:
-            return "connecting"
-        cmd = abs(self.bench.get("bench_drive_torque_cmd_nm", 0.0))
-        return "driving" if cmd > 0.01 else "idle (0 N·m)"
 
     # -- derived values -------------------------------------------------------------------
     @property
@@ -239,6 +228,8 @@ class LiveModel:
 
     def series(self, name: str) -> tuple[np.ndarray, np.ndarray] | None:
         """(time_s, values) of ``name`` in the plot window, or ``None`` if the run lacks it."""
+        if name == "rtt_s" and not self.networked:
+            return None  # a direct run's rtt_s column is zeros: it has no roundtrip at all
         if name == "rtt_s" and self.link.window is not None:
             return self.link.window
         return self.window.series(name)
@@ -258,9 +249,13 @@ class LiveModel:
             m = _NODE_EVENT.match(text)
             if m:
                 self.nodes[m["name"]] = m["state"]
+                self.stage = "nodes up, handshake"
             m = _NODE_STARTED.match(text)
             if m:
                 self.nodes[m["name"]] = f"started (pid {m['pid']})"
+                self.stage = "nodes starting, compiling their models"
+            if _RUN_STARTED.match(text):
+                self.stage = "started, kernels warming up (first exchange)"
             if text.startswith(WLTP_EVENT):
                 self.violations += 1
             if self.bench_fault is None and "bench fault" in text:
@@ -275,12 +270,14 @@ class LiveModel:
         t = np.concatenate([b.time_s for b in batches])
         self.samples += len(t)
         self.sim_time_s = float(t[-1])
+        if self.pace_origin is None:
+            self.pace_origin = (self.clock(), self.sim_time_s)
         kept = (*PLOTTED, *COUPLING) if self.compensated else PLOTTED
         self.window.add(batches, [n for n in kept if n in names])
         cols = {n: np.concatenate([b.columns[n] for b in batches]) for n in names if n in EVERY}
         if self.deviation is not None:
             self.deviation.add(t, cols)
-        if "rtt_s" in cols:
+        if "rtt_s" in cols and self.networked:  # (a direct run's column is zeros)
             lines += self.link.ingest(t, cols["rtt_s"], cols.get("link_lost"))
         for name, v in last.items():
             if name.startswith(("health_", "loop_")):
@@ -307,3 +304,26 @@ class LiveModel:
                     worst = max(self.health.get(f"{node} worst ms", 0.0), 1e3 * float(values.max()))
                     self.health[f"{node} worst ms"] = round(worst, 1)
         return lines
+
+
+def pace_lag_s(model: LiveModel) -> float | None:
+    """Seconds the simulated time trails the wall clock since the first samples."""
+    if model.pace_origin is None:
+        return None
+    c0, s0 = model.pace_origin
+    end = model.finished_at if model.finished_at is not None else model.clock()
+    return max(0.0, (end - c0) - (model.sim_time_s - s0))
+
+
+def bench_state(model: LiveModel) -> str:
+    """The bench as the operator needs it: fault, zero torque (stopped), driving, idle."""
+    if not model.has_bench:
+        return "no bench"
+    if model.bench_fault:
+        return "fault, zero torque"
+    if not model.active or model.state == "stopping":
+        return "zero torque" if model.state != "idle" else "—"
+    if not model.bench:
+        return "connecting"
+    cmd = abs(model.bench.get("bench_drive_torque_cmd_nm", 0.0))
+    return "driving" if cmd > 0.01 else "idle (0 N·m)"

@@ -111,7 +111,8 @@ async def test_start_switches_to_live_and_says_it_is_compiling(tmp_path: Path) -
         await pilot.press("s")
         await pilot.pause()
         assert app.query_one(TabbedContent).active == "live"
-        assert str(app.query_one("#run-note").render()) == "starting — compiling models"
+        note = str(app.query_one("#run-note").render())
+        assert note.startswith("starting ") and note.endswith(" s — compiling models"), note
         release.set()
         await app.workers.wait_for_complete()
         await pilot.pause()
@@ -125,7 +126,7 @@ async def test_a1_in_real_time_is_refused_in_setup_with_its_reason(tmp_path: Pat
         app.query_one("#mode", Select).value = "realtime"
         await pilot.pause()
         details = str(app.query_one("#config-details").render())
-        assert "runs here    no — A1 runs both modules in one process" in details
+        assert "runs here    no — accelerated only\n" in details + "\n"  # fits its box
         await pilot.press("s")
         await pilot.pause()
         (note,) = notes(app)
@@ -215,7 +216,7 @@ async def test_live_screen_is_readable(tmp_path: Path, size: tuple[int, int]) ->
         for expected in (
             "B2 · running · realtime",
             "sim     29.99 / 600 s",
-            "RTT   now 400.1 mean 400.0 p99 401.2 ms loss 0.00%",
+            "RTT   now 400.1 mean 400.0 p99 401.0 ms loss 0.00%",
             "bench shaft 1264 rpm  drive +3.20  load -1.10 N·m",
             "windings  41.2 /  39.9 °C · driving",
             "WLTP 1",
