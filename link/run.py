@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from host.private_tmp import refuse_if_unsafe
 from link.plan.request import Mode, RunRequest
@@ -31,6 +32,9 @@ from link.runs.finish import finish_run
 from sim.errors import BenchError, ConfigError
 from store import RunMeta, RunWriter, new_run_id
 from store.journal import Journal
+
+if TYPE_CHECKING:
+    from link.runs.networked_run import NetworkRun
 
 __all__ = [
     "BATCH_SAMPLES",
@@ -64,13 +68,20 @@ def execute_run(
     from link.runs.direct_run import runs_in_one_process
 
     if cfg.coupling == "network" and not runs_in_one_process(plan, request.options):
-        from link.runs.networked_run import NetworkRun
+        from link.runs.virtual_run import TRANSPORT_KEY, VirtualRun, in_process
 
-        network = NetworkRun(resolved)  # checks the placement options: before any folder
-        refuse_if_unsafe()  # the ports and credentials go there: refused before any folder too
+        network: VirtualRun | NetworkRun
+        if in_process(plan, request.options):
+            network = VirtualRun(resolved)
+        else:
+            from link.runs.networked_run import NetworkRun
+
+            network = NetworkRun(resolved)  # checks the placement options: before any folder
+            refuse_if_unsafe()  # the ports and credentials go there: refused before any folder
         writer = RunWriter(request.runs_dir, plan.run_id)
         meta = base_meta(resolved)
         meta.plan = network.plan.summary()
+        meta.extra[TRANSPORT_KEY] = "in-process" if isinstance(network, VirtualRun) else "nodes"
         _begin(writer, meta, stop)
         try:
             return finish_run(writer, meta, network.run(writer, observer, stop), observer)

@@ -12,7 +12,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
-from console.commands.run_options import COMPENSATION_HELP, parse_options
+from console.commands.run_options import (
+    COMPENSATION_HELP,
+    add_transport_option,
+    parse_options,
+    with_transport,
+)
 from sim.errors import ConfigError, RunAbortedError
 
 if TYPE_CHECKING:  # the run's own modules load in main(): `xilbench --help` stays fast
@@ -37,6 +42,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--viewer", default="none", help="Rerun viewer URL to stream to, or 'none'")
     p.add_argument("--configs-file", type=Path, help="a TOML file with more configurations")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_transport_option(p)
     p.add_argument(
         "--option",
         action="append",
@@ -101,7 +107,7 @@ def main(args: argparse.Namespace) -> int:
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(f"--duration must be positive, got {args.duration:g}")
     viewer = None if args.viewer in ("", "none") else args.viewer
-    options = parse_options(args.option)
+    options = with_transport(parse_options(args.option), args.transport)
     mode = args.mode
     if mode is None:
         from link.plan.configs import get_configuration

@@ -29,3 +29,19 @@ def parse_options(pairs: list[str]) -> dict[str, str]:
             raise ConfigError(f"--option {pair!r}: expected KEY=VALUE")
         out[key.strip()] = value.strip()
     return out
+
+
+TRANSPORT_HELP = (
+    "accelerated runs with both modules here: in-process (default: one process, virtual time) "
+    "or nodes (two node processes over Zenoh, as real time and remote nodes run)"
+)
+
+
+def add_transport_option(p: argparse.ArgumentParser) -> None:
+    # Not argparse choices: the value is checked where the run is planned, one line, status 2.
+    p.add_argument("--transport", metavar="KIND", help=TRANSPORT_HELP)
+
+
+def with_transport(options: dict[str, str], transport: str | None) -> dict[str, str]:
+    """``--transport KIND`` as the run's ``transport`` option (``link.plan.options``)."""
+    return options if transport is None else {**options, "transport": transport}

@@ -313,15 +313,15 @@ def _start_realtime(run: NodeRun) -> int:
 def compensation(run: NodeRun) -> tuple[Compensation, SmithPredictor | None]:
     """The run's ``--compensation``, and Module I's Smith predictor when it is ``model``."""
     comp = parse_compensation(run.plan.compensation)
-    smith = smith_predictor(run) if comp.kind == "model" and run.role == w.Role.I else None
+    smith = smith_predictor(run.plan) if comp.kind == "model" and run.role == w.Role.I else None
     return comp, smith
 
 
-def smith_predictor(run: NodeRun) -> SmithPredictor:
+def smith_predictor(plan: RunPlan) -> SmithPredictor:
     """Module I's ``model`` compensation, with the driver's nominal vehicle."""
-    p = run.plan.preset
+    p = plan.preset
     return SmithPredictor(
-        run.plan.n_exchanges,
+        plan.n_exchanges,
         mass_kg=p.driver.nominal_mass_kg,
         f0_n=p.driver.nominal_f0_n,
         f2=p.driver.nominal_f2_n_s2pm2,

@@ -15,6 +15,9 @@
 ``scheduling``    ``realtime`` (default): in real time each node's paced loop asks for a
                   real-time scheduling class where the OS allows it; ``normal``: it does not
 ``model``         ``fcev`` (default) or ``toy`` (a trivial stand-in, for link tests)
+``transport``     ``in-process`` (default for an accelerated run with both modules on this
+                  machine: ``link.runs.virtual_run``) or ``nodes`` (two node processes over
+                  Zenoh, as real time and remote nodes always run); ``xilbench run --transport``
 ``can_interface``, ``can_channel``, ``can_bitrate``  B1–B3: the bench's CAN adapter (the
                   ``--can-*`` flags of ``xilbench run``); without them Module II's node starts
                   the embedded software bench
@@ -51,7 +54,9 @@ OPTIONS = (
     "can_bitrate",
     "insecure",
     "scheduling",
+    "transport",
 )
+TRANSPORTS = ("in-process", "nodes")
 CAN_OPTIONS = ("can_interface", "can_channel", "can_bitrate")
 
 
@@ -78,6 +83,15 @@ def check_known(opts: dict[str, str]) -> None:
     unknown = sorted(set(opts) - set(OPTIONS))
     if unknown:
         raise ConfigError(f"unknown option {unknown[0]!r}; known: {', '.join(OPTIONS)}")
+
+
+def transport_option(opts: dict[str, str]) -> str | None:
+    """The asked-for transport (``TRANSPORTS``), or None for the default."""
+    value = opts.get("transport")
+    if value is not None and value not in TRANSPORTS:
+        shown = value if len(value) <= 40 else value[:40] + "…"
+        raise ConfigError(f"--transport {shown!r}: expected {' or '.join(TRANSPORTS)}")
+    return value
 
 
 def seconds_option(opts: dict[str, str], key: str, default: float) -> float:

@@ -41,6 +41,7 @@ def runs_in_one_process(plan: RunPlan, options: dict[str, str]) -> bool:
         and plan.model == "fcev"
         and plan.can is None
         and not set(PLACEMENT_OPTIONS) & set(options)
+        and options.get("transport") != "nodes"
     )
 
 

@@ -167,3 +167,23 @@ def _kept(err: RunStoreError, writer: RunWriter) -> str:
         f"{text}; the rows recorded are kept in {writer.dir} "
         f"(xilbench runs recover {writer.run_id})"
     )
+
+
+def report_bench(bench: dict[str, Any], observer: RunObserver) -> None:
+    """Bench faults, CAN errors and missed frames of the run, told to the operator."""
+    if bench.get("faults_seen"):
+        observer.on_event("error", f"MiniHiL bench reported faults: {bench.get('fault_text')}")
+    for text in bench.get("errors", [])[:3]:
+        observer.on_event("error", f"MiniHiL CAN bus: {text}")
+    missed = int(bench.get("missed_frames", 0) or 0)
+    rejected = int(bench.get("rejected_frames", 0) or 0)
+    if missed or rejected:
+        observer.on_event(
+            "warning", f"MiniHiL bench: {missed} status frames missed, {rejected} rejected"
+        )
+    status = bench.get("status", {})
+    rates = ", ".join(
+        f"{name} {info.get('rate_hz', 0):.0f}/{info.get('nominal_hz', 0):.0f} Hz"
+        for name, info in status.items()
+    )
+    observer.on_event("info", f"MiniHiL bench frame rates (measured/nominal): {rates}")

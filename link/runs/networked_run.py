@@ -22,7 +22,7 @@ from link.protocol.guard import suspect_reasons
 from link.protocol.wire import Role
 from link.record.observer import RunObserver, SampleBatch
 from link.record.summary import link_table
-from link.runs.finish import RunOutcome, run_suspect
+from link.runs.finish import RunOutcome, report_bench, run_suspect
 from sim.errors import ConfigError, LinkError
 from store import CAN_LOG, RunWriter
 
@@ -116,7 +116,7 @@ class NetworkRun:
         bench = result.nodes.get("II", {}).pop("bench", None)
         result.nodes.get("II", {}).pop("aborted", None)
         if bench is not None:
-            _report_bench(bench, observer)
+            report_bench(bench, observer)
         if status != "complete" and stop.is_set() and reason == "stopped by the operator":
             reason = getattr(stop, "reason", reason)
         packets = int(result.nodes.get("I", {}).get("steps", len(result.signals)))
@@ -169,23 +169,3 @@ class NetworkRun:
 def journal_part(table: w.Table, role: w.Role) -> str:
     """``signals.I``: one node's batches of one table (``link.runs.recover`` reads them back)."""
     return f"{table.name.lower()}.{role.name}"
-
-
-def _report_bench(bench: dict[str, Any], observer: RunObserver) -> None:
-    """Bench faults, CAN errors and missed frames of the run, told to the operator."""
-    if bench.get("faults_seen"):
-        observer.on_event("error", f"MiniHiL bench reported faults: {bench.get('fault_text')}")
-    for text in bench.get("errors", [])[:3]:
-        observer.on_event("error", f"MiniHiL CAN bus: {text}")
-    missed = int(bench.get("missed_frames", 0) or 0)
-    rejected = int(bench.get("rejected_frames", 0) or 0)
-    if missed or rejected:
-        observer.on_event(
-            "warning", f"MiniHiL bench: {missed} status frames missed, {rejected} rejected"
-        )
-    status = bench.get("status", {})
-    rates = ", ".join(
-        f"{name} {info.get('rate_hz', 0):.0f}/{info.get('nominal_hz', 0):.0f} Hz"
-        for name, info in status.items()
-    )
-    observer.on_event("info", f"MiniHiL bench frame rates (measured/nominal): {rates}")
