@@ -27,6 +27,24 @@ class Skipped:
 
 
 @dataclass(frozen=True)
+class Identical:
+    """A configuration whose tests are one run: nothing in it depends on the seed, so every
+    repeat would be the same run to the last bit (the study runs it once and uses it for each
+    of its ``tests``)."""
+
+    config: str
+    run_id: str
+    tests: int
+    reason: str
+
+    def text(self) -> str:
+        return (
+            f"{self.config}: its {self.tests} tests are identical, one run ({self.run_id}): "
+            f"{self.reason}"
+        )
+
+
+@dataclass(frozen=True)
 class GroupStudy:
     """The configurations judged against one criterion (A1 or B1 in the paper)."""
 
@@ -69,6 +87,8 @@ class StudyReport:
     the first."""
     compensation: tuple[CompensationCell, ...] = ()
     """With more than one compensation: every delayed configuration's deviation under each."""
+    identical: tuple[Identical, ...] = ()
+    """Configurations whose repeats cannot differ, run once (``Identical``)."""
 
     def levels(self) -> dict[str, dict[str, Level]]:
         """Figure 18: signal → configuration → level, over all groups."""
@@ -123,6 +143,7 @@ class StudyReport:
         for g in self.groups:
             lines.append(g.report.summary_text() if g.report else f"group {g.criterion}: {g.note}")
         lines.extend(f"skipped {s.config}: {s.reason}" for s in self.skipped)
+        lines.extend(i.text() for i in self.identical)
         return "\n".join(lines)
 
 
@@ -138,6 +159,7 @@ def build_study(
     signals: Sequence[str] | None = None,
     alpha: float = 0.05,
     tolerances: Tolerances | None = None,
+    identical: Sequence[Identical] = (),
 ) -> StudyReport:
     """Group the configurations by criterion and compare each group with its criterion's Test 1.
 
@@ -182,6 +204,7 @@ def build_study(
         skipped=tuple(skipped_list),
         roundtrip=rt,
         groups=tuple(results),
+        identical=tuple(identical),
     )
 
 

@@ -62,6 +62,8 @@ def _intro(study: StudyReport) -> list[str]:
     )
     run_rows = [[c, str(len(ids)), ", ".join(ids) or "—"] for c, ids in study.runs.items()]
     out.append(grid(["Config", "Runs", "Run ids (Test 1, 2, …)"], run_rows, markdown=True))
+    if study.identical:
+        out.append("**Identical tests:**\n\n" + "\n".join(f"- {i.text()}" for i in study.identical))
     if study.skipped:
         out.append(
             "**Skipped:**\n\n" + "\n".join(f"- {s.config}: {s.reason}" for s in study.skipped)

@@ -9,17 +9,19 @@ The CLI (``xilbench study``) and any other front end call these two.
 from __future__ import annotations
 
 import shutil
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 from sim.errors import ConfigError, RunAbortedError, XilbenchError
+from store import StoredRun
 
 if TYPE_CHECKING:
     from analysis.study import Skipped, StudyReport
+    from console.progress import RunsProgress
     from link.run import RunObserver
-    from store import StoredRun
 
 Say = Callable[[str], None]
 """Where the study's progress lines go (the CLI: standard error)."""
@@ -46,6 +48,8 @@ class StudyRequest:
     """``analysis.tolerances`` values (None: the defaults)."""
     recording: bool = True
     """A ``recording.rrd`` per run."""
+    options: Mapping[str, str] = field(default_factory=dict)
+    """``--option`` pairs for every run (``--transport nodes``: over two node processes)."""
 
 
 class _Progress:
@@ -56,7 +60,7 @@ class _Progress:
         self.say = say
 
     def on_start(self, run_id: str, run_dir: Path, duration_s: float) -> None:
-        self.say(f"{self.label}: {run_id} ({duration_s:g} s)")
+        pass  # the line comes when the run is done (``console.progress``)
 
     def on_link(self, batch: object) -> None:
         pass
@@ -99,11 +103,44 @@ def study_configurations(asked: Sequence[str], known: dict[str, Any], say: Say) 
     return names
 
 
-def run_study(req: StudyRequest, say: Say) -> StudyReport:
-    """Run the study's configurations and build its report (not written: ``write_study``)."""
-    from analysis.study import build_study, with_compensations
+def identical_repeats(cfg: Any) -> str | None:
+    """Why every repeat of configuration ``cfg`` is the same run to the last bit, or None if a
+    repeat can differ. The seed is all that differs between repeats; it draws the link's delay
+    and loss (a profile) and the bench's measurement noise. The models have no random element,
+    so on the models with no link or a fixed delay (or a replayed series) it changes nothing."""
+    from link.emulation.delay import FixedDelay, NoDelay, ReplayDelay
+    from link.emulation.delay_spec import parse_link_spec
+
+    if cfg.drivetrain != "model":
+        return None  # the bench's noise (or a drivetrain this rule does not know) is seeded
+    if cfg.coupling == "direct":
+        return "both modules on the models, coupled directly: nothing in the run is drawn"
+    model = parse_link_spec(cfg.link, f"configuration {cfg.name}: link")
+    if isinstance(model, NoDelay | FixedDelay | ReplayDelay):
+        return (
+            f"the models on a link with no random element ({cfg.link}): "
+            "the seed draws nothing, every repeat is the same run"
+        )
+    return None
+
+
+@dataclass
+class _Plan:
+    """What the study will run: (configuration, compensation, label, runs) in order."""
+
+    jobs: list[tuple[str, str, str, int]]
+    skipped: list[Skipped]
+
+    @property
+    def runs(self) -> int:
+        return sum(j[3] for j in self.jobs)
+
+
+def run_study(req: StudyRequest, say: Say, progress: RunsProgress | None = None) -> StudyReport:
+    """Run the study's configurations and build its report (not written: ``write_study``);
+    ``progress`` (if given) counts the runs done of those to do."""
+    from analysis.study import Identical, build_study, with_compensations
     from link.plan.configs import load_configurations
-    from link.plan.runnable import runnable_reason
 
     check_request(req)
     known = load_configurations(req.configs_file)
@@ -114,19 +151,20 @@ def run_study(req: StudyRequest, say: Say) -> StudyReport:
         """Has a link delay to compensate (a configuration without one runs once, plain)."""
         return known[name].coupling == "network" and known[name].link != "none"
 
-    skipped: list[Skipped] = []
+    plan = _study_plan(req, names, known, kinds, delayed, say)
+    if progress is not None:
+        progress.total = plan.runs
+    skipped, same = plan.skipped, {}
     runs: dict[tuple[str, str], list[StoredRun]] = {}
-    for name in names:
-        reason = runnable_reason(known[name])
-        if reason is not None:
-            from analysis.study import Skipped
-
-            skipped.append(Skipped(name, reason))
-            say(f"skipping {name}: {reason}")
-            continue
-        for kind in kinds if delayed(name) else ["none"]:
-            label = name if kinds == ["none"] else f"{name} ({kind})"
-            runs[(name, kind)] = _repeats(req, name, kind, label, skipped, say)
+    for name, kind, label, count in plan.jobs:
+        done = _repeats(req, name, kind, label, count, skipped, say, progress)
+        why = identical_repeats(known[name])
+        if why is not None and done and req.repeat > 1:
+            same[(name, kind)] = Identical(label, done[0].run_id, req.repeat, why)
+            done = [done[0], *(SameRun(done[0], k) for k in range(2, req.repeat + 1))]
+        runs[(name, kind)] = done
+    if progress is not None:
+        progress.close()
 
     def study_of(kind: str) -> StudyReport:
         return build_study(
@@ -140,22 +178,73 @@ def run_study(req: StudyRequest, say: Say) -> StudyReport:
             signals=list(req.signals) if req.signals else None,
             alpha=req.alpha,
             tolerances=req.tolerances,
+            identical=[
+                same[key] for n in names if (key := (n, kind if delayed(n) else "none")) in same
+            ],
         )
 
     return with_compensations({k: study_of(k) for k in kinds}, [n for n in names if delayed(n)])
 
 
+def _study_plan(
+    req: StudyRequest,
+    names: list[str],
+    known: dict[str, Any],
+    kinds: list[str],
+    delayed: Callable[[str], bool],
+    say: Say,
+) -> _Plan:
+    """Every (configuration, compensation) to run and how many times: once where the repeats
+    cannot differ (``identical_repeats``), else ``repeat`` times; what cannot run, skipped."""
+    from analysis.study import Skipped
+    from link.plan.runnable import runnable_reason
+
+    plan = _Plan([], [])
+    for name in names:
+        reason = runnable_reason(known[name])
+        if reason is not None:
+            plan.skipped.append(Skipped(name, reason))
+            say(f"skipping {name}: {reason}")
+            continue
+        count = 1 if identical_repeats(known[name]) is not None else req.repeat
+        for kind in kinds if delayed(name) else ["none"]:
+            label = name if kinds == ["none"] else f"{name} ({kind})"
+            plan.jobs.append((name, kind, label, count))
+    return plan
+
+
+class SameRun(StoredRun):
+    """Test ``test`` of a configuration whose tests are one run (``identical_repeats``): the
+    same folder under its own id, so that the comparison takes it as another test."""
+
+    def __init__(self, run: StoredRun, test: int) -> None:
+        super().__init__(run.path, run.meta)
+        self._tables = run._tables  # the same rows: read once
+        self.test = test
+
+    @property
+    def run_id(self) -> str:
+        return f"{super().run_id}#{self.test}"
+
+
 def _repeats(
-    req: StudyRequest, name: str, kind: str, label: str, skipped: list[Skipped], say: Say
+    req: StudyRequest,
+    name: str,
+    kind: str,
+    label: str,
+    count: int,
+    skipped: list[Skipped],
+    say: Say,
+    progress: RunsProgress | None,
 ) -> list[StoredRun]:
-    """The ``repeat`` runs of one configuration and compensation; aborted ones are kept (the
+    """The ``count`` runs of one configuration and compensation; aborted ones are kept (the
     report names them as a weakness), one that cannot start ends the configuration's runs."""
     from analysis.study import Skipped
     from link.run import FanOut, RunRequest, execute_run
     from store import load_run
 
     out: list[StoredRun] = []
-    for k in range(req.repeat):
+    for k in range(count):
         request = RunRequest(
             config=name,
             cycle=req.cycle,
@@ -165,25 +254,38 @@ def _repeats(
             seed=req.seed + k,
             config_file=req.configs_file,
             compensation=kind,
+            options=dict(req.options),
         )
-        observers: list[RunObserver] = [_Progress(f"{label} test {k + 1}/{req.repeat}", say)]
+        test = f"{label} test {k + 1}/{req.repeat}" if count > 1 else f"{label} (all tests)"
+        observers: list[RunObserver] = [_Progress(test, say)]
         if req.recording:
             from console.rerun.recorder import RerunRecorder
 
             observers.append(RerunRecorder(viewer_url=None, extra_rrd=None))
+        t0 = time.monotonic()
+        status = "complete"
         try:
             path = execute_run(request, FanOut(*observers))
         except RunAbortedError as err:
             say(str(err))
+            status = "aborted"
             if err.run_dir is None:
+                _tick(progress, f"{test}: not run")
                 continue
             path = Path(str(err.run_dir))
         except XilbenchError as err:
             skipped.append(Skipped(label, str(err)))
             say(f"skipping {label}: {err}")
+            _tick(progress, f"{test}: not run")
             break
         out.append(load_run(path))
+        _tick(progress, f"{test}: {status} in {time.monotonic() - t0:.1f} s ({path.name})")
     return out
+
+
+def _tick(progress: RunsProgress | None, text: str) -> None:
+    if progress is not None:
+        progress.done(text)
 
 
 def write_study(study: StudyReport, out: Path) -> Path:

@@ -49,7 +49,7 @@ def _floored(x: float, floor: float) -> float:
 
 
 @njit(cache=True, nogil=True)
-def scheduled_exchanges(  # noqa: PLR0913 (flat arrays: each call from Python is costly)
+def scheduled_exchanges(
     m1_state: tuple,
     m2_state: tuple,
     link: tuple,

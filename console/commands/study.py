@@ -8,11 +8,10 @@ The report folder appears whole or not at all; the last stdout line is ``study.m
 from __future__ import annotations
 
 import argparse
-import sys
 from dataclasses import replace
 from pathlib import Path
 
-from console.commands.run_options import add_run_options
+from console.commands.run_options import add_run_options, add_transport_option, with_transport
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -40,6 +39,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--tolerance", action="append", default=[], metavar="NAME=VALUE")
     p.add_argument("--tolerances", type=Path, metavar="FILE")
     p.add_argument("--no-recording", action="store_true", help="no recording.rrd per run")
+    add_transport_option(p)
     p.set_defaults(func=main)
 
 
@@ -63,16 +63,16 @@ def main(args: argparse.Namespace) -> int:
         signals=signals,
         alpha=args.alpha,
         recording=not args.no_recording,
+        options=with_transport({}, args.transport),
     )
     check_request(request)
     tolerances = load_tolerances(
         project_tolerances(runs_dir, args.tolerances),
         dict(parse_override(t) for t in args.tolerance),
     )
-    study = run_study(replace(request, tolerances=tolerances), _say)
+    from console.progress import RunsProgress
+
+    progress = RunsProgress(0, "study")
+    study = run_study(replace(request, tolerances=tolerances), progress.say, progress)
     print(write_study(study, args.out))
     return 0
-
-
-def _say(line: str) -> None:
-    print(f"study: {line}", file=sys.stderr)

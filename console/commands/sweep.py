@@ -17,7 +17,12 @@ import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from console.commands.run_options import COMPENSATION_HELP, add_run_options
+from console.commands.run_options import (
+    COMPENSATION_HELP,
+    add_run_options,
+    add_transport_option,
+    with_transport,
+)
 from console.sweep import Job, SweepPlan, parse_grid, plan_sweep, run_jobs
 from sim.errors import ConfigError
 
@@ -52,6 +57,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
     p.add_argument("--workers", type=int, metavar="N", help="LocalCluster workers (default: cores)")
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE")
+    add_transport_option(p)
     p.add_argument(
         "--signals", nargs="+", metavar="SIGNAL", help="default: the paper's four the runs have"
     )
@@ -68,18 +74,25 @@ def main(args: argparse.Namespace) -> int:
     values = _grid(args)
     kinds = list(dict.fromkeys(parse_compensation(c).spec for c in args.compensation.split(",")))
     tol = load_tolerances(args.tolerances, dict(parse_override(t) for t in args.tolerance))
-    options = parse_options(args.option)
+    options = with_transport(parse_options(args.option), args.transport)
     out: Path = args.out
     plan = plan_sweep(
         args.config, values, out, profile=args.profile, configs_file=args.configs_file
     )
     jobs = _jobs(args, plan, kinds, options, out / "runs")
 
+    from console.progress import RunsProgress
+
+    bar = RunsProgress(len(jobs), "sweep")
+
     def progress(done: int, total: int, job: Job, result: tuple[str, str | None]) -> None:
         note = f": {result[1]}" if result[1] else ""
-        print(f"sweep: {done}/{total} {job.config} seed {job.seed}{note}", file=sys.stderr)
+        bar.done(f"{job.config} {job.compensation} seed {job.seed}{note}")
 
-    results = run_jobs(jobs, scheduler=args.scheduler, workers=args.workers, progress=progress)
+    try:
+        results = run_jobs(jobs, scheduler=args.scheduler, workers=args.workers, progress=progress)
+    finally:
+        bar.close()
     curves = _curves(args, plan, kinds, _collect(jobs, results), tol)
     print(_publish(curves, out, args))
     return 0

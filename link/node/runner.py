@@ -43,6 +43,7 @@ GRACE_NS = 2_000_000_000
 PEER_START_S = 30.0
 """How long a node waits for its peer to appear before the handshake gives up."""
 
+
 class NodeRun:
     """The state of one run inside a node (threads: the loop, Zenoh callbacks, hold queue)."""
 

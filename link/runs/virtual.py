@@ -163,9 +163,7 @@ class Side:
         self.done = k + 1
 
 
-def couple(
-    one: Side, two: Side, n: int, on_step: Callable[[], bool], chunk: int = CHUNK
-) -> None:
+def couple(one: Side, two: Side, n: int, on_step: Callable[[], bool], chunk: int = CHUNK) -> None:
     """Step both sides to exchange n as the schedules allow; ``on_step`` after each round
     (False: stop there). A ``RunAbortedError`` of a stepper (a bench fault) is the caller's."""
     first = two.stepper.initial_output()

@@ -19,7 +19,6 @@ import time
 from dataclasses import replace
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from link.coupling.steppers import build_stepper

@@ -8,6 +8,7 @@ import io
 import json
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from analysis.study import Skipped, build_study
@@ -15,6 +16,7 @@ from analysis.study_report import render_study_csv, render_study_markdown
 from analysis.synthetic import write_synthetic_run
 from console.cli import main
 from console.study import write_study
+from link.run import RunRequest, execute_run
 from store import StoredRun, load_run
 
 N = 2001
@@ -116,7 +118,7 @@ def test_study_end_to_end_on_real_short_runs(
     cfg = tmp_path / "configs.toml"
     cfg.write_text(CONFIGS)
     out = tmp_path / "study"
-    rc = main(["study", "A1x", "A2", "B2", "--repeat", "2", "--duration", "15", "--out",
+    rc = main(["study", "A1x", "A2", "A4", "B2", "--repeat", "2", "--duration", "15", "--out",
                str(out), "--configs-file", str(cfg)])  # fmt: skip
     captured = capsys.readouterr()
     assert rc == 0
@@ -129,10 +131,17 @@ def test_study_end_to_end_on_real_short_runs(
     data = json.loads((report.parent / "study.json").read_text())
     signals = ("vehicle_speed_mps", "fc_power_w", "battery_power_w", "motor_torque_nm")
     assert all(data["levels"][s]["A1x"] == "high" for s in signals)
-    # A2 runs over the emulated 0.4 s link (two node processes over Zenoh).
-    assert set(data["levels"]["vehicle_speed_mps"]) == {"A1x", "A2", "B2"}
+    # A2 runs over the emulated 0.4 s link, A4 over its profile (in virtual time).
+    assert set(data["levels"]["vehicle_speed_mps"]) == {"A1x", "A2", "A4", "B2"}
     a2 = next(r for r in data["roundtrip"] if r["config"] == "A2")
     assert a2["runs"] == 2 and a2["mean_s"] == pytest.approx(0.4, abs=0.05)
+    # A1, A1x and A2 cannot differ between seeds: one run each, its tests said identical;
+    # A4's profile and B1/B2's bench noise are drawn from the seed: both tests run.
+    same = {i["config"]: i for i in data["identical"]}
+    assert set(same) == {"A1", "A1x", "A2"} and all(i["tests"] == 2 for i in same.values())
+    assert "fixed:0.2" in same["A2"]["reason"]
+    assert "A2: its 2 tests are identical, one run" in md
+    assert "A4: its" not in md and "B2: its" not in md
     # B2 needs its criterion B1 (added); both run accelerated with the software bench in
     # lock step, B2 over the two nodes: nothing is skipped.
     assert "adding B1, the criterion of B2" in captured.err
@@ -142,10 +151,17 @@ def test_study_end_to_end_on_real_short_runs(
     assert len([r for r in runs if "-B2-" in r.name]) == 2
     b2 = json.loads(next(r for r in runs if "-B2-" in r.name).joinpath("run.json").read_text())
     assert b2["status"] == "complete" and b2["bench"]["timing"] == "lockstep"
-    assert len([r for r in runs if "-A1x-" in r.name]) == 2
+    assert len([r for r in runs if "-A1x-" in r.name]) == 1
+    assert len([r for r in runs if "-A2-" in r.name]) == 1
+    assert len([r for r in runs if "-A4-" in r.name]) == 2
     assert all((r / "recording.rrd").exists() for r in runs if "-A1" in r.name)
+    a4 = [pd.read_parquet(r / "signals.parquet") for r in runs if "-A4-" in r.name]
+    assert not a4[0]["vehicle_speed_mps"].equals(a4[1]["vehicle_speed_mps"])  # seeds differ
 
-    # The on-the-spot comparison on the same real runs, machine-readable.
+    # The on-the-spot comparison on the same real runs, machine-readable (A1 once more, with
+    # another seed: the study ran it once).
+    execute_run(RunRequest(config="A1", duration_s=15, seed=1, runs_dir=out / "runs"))
+    runs = sorted((out / "runs").iterdir())
     a1 = [r.name for r in runs if "-A1-" in r.name]
     a1x = [r.name for r in runs if "-A1x-" in r.name]
     rc = main(["compare", *a1x, a1[1], "--baseline", a1[0], "--runs-dir", str(out / "runs"),
@@ -157,7 +173,7 @@ def test_study_end_to_end_on_real_short_runs(
     # A1 with seeds 0 and 1 is bit-identical: said so, not a floor of 0.
     assert speed["noise_floor"]["status"] == "deterministic" and speed["noise_floor"]["rms"] is None
     assert "bit-identical" in speed["noise_floor"]["text"] and speed["kruskal"]["pvalue"] == 1.0
-    assert [r["role"] for r in data["runs"]] == ["baseline", "group", "repeat", "baseline repeat"]
+    assert [r["role"] for r in data["runs"]] == ["baseline", "group", "baseline repeat"]
 
 
 @pytest.mark.parametrize(

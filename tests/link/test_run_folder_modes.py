@@ -36,13 +36,14 @@ def test_the_umask_alone_would_leave_files_readable(tmp_path: Path) -> None:
     "args",
     [
         ["A1", "--duration", "30"],
-        ["A2", "--duration", "30", "--option", "model=toy"],
+        ["A2", "--duration", "30", "--option", "model=toy", "--transport", "nodes"],
+        ["A2", "--duration", "30"],
         pytest.param(
             ["B1", "--duration", "2", "--cycle", "RAMP"],
             marks=pytest.mark.xdist_group("realtime_bench"),  # as tests/link/test_bench_runs.py
         ),
     ],
-    ids=["A1", "A2", "B1"],
+    ids=["A1", "A2-nodes", "A2", "B1"],
 )
 def test_every_entry_of_a_run_folder_is_private(tmp_path: Path, args: list[str]) -> None:
     runs = tmp_path / "runs"
@@ -61,7 +62,9 @@ def test_every_entry_of_a_run_folder_is_private(tmp_path: Path, args: list[str])
     got = assert_private(run)
     expected = {"run.json", "signals.parquet", "link.parquet", "recording.rrd"}
     if args[0] != "A1":
-        expected |= {"node-I.log", "node-II.log", "health.parquet"}
+        expected |= {"health.parquet"}
+    if "nodes" in args or args[0] == "B1":  # B1 runs in real time: over the nodes
+        expected |= {"node-I.log", "node-II.log"}
     if args[0] == "B1":
         expected |= {"can.blf"}
     assert expected <= set(got), got

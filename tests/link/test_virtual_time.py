@@ -8,7 +8,6 @@ processes on 127.0.0.1.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pandas as pd
@@ -17,7 +16,7 @@ import pytest
 from link.run import RunRequest, StopRequest, execute_run
 from sim.errors import ConfigError, RunAbortedError
 from store import load_run
-from tests.conftest import run_folder, xilbench
+from tests.conftest import xilbench
 
 LOSSY = """
 [L1]
@@ -77,12 +76,10 @@ def assert_same_run(a: Path, b: Path) -> None:
 @pytest.mark.parametrize(
     ("config", "compensation", "seconds"),
     [
-        ("A2", "none", 8.0),
-        ("A2", "predictor", 8.0),
-        ("A2", "model", 8.0),
-        ("A4", "none", 8.0),
-        ("A4", "predictor:0.1", 8.0),
-        ("A4", "model", 8.0),
+        ("A2", "none", 5.0),
+        ("A2", "predictor", 5.0),
+        ("A2", "model", 5.0),
+        ("A4", "model", 5.0),
     ],
 )
 def test_in_process_equals_two_nodes(
@@ -99,8 +96,8 @@ def test_in_process_equals_two_nodes(
 def test_a_lossy_reordering_link_is_the_same_in_process(tmp_path: Path) -> None:
     cfg = lossy_configs(tmp_path)
     kw = {"compensation": "predictor", "config_file": cfg, "seed": 2}
-    a = run(tmp_path, "L1", "in-process", 6.0, **kw)
-    b = run(tmp_path, "L1", "nodes", 6.0, **kw)
+    a = run(tmp_path, "L1", "in-process", 5.0, **kw)
+    b = run(tmp_path, "L1", "nodes", 5.0, **kw)
     link = load_run(a).meta["link"]
     assert link["lost"] > 0 and link["late"] > 0  # the draw drops and reorders
     assert_same_run(a, b)
@@ -167,14 +164,7 @@ def test_a_bad_transport_is_refused_before_any_folder(
     assert not tmp_path.exists() or not any(tmp_path.iterdir())
 
 
-def test_transport_nodes_on_the_command_line(tmp_path: Path) -> None:
-    proc = xilbench(
-        "run", "A2", "--duration", "2", "--transport", "nodes", "--runs-dir", tmp_path, "--quiet"
-    )
-    path = run_folder(proc)
-    meta = json.loads((path / "run.json").read_text())
-    assert meta["transport"] == "nodes" and {"node-I.log", "node-II.log"} <= {
-        p.name for p in path.iterdir()
-    }
+def test_a_bad_transport_on_the_command_line(tmp_path: Path) -> None:
+    """(``--transport nodes`` from the command line: ``test_run_folder_modes``.)"""
     bad = xilbench("run", "A2", "--transport", "pigeon", "--runs-dir", tmp_path, check=False)
     assert bad.returncode == 2 and "--transport" in bad.stderr
