@@ -92,16 +92,17 @@ class Side:
         self.recv_a, self.recv_b = np.zeros(n_in), np.zeros(n_in)
         """The peer's records as received (a dropped one stays 0, as in a node's inbox)."""
         self.names = ["time_s", *stepper.columns, AGE_COLUMN[role], *COUPLING_COLUMNS[role]]
-        self.table = np.full((n, len(self.names)), np.nan)
+        self.table = np.empty((n, len(self.names)))
         """The signals rows (``names``), filled up to ``done``."""
         self.table[:, 0] = np.arange(n, dtype=np.int64) * EXCHANGE_DT  # as the direct run
         self.table[:, -3] = data_age_s(self.needed)
         self.out_shift = 1 if role == Role.II else 0
         self.done = 0
 
-    def frame(self) -> pd.DataFrame:
-        """The rows recorded (``names``), as the node's signals table."""
-        return pd.DataFrame(self.table[: self.done], columns=self.names)
+    def columns(self) -> dict[str, np.ndarray]:
+        """The rows recorded, column by column (``names``)."""
+        t = self.table[: self.done]
+        return {name: np.ascontiguousarray(t[:, i]) for i, name in enumerate(self.names)}
 
     def receive(self, seqs: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
         keep = ~self.lost_in[seqs]
@@ -230,3 +231,15 @@ def couple_compiled(
         one.done = two.done = stop
         if not on_step():
             return
+
+
+def signals_frame(one: Side, two: Side) -> pd.DataFrame:
+    """Both sides' rows as the controller merges the nodes' tables (``merge_signals``): on
+    ``time_s``; when both did the same exchanges that is the columns side by side."""
+    from link.record.collector import merge_signals
+
+    a, b = one.columns(), two.columns()
+    if one.done != two.done:  # a stop or a fault between the two modules' steps
+        return merge_signals(pd.DataFrame(a), pd.DataFrame(b))
+    b.pop("time_s")
+    return pd.DataFrame({**a, **{k: v for k, v in b.items() if k not in a}})

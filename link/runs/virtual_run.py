@@ -27,12 +27,19 @@ from link.node.loops import smith_predictor
 from link.plan.options import transport_option
 from link.plan.runplan import ResolvedRun, RunPlan
 from link.protocol.wire import Role
-from link.record.collector import Collector, health_frame, merge_signals
+from link.record.collector import Collector, health_frame
 from link.record.observer import RunObserver, SampleBatch
 from link.record.summary import link_table
 from link.runs.direct_run import PLACEMENT_OPTIONS
 from link.runs.finish import RunOutcome, report_bench, run_suspect
-from link.runs.virtual import LinkSchedules, Side, compiled, couple, couple_compiled
+from link.runs.virtual import (
+    LinkSchedules,
+    Side,
+    compiled,
+    couple,
+    couple_compiled,
+    signals_frame,
+)
 from sim.errors import ConfigError, RunAbortedError
 from store import CAN_LOG, RunWriter
 
@@ -124,7 +131,7 @@ class VirtualRun:
         observer: RunObserver,
     ) -> RunOutcome:
         plan, cfg = self.plan, self.resolved.config
-        signals = merge_signals(one.frame(), two.frame())
+        signals = signals_frame(one, two)
         link = link_table(pd.DataFrame(self.schedules.echo_rows(0, one.done)), one.done)
         if not signals.empty:
             signals["rtt_s"] = link["rtt_s"].reindex(range(len(signals))).to_numpy()

@@ -39,7 +39,9 @@ def ramp(tmp_path: Path) -> Path:
     return path
 
 
-def _run(config: str, tmp: Path, ramp: Path, *, seed: int = 0, seconds: float = 3.0) -> Path:
+def _run(
+    config: str, tmp: Path, ramp: Path, *, seed: int = 0, seconds: float = 3.0, nodes: bool = False
+) -> Path:
     cfg = tmp / "configs.toml"
     cfg.write_text(B1_OVER_NODES)
     return execute_run(
@@ -51,6 +53,7 @@ def _run(config: str, tmp: Path, ramp: Path, *, seed: int = 0, seconds: float = 
             runs_dir=tmp / "runs",
             seed=seed,
             config_file=cfg,
+            options={"transport": "nodes"} if nodes else {},
         )
     )
 
@@ -78,7 +81,7 @@ def test_b1_accelerated_is_deterministic_for_its_seed(tmp_path: Path, ramp: Path
 
 def test_b1_in_one_process_equals_b1_over_two_nodes(tmp_path: Path, ramp: Path) -> None:
     direct = pd.read_parquet(_run("B1", tmp_path, ramp) / "signals.parquet")
-    nodes_dir = _run("B1n", tmp_path, ramp)
+    nodes_dir = _run("B1n", tmp_path, ramp, nodes=True)
     nodes = pd.read_parquet(nodes_dir / "signals.parquet")
     meta = json.loads((nodes_dir / "run.json").read_text())
     assert {s["module"] for s in meta["sites"]} == {"I", "II"}  # really two nodes
@@ -91,7 +94,7 @@ def test_b1_in_one_process_equals_b1_over_two_nodes(tmp_path: Path, ramp: Path) 
 
 
 def test_b2_accelerated_over_the_nodes_is_deterministic(tmp_path: Path, ramp: Path) -> None:
-    runs = [_run("B2", tmp_path, ramp, seconds=2.0) for _ in range(2)]
+    runs = [_run("B2", tmp_path, ramp, seconds=2.0, nodes=True) for _ in range(2)]
     metas = [json.loads((r / "run.json").read_text()) for r in runs]
     assert [m["status"] for m in metas] == ["complete", "complete"]
     assert metas[0]["link"]["mean_s"] == pytest.approx(0.4, abs=0.02)

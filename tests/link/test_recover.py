@@ -196,11 +196,26 @@ def test_kill_9_of_a_direct_run_loses_at_most_a_second(
     print(f"A1: {len(run.signals)} rows recovered; lost: {lost:.2f} s of wall time")
 
 
+def test_kill_9_of_an_in_process_networked_run_is_recovered_as_the_nodes_run_would_be(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A2 in virtual time in one process journals the nodes' parts: recovered as theirs."""
+    runs = tmp_path / "runs"
+    progress, killed, _ = kill_mid_run(runs, ["A2", "--cycle", str(long_cycle(tmp_path))], 2.0)
+    path, lost = recovered(runs, progress, killed, capsys)
+    run = load_run(path)
+    rows = run.meta["recovered"]["rows"]
+    assert set(rows) == {"signals.I", "signals.II", "link.I"} and rows["signals.I"] > 0
+    assert run.meta["data_age"]["loop_delay_s"] == pytest.approx(0.4)
+    assert run.link["rtt_s"].dropna().eq(0.4).all()
+    print(f"A2 in process: {len(run.signals)} rows recovered; lost: {lost:.2f} s of wall time")
+
+
 def test_kill_9_of_a_networked_run_loses_at_most_a_second_and_takes_its_nodes(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     runs = tmp_path / "runs"
-    args = ["A2", "--option", "model=toy"]
+    args = ["A2", "--option", "model=toy", "--transport", "nodes"]
     progress, killed, nodes = kill_mid_run(runs, args, after_s=3.0)
     # The nodes see the controller's liveliness token go and stop (its lease is 1 s).
     assert len(nodes) == 2
