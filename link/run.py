@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 from host.private_tmp import refuse_if_unsafe
 from link.plan.request import Mode, RunRequest
-from link.plan.runplan import resolve
+from link.plan.runplan import ResolvedRun, resolve
 from link.record.observer import (
     BATCH_SAMPLES,
     FanOut,
@@ -68,25 +68,7 @@ def execute_run(
     from link.runs.direct_run import runs_in_one_process
 
     if cfg.coupling == "network" and not runs_in_one_process(plan, request.options):
-        from link.runs.virtual_run import TRANSPORT_KEY, VirtualRun, in_process
-
-        network: VirtualRun | NetworkRun
-        if in_process(plan, request.options):
-            network = VirtualRun(resolved)
-        else:
-            from link.runs.networked_run import NetworkRun
-
-            network = NetworkRun(resolved)  # checks the placement options: before any folder
-            refuse_if_unsafe()  # the ports and credentials go there: refused before any folder
-        writer = RunWriter(request.runs_dir, plan.run_id)
-        meta = base_meta(resolved)
-        meta.plan = network.plan.summary()
-        meta.extra[TRANSPORT_KEY] = "in-process" if isinstance(network, VirtualRun) else "nodes"
-        _begin(writer, meta, stop)
-        try:
-            return finish_run(writer, meta, network.run(writer, observer, stop), observer)
-        finally:
-            writer.release()  # committed, discarded, or left partial to recover
+        return _run_networked(resolved, observer, stop)
     if cfg.coupling not in ("direct", "network"):
         raise ConfigError(f"configuration {cfg.name}: unknown coupling {cfg.coupling!r}")
     from link.runs.direct_run import direct_sites, run_direct_plan
@@ -111,6 +93,31 @@ def execute_run(
         return finish_run(writer, meta, outcome, observer)
     finally:
         writer.release()
+
+
+def _run_networked(resolved: ResolvedRun, observer: RunObserver, stop: threading.Event) -> Path:
+    """A networked configuration: in this process in virtual time on the emulated link, or
+    over the node processes (``link.runs.virtual_run.in_process``)."""
+    from link.runs.virtual_run import TRANSPORT_KEY, VirtualRun, in_process
+
+    request, plan = resolved.request, resolved.plan
+    network: VirtualRun | NetworkRun
+    if in_process(plan, request.options):
+        network = VirtualRun(resolved)
+    else:
+        from link.runs.networked_run import NetworkRun
+
+        network = NetworkRun(resolved)  # checks the placement options: before any folder
+        refuse_if_unsafe()  # the ports and credentials go there: refused before any folder too
+    writer = RunWriter(request.runs_dir, plan.run_id)
+    meta = base_meta(resolved)
+    meta.plan = network.plan.summary()
+    meta.extra[TRANSPORT_KEY] = "in-process" if isinstance(network, VirtualRun) else "nodes"
+    _begin(writer, meta, stop)
+    try:
+        return finish_run(writer, meta, network.run(writer, observer, stop), observer)
+    finally:
+        writer.release()  # committed, discarded, or left partial to recover
 
 
 def _begin(writer: RunWriter, meta: RunMeta, stop: threading.Event) -> Journal:

@@ -21,6 +21,25 @@ INITIAL_INCOMING: dict[Role, Coupling] = {
 }
 
 
+AGE_COLUMN = {Role.I: "feedback_age_s", Role.II: "demand_age_s"}
+COUPLING_COLUMNS = {
+    Role.I: ("feedback_speed_received_mps", "feedback_speed_used_mps"),
+    Role.II: ("demand_torque_received_nm", "demand_torque_used_nm"),
+}
+"""The peer's main coupling value as received (the newest record) and as the module used it
+(after ``--compensation``; the same without): the speed at Module I, the wheel torque at II."""
+"""The signals column with the age [s] of the peer's record each exchange used (NaN: none yet).
+Accelerated: (k − s)·10 ms for record s at exchange k. Real time, where Module II ticks half an
+exchange after Module I: (k − s + ½)·10 ms, from the ticks, not clocks (valid between sites)."""
+
+
+FLOORS: dict[Role, tuple[float | None, float | None]] = {
+    Role.I: (0.0, None),  # speed ≥ 0; motor power of either sign
+    Role.II: (None, 0.0),  # wheel torque of either sign; brake force ≥ 0
+}
+"""Where a predicted coupling value is clipped: what the signal physically cannot go below."""
+
+
 def to_values(signal: Coupling) -> tuple[float, float]:
     if isinstance(signal, TorqueDemand):
         return signal.wheel_torque_nm, signal.brake_force_n

@@ -21,12 +21,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
 from sim.errors import ConfigError
 from sim.units import EXCHANGE_DT
+
+if TYPE_CHECKING:
+    from sim.params import Preset
 
 Kind = Literal["none", "predictor", "model"]
 DEFAULT_WINDOW_S = 0.2
@@ -118,6 +121,18 @@ class SmithPredictor:
         self.mass, self.f0, self.f2, self.radius = mass_kg, f0_n, f2, tyre_radius_m
         self.cum = np.zeros(n + 1)
         """cum[j]: Σ of the net demanded wheel force of exchanges < j [N]."""
+
+    @classmethod
+    def for_preset(cls, n: int, preset: Preset) -> SmithPredictor:
+        """Module I's, with the driver's nominal vehicle of ``preset``."""
+        d = preset.driver
+        return cls(
+            n,
+            mass_kg=d.nominal_mass_kg,
+            f0_n=d.nominal_f0_n,
+            f2=d.nominal_f2_n_s2pm2,
+            tyre_radius_m=preset.vehicle.tyre_radius_m,
+        )
 
     def sent(self, k: int, wheel_torque_nm: float, brake_force_n: float) -> None:
         self.cum[k + 1] = self.cum[k] + wheel_torque_nm / self.radius - brake_force_n

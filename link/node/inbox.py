@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from link.coupling.stepping import INITIAL_INCOMING, Coupling, from_values, to_values
+from link.coupling.stepping import FLOORS, INITIAL_INCOMING, Coupling, from_values, to_values
 from link.emulation.compensation import Compensation, predict_block
 from link.emulation.delay import LinkDraw
 from link.emulation.holdqueue import HoldQueue
@@ -128,13 +128,6 @@ class AcceleratedInbox(Inbox):
             pb = predict_block(comp, ks, need, self.b, usable, got, floor=floor_b)
         first = need >= 0  # before the first record: the peer's initial state, as given
         return np.where(first, pa, a), np.where(first, pb, b)
-
-
-FLOORS: dict[w.Role, tuple[float | None, float | None]] = {
-    w.Role.I: (0.0, None),  # speed ≥ 0; motor power of either sign
-    w.Role.II: (None, 0.0),  # wheel torque of either sign; brake force ≥ 0
-}
-"""Where a predicted coupling value is clipped: what the signal physically cannot go below."""
 
 
 class RealtimeInbox(Inbox):

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from link.coupling.stepping import from_values, to_values
+from link.coupling.stepping import AGE_COLUMN, COUPLING_COLUMNS, from_values, to_values
 from link.emulation.compensation import Compensation, SmithPredictor, parse_compensation
 from link.emulation.schedule import data_age_s
 from link.protocol import wire as w
@@ -46,16 +46,6 @@ FLUSH_RECORDS = 256
 """Accelerated: outgoing records are sent when the node must wait, or every this many."""
 LATE_NS = 1_000_000
 """A real-time exchange that starts more than one model step (1 ms) after its due time is late."""
-AGE_COLUMN = {w.Role.I: "feedback_age_s", w.Role.II: "demand_age_s"}
-COUPLING_COLUMNS = {
-    w.Role.I: ("feedback_speed_received_mps", "feedback_speed_used_mps"),
-    w.Role.II: ("demand_torque_received_nm", "demand_torque_used_nm"),
-}
-"""The peer's main coupling value as received (the newest record) and as the module used it
-(after ``--compensation``; the same without): the speed at Module I, the wheel torque at II."""
-"""The signals column with the age [s] of the peer's record each exchange used (NaN: none yet).
-Accelerated: (k − s)·10 ms for record s at exchange k. Real time, where Module II ticks half an
-exchange after Module I: (k − s + ½)·10 ms, from the ticks, not clocks (valid between sites)."""
 
 
 def record(run: NodeRun, k: int, age_s: float, received: float, used: float) -> None:
@@ -319,14 +309,7 @@ def compensation(run: NodeRun) -> tuple[Compensation, SmithPredictor | None]:
 
 def smith_predictor(plan: RunPlan) -> SmithPredictor:
     """Module I's ``model`` compensation, with the driver's nominal vehicle."""
-    p = plan.preset
-    return SmithPredictor(
-        plan.n_exchanges,
-        mass_kg=p.driver.nominal_mass_kg,
-        f0_n=p.driver.nominal_f0_n,
-        f2=p.driver.nominal_f2_n_s2pm2,
-        tyre_radius_m=p.vehicle.tyre_radius_m,
-    )
+    return SmithPredictor.for_preset(plan.n_exchanges, plan.preset)
 
 
 def _book(

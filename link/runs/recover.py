@@ -35,6 +35,8 @@ from store import RECORDING, RUN_JSON, RunMeta, RunWriter
 from store.journal import JOURNAL_DIR, JournalRead, read_journal
 
 REASON = "recovered after a crash"
+IN_PROCESS_SIGNALS = "signals"
+"""The journal part of a networked run in one process: both modules' signal rows."""
 REPLAY_ROWS = 6000
 """Rows per batch handed to the observer (a recording's chunk)."""
 
@@ -104,9 +106,16 @@ def _direct_outcome(journal: JournalRead) -> RunOutcome:
 
 def _network_outcome(meta: RunMeta, journal: JournalRead) -> RunOutcome:
     """The tables as the controller (``link.controller.controller``) and
-    ``link.runs.networked_run`` build them from the batches."""
+    ``link.runs.networked_run`` build them from the batches; a run in one process
+    (``link.runs.virtual_run``) journals both modules' signal rows as one part, ``signals``."""
     col = Collector(None)
+    merged = None
     for part, frame in sorted(journal.tables.items()):
+        if part == IN_PROCESS_SIGNALS:
+            merged = frame if "time_s" in frame else None
+            if merged is None:
+                raise RunStoreError(f"journal part {part!r}: no time_s column")
+            continue
         table, _, role = part.partition(".")
         try:
             key = (w.Table[table.upper()], w.Role[role])
@@ -118,6 +127,8 @@ def _network_outcome(meta: RunMeta, journal: JournalRead) -> RunOutcome:
     signals = merge_signals(
         col.frame(w.Table.SIGNALS, w.Role.I), col.frame(w.Table.SIGNALS, w.Role.II)
     )
+    if merged is not None:
+        signals = merged.reset_index(drop=True)
     if signals.empty:
         signals = pd.DataFrame({"time_s": pd.Series(dtype=float)})
     raw = col.frame(w.Table.LINK, w.Role.I)

@@ -22,12 +22,18 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from link.coupling.stepping import INITIAL_INCOMING, Stepper, from_values, to_values
+from link.coupling.stepping import (
+    AGE_COLUMN,
+    COUPLING_COLUMNS,
+    FLOORS,
+    INITIAL_INCOMING,
+    Stepper,
+    from_values,
+    to_values,
+)
 from link.emulation.compensation import Compensation, SmithPredictor, predict_block
 from link.emulation.delay import LinkDraw
 from link.emulation.schedule import Schedule, data_age_s
-from link.node.inbox import FLOORS
-from link.node.loops import AGE_COLUMN, COUPLING_COLUMNS
 from link.protocol.wire import Role
 from sim.units import EXCHANGE_DT, EXCHANGE_NS
 

@@ -22,8 +22,7 @@ from typing import Any
 import pandas as pd
 
 from link.coupling.steppers import build_stepper
-from link.emulation.compensation import parse_compensation
-from link.node.loops import smith_predictor
+from link.emulation.compensation import SmithPredictor, parse_compensation
 from link.plan.options import transport_option
 from link.plan.runplan import ResolvedRun, RunPlan
 from link.protocol.wire import Role
@@ -32,6 +31,7 @@ from link.record.observer import RunObserver, SampleBatch
 from link.record.summary import link_table
 from link.runs.direct_run import PLACEMENT_OPTIONS
 from link.runs.finish import RunOutcome, report_bench, run_suspect
+from link.runs.recover import IN_PROCESS_SIGNALS
 from link.runs.virtual import (
     LinkSchedules,
     Side,
@@ -109,7 +109,7 @@ class VirtualRun:
         draw = plan.delay_model().draw(n + 1, plan.seed)
         sched = LinkSchedules.build(draw, n)
         comp = parse_compensation(plan.compensation)
-        smith = smith_predictor(plan) if comp.kind == "model" else None
+        smith = SmithPredictor.for_preset(n, plan.preset) if comp.kind == "model" else None
 
         def log(text: str) -> None:
             observer.on_event("info", f"module II: {text}")
@@ -181,17 +181,10 @@ class _Stream:
         self.one, self.two, self.observer, self.stop = one, two, observer, stop
         self.schedules = schedules
         self.journal = writer.journal
-        self.journaled = {Role.I: 0, Role.II: 0}
         self.emitted = 0
 
     def step(self) -> bool:
-        one, two = self.one, self.two
-        for side in (one, two):
-            lo, hi = self.journaled[side.role], side.done
-            if hi > lo and self.journal is not None:
-                self.journal.append_rows(f"signals.{side.role.name}", side.names, side.table[lo:hi])
-            self.journaled[side.role] = hi
-        lo, hi = self.emitted, min(one.done, two.done)
+        lo, hi = self.emitted, min(self.one.done, self.two.done)
         if hi > lo:
             self._emit(lo, hi)
             self.emitted = hi
@@ -202,6 +195,8 @@ class _Stream:
         cols = {n: one.table[lo:hi, i].copy() for i, n in enumerate(one.names) if i}
         cols.update({n: two.table[lo:hi, i].copy() for i, n in enumerate(two.names) if i})
         time_s = one.table[lo:hi, 0].copy()
+        if self.journal is not None:  # both modules' rows of the same exchanges, one part
+            self.journal.append(IN_PROCESS_SIGNALS, {"time_s": time_s, **cols})
         self.observer.on_samples(SampleBatch(time_s=time_s, columns=cols))
         echoes = self.schedules.echo_rows(lo, hi)
         if len(echoes["seq"]):

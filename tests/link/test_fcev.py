@@ -44,7 +44,7 @@ def test_networked_run_without_delay_reproduces_a1_exactly(tmp_path: Path) -> No
             )
         )
     )
-    from link.node.loops import COUPLING_COLUMNS
+    from link.coupling.stepping import COUPLING_COLUMNS
 
     link_side = {c for pair in COUPLING_COLUMNS.values() for c in pair}  # A1 has no link: NaN
     cols = [c for c in a1.signals.columns if c != "rtt_s" and c not in link_side]

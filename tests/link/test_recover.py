@@ -199,13 +199,13 @@ def test_kill_9_of_a_direct_run_loses_at_most_a_second(
 def test_kill_9_of_an_in_process_networked_run_is_recovered_as_the_nodes_run_would_be(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """A2 in virtual time in one process journals the nodes' parts: recovered as theirs."""
+    """A2 in virtual time in one process: its journal is recovered as a networked run's."""
     runs = tmp_path / "runs"
     progress, killed, _ = kill_mid_run(runs, ["A2", "--cycle", str(long_cycle(tmp_path))], 2.0)
     path, lost = recovered(runs, progress, killed, capsys)
     run = load_run(path)
     rows = run.meta["recovered"]["rows"]
-    assert set(rows) == {"signals.I", "signals.II", "link.I"} and rows["signals.I"] > 0
+    assert set(rows) == {"signals", "link.I"} and rows["signals"] > 0
     assert run.meta["data_age"]["loop_delay_s"] == pytest.approx(0.4)
     assert run.link["rtt_s"].dropna().eq(0.4).all()
     print(f"A2 in process: {len(run.signals)} rows recovered; lost: {lost:.2f} s of wall time")
