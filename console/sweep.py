@@ -4,9 +4,10 @@ Each grid point becomes a configuration of its own (the swept one with ``link`` 
 ``fixed:<rtt/2>``, or a profile scaled in mean and SD), written to a configurations file next to
 the results; the zero-delay point is the baseline (networked without delay: bit-identical to A1
 for the paper's models). Runs go to Dask's distributed scheduler — a ``LocalCluster`` over this
-machine's cores, or an existing cluster's scheduler address; each run starts its own nodes on
-their own ports (``host.ports.free_port`` is shared across processes), so parallel runs never
-collide. With a remote cluster the workers must see the output folder (a shared file system).
+machine's cores, or an existing cluster's scheduler address; each run goes in its worker's
+process, in virtual time on the emulated link (``link.runs.virtual_run``), or with ``--transport
+nodes`` starts its own nodes on their own ports (``host.ports.free_port`` is shared across
+processes), so parallel runs never collide. With a remote cluster the workers must see the output folder (a shared file system).
 """
 
 from __future__ import annotations

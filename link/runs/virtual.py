@@ -98,8 +98,9 @@ class Side:
         self.recv_a, self.recv_b = np.zeros(n_in), np.zeros(n_in)
         """The peer's records as received (a dropped one stays 0, as in a node's inbox)."""
         self.names = ["time_s", *stepper.columns, AGE_COLUMN[role], *COUPLING_COLUMNS[role]]
-        self.table = np.empty((n, len(self.names)))
-        """The signals rows (``names``), filled up to ``done``."""
+        self.table = np.empty((n, len(self.names)), order="F")
+        """The signals rows (``names``), filled up to ``done``; column-major, so that each
+        column is a contiguous array for the tables (no copy)."""
         self.table[:, 0] = np.arange(n, dtype=np.int64) * EXCHANGE_DT  # as the direct run
         self.table[:, -3] = data_age_s(self.needed)
         self.out_shift = 1 if role == Role.II else 0
@@ -108,7 +109,7 @@ class Side:
     def columns(self) -> dict[str, np.ndarray]:
         """The rows recorded, column by column (``names``)."""
         t = self.table[: self.done]
-        return {name: np.ascontiguousarray(t[:, i]) for i, name in enumerate(self.names)}
+        return {name: t[:, i] for i, name in enumerate(self.names)}
 
     def receive(self, seqs: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
         keep = ~self.lost_in[seqs]
@@ -248,4 +249,5 @@ def signals_frame(one: Side, two: Side) -> pd.DataFrame:
     if one.done != two.done:  # a stop or a fault between the two modules' steps
         return merge_signals(pd.DataFrame(a), pd.DataFrame(b))
     b.pop("time_s")
-    return pd.DataFrame({**a, **{k: v for k, v in b.items() if k not in a}})
+    # copy=False: the columns stay the arrays they are (no consolidation into one block)
+    return pd.DataFrame({**a, **{k: v for k, v in b.items() if k not in a}}, copy=False)
