@@ -7,7 +7,8 @@ for the paper's models). Runs go to Dask's distributed scheduler — a ``LocalCl
 machine's cores, or an existing cluster's scheduler address; each run goes in its worker's
 process, in virtual time on the emulated link (``link.runs.virtual_run``), or with ``--transport
 nodes`` starts its own nodes on their own ports (``host.ports.free_port`` is shared across
-processes), so parallel runs never collide. With a remote cluster the workers must see the output folder (a shared file system).
+processes), so parallel runs never collide. With a remote cluster the workers must see the
+output folder (a shared file system).
 """
 
 from __future__ import annotations
