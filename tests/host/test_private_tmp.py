@@ -120,9 +120,11 @@ def test_a_run_refuses_an_unsafe_private_folder_in_one_line(
     cycle.write_text("time_s,speed_kmh\n0,0\n0.5,0\n5.5,18\n20,18\n")
     runs = tmp_path / "runs"
     monkeypatch.setenv("TMPDIR", str(base))  # the command's temporary folder
+    # Over the node processes: their ports and credentials go there (a run in one process
+    # needs no private folder).
     proc = xilbench(
         "run", "A2", "--cycle", cycle, "--duration", "2", "--runs-dir", runs, "--quiet",
-        check=False,
+        "--transport", "nodes", check=False,
     )  # fmt: skip
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "is a symbolic link" in proc.stderr
