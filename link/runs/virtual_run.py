@@ -40,7 +40,7 @@ from link.runs.virtual import (
     couple_compiled,
     signals_frame,
 )
-from sim.errors import ConfigError, RunAbortedError
+from sim.errors import BenchError, ConfigError, RunAbortedError
 from store import CAN_LOG, RunWriter
 
 TRANSPORT_KEY = "transport"
@@ -85,7 +85,12 @@ class VirtualRun:
             f"{plan.duration_s:g} s in virtual time",
         )
         t0 = time.perf_counter()
-        one, two = self._sides(plan, observer)
+        try:
+            one, two = self._sides(plan, observer)
+        except BenchError:  # the software bench did not start: nothing was run, nothing kept
+            observer.on_finish("failed", None)
+            writer.discard()
+            raise
         stream = _Stream(one, two, self.schedules, writer, observer, stop)
         reason = None
         try:

@@ -168,3 +168,21 @@ def test_a_bad_transport_on_the_command_line(tmp_path: Path) -> None:
     """(``--transport nodes`` from the command line: ``test_run_folder_modes``.)"""
     bad = xilbench("run", "A2", "--transport", "pigeon", "--runs-dir", tmp_path, check=False)
     assert bad.returncode == 2 and "--transport" in bad.stderr
+
+
+def test_a_bench_that_does_not_start_leaves_no_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """(The software bench failing to start, made to: a real start failure needs a broken
+    install.) Nothing ran, so nothing is kept: no run folder, no partial one."""
+    from hw.session import BenchSession
+    from sim.errors import BenchError
+
+    def refuse(*a: object, **kw: object) -> None:
+        raise BenchError("the software bench did not start")
+
+    monkeypatch.setattr(BenchSession, "open", refuse)
+    req = RunRequest(config="B2", duration_s=1.0, runs_dir=tmp_path, mode="accelerated")
+    with pytest.raises(BenchError, match="did not start"):
+        execute_run(req)
+    assert list(tmp_path.iterdir()) == []
