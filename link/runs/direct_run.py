@@ -42,6 +42,7 @@ def runs_in_one_process(plan: RunPlan, options: dict[str, str]) -> bool:
         and plan.can is None
         and not plan.fmus  # an FMU Module I against the bench goes over the nodes
         and not set(PLACEMENT_OPTIONS) & set(options)
+        and options.get("transport") != "nodes"
     )
 
 
