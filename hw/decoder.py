@@ -13,6 +13,7 @@ from typing import Any, cast
 import can
 from cantools.database.can import Message
 
+from hw import protocol
 from hw.protocol import (
     COUNTER_MODULO,
     FAULT_SIGNALS,
@@ -23,6 +24,7 @@ from hw.protocol import (
     _checksum_signal,
     _counter_signal,
     frame_checksum,
+    frame_layout,
     load_database,
 )
 
@@ -106,6 +108,10 @@ class FrameDecoder:
         self._messages = {
             db.get_message_by_name(f).frame_id: db.get_message_by_name(f) for f in frames
         }
+        self._unpack = {
+            fid: _cantools_unpack(m) if protocol.USE_CANTOOLS else frame_layout(m).unpack
+            for fid, m in self._messages.items()
+        }
         self._cycle_s = {m.frame_id: (m.cycle_time or 0) / 1000.0 for m in self._messages.values()}
         self._max_step = max_counter_step
         self._check = check
@@ -173,7 +179,7 @@ class FrameDecoder:
             self._reject(message, Reject.DLC)
             return None
         # One decode: counter and checksum are unscaled integers (factor 1, offset 0) in the DBC.
-        signals = cast(dict[str, Any], message.decode(data, decode_choices=False))
+        signals = self._unpack[msg.arbitration_id](data)
         if int(signals[_checksum_signal(message)]) != frame_checksum(message.frame_id, data):
             self._reject(message, Reject.CHECKSUM)
             return None
@@ -235,6 +241,15 @@ class FrameDecoder:
             self._chain.pop(fid, None)
         else:
             self._chain[fid] = (counter, length)
+
+
+def _cantools_unpack(message: Message) -> Callable[[bytes], dict[str, Any]]:
+    """cantools' generic decode of ``message`` (the reference of ``hw.frame_codec``)."""
+
+    def unpack(data: bytes) -> dict[str, Any]:
+        return cast(dict[str, Any], message.decode(data, decode_choices=False))
+
+    return unpack
 
 
 Check = Callable[

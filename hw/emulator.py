@@ -44,11 +44,11 @@ from dataclasses import dataclass
 import can
 import numpy as np
 
+from hw import bench_kernels as kernels
 from hw import bench_physics as phys
 from hw.decoder import FrameDecoder
 from hw.protocol import (
     CMD,
-    FAULT_SIGNALS,
     STATUS_ELEC,
     STATUS_FRAMES,
     STATUS_MECH,
@@ -59,8 +59,9 @@ from hw.protocol import (
     cycle_time_s,
     describe_faults,
 )
+from hw.status_frames import beyond_table7, encode_status
 
-PHYSICS_DT_S = 0.001
+PHYSICS_DT_S = kernels.PHYSICS_DT
 """Physics step of the software bench [s] (the loop's 1 ms model step)."""
 DEFAULT_WATCHDOG_S = 0.05
 """Command timeout after which the bench goes to the safe state [s]."""
@@ -71,13 +72,15 @@ FLOOD_WITHIN_S = 0.5 * (BAD_FRAMES_IN_A_ROW - 1) * cycle_time_s(CMD)
 sends one every 10 ms, so five of its own take 40 ms. The bus was flooded."""
 REJECT_WINDOW_S = 1.0
 """The rejected command frames of this last stretch are reported (``CmdRejectedPerS``)."""
-MAX_REPORTED_REJECTS = 65535
-"""``CmdRejectedPerS`` saturates here (16 bits)."""
 SEND_ORDER = (STATUS_ELEC, STATUS_THERM, STATUS_MECH)
 """Frames due at the same instant go out in this order: the mechanical frame last, so that a
 receiver that acts on it already has the fault bits of the same instant."""
 STEPS_PER_EXCHANGE = round(cycle_time_s(CMD) / PHYSICS_DT_S)
 """Physics steps per command frame in lock step (10 ms / 1 ms)."""
+USE_REFERENCE_PHYSICS = False
+"""Step ``bench_physics.step`` once per call instead of ``hw.bench_kernels.run_steps``: the
+reference the kernel test compares with, and the baseline of the lock-step benchmark. Read
+when an emulator is made."""
 OVERTEMP_HYSTERESIS_C = 10.0
 """A winding must cool this far below the trip temperature before a reset clears it [°C]."""
 
@@ -104,6 +107,7 @@ class BenchEmulator:
         self._start_s = start_s
         self._step = 0
         self.shaft = phys.initial_state(self.params)
+        self._kernel = None if USE_REFERENCE_PHYSICS else kernels.constants(self.params)
         self.inputs = phys.ShaftInputs()
         self.state = BenchState.STANDBY
         self.faults = Fault.NONE
@@ -179,9 +183,8 @@ class BenchEmulator:
         return out + self._trip_frames()
 
     def _trip_frames(self) -> list[can.Message]:
-        """Real time: after a new trip the electrical and mechanical status at once, not at
-        their next slot (the host learns of an e-stop one transport delay later); their cycle
-        restarts from here. Lock step never sends them: one exchange, one answer."""
+        """Real time: after a trip the electrical and mechanical status at once (the host learns
+        of it a transport delay later), their cycle restarted. Lock step: one answer only."""
         if len(self.fault_log) == self._trips_sent:
             return []
         flood = any(bits & Fault.BUS_FLOOD for _, bits in self.fault_log[self._trips_sent :])
@@ -196,6 +199,8 @@ class BenchEmulator:
         return out
 
     def _run_to(self, target: int, watchdog: bool) -> list[can.Message]:
+        if self._kernel is not None:  # (below, the reference: one Python step at a time)
+            return _run_compiled(self, target, watchdog, self._kernel)
         out: list[can.Message] = []
         while self._step < target:
             step_start_s = self.time_s
@@ -344,52 +349,25 @@ class BenchEmulator:
         )
 
 
-def encode_status(
-    encoder: FrameEncoder,
-    name: str,
-    measurement: phys.Measurement,
-    state: BenchState,
-    faults: Fault,
-    rejected_per_s: int,
-) -> can.Message:
-    """One status frame ``name`` of the bench in ``state`` with ``faults`` set, measuring
-    ``measurement``; the thermal frame also reports ``rejected_per_s`` (saturated)."""
-    if name == STATUS_MECH:
-        return encoder.encode(
-            STATUS_MECH,
-            {
-                "BenchState": int(state),
-                "ShaftSpeed": measurement.shaft_speed_rpm,
-                "DriveTorque": measurement.drive_torque_nm,
-                "LoadTorque": measurement.load_torque_nm,
-            },
-        )
-    if name == STATUS_ELEC:
-        signals: dict[str, float | int] = {
-            sig: int(bool(faults & bit)) for bit, sig in FAULT_SIGNALS.items()
-        }
-        signals.update(
-            PhaseCurrent=measurement.phase_current_a,
-            DcPower=measurement.dc_power_w,
-            DcVoltage=measurement.dc_voltage_v,
-        )
-        return encoder.encode(STATUS_ELEC, signals)
-    return encoder.encode(
-        STATUS_THERM,
-        {
-            "DriveWindingTemp": measurement.drive_winding_c,
-            "LoadWindingTemp": measurement.load_winding_c,
-            "CmdRejectedPerS": min(rejected_per_s, MAX_REPORTED_REJECTS),
-        },
-    )
-
-
-def beyond_table7(signals: dict[str, float], motor: phys.MotorRating) -> bool:
-    """A command's setpoints beyond the motor's envelope (Table 7)."""
-    speed_mode = bool(signals["CmdDriveMode"])
-    eps = 1e-6  # a setpoint exactly at the limit survives the 0.001 N·m fixed point
-    return (
-        abs(signals["CmdDriveTorque"]) > motor.max_torque_nm + eps
-        or abs(signals["CmdLoadTorque"]) > motor.max_torque_nm + eps
-        or (speed_mode and abs(signals["CmdDriveSpeed"]) > motor.max_speed_rpm + eps)
-    )
+def _run_compiled(
+    em: BenchEmulator, target: int, watchdog: bool, k: np.ndarray
+) -> list[can.Message]:
+    """``_run_to`` in compiled runs from one event to the next (a frame due, a limit, the
+    watchdog), each event handled as ``_run_to`` handles it."""
+    out: list[can.Message] = []
+    while em._step < target:
+        last = em._last_command_s
+        watch = watchdog and em.state is BenchState.RUNNING and last is not None
+        em.shaft, ran, event = kernels.advance(
+            em.shaft, em.inputs, k, min(target, *em._next_due.values()) - em._step,
+            watch=watch, start_s=em._start_s, step=em._step,
+            last_command_s=0.0 if last is None else last, watchdog_s=em.config.watchdog_s,
+        )  # fmt: skip
+        em._step += ran
+        if event == kernels.EVENT_WATCHDOG:
+            em._trip(Fault.WATCHDOG, em.time_s)  # then that step, with torque off
+            continue
+        if event == kernels.EVENT_LIMIT:
+            em._check_physics_limits(em.time_s)
+        out.extend(em._due_frames())
+    return out

@@ -1,12 +1,15 @@
 """The MiniHiL CAN protocol: frames from ``minihil.dbc``, rolling counter and checksum.
 
-Every byte on the bus is encoded and decoded by cantools from the ``.dbc`` shipped in this
-package; this module adds what a DBC cannot say: the rolling counter (4 bits, +1 per frame of an
-ID), the CRC-8/SAE-J1850 checksum over the arbitration ID and payload bytes 0..6, and the rules
-by which a receiver rejects a malformed frame (wrong DLC, bad checksum, stale counter) and counts
-it. Both ends — the bench client and the software bench — use the same ``FrameEncoder`` and
-``hw.decoder.FrameDecoder``; the host's decoder is stricter (``STATUS_COUNTER_STEP``) and checks
-each status frame's physics before it is accepted (``hw.plausibility``).
+Every byte on the bus is encoded and decoded as cantools does from the ``.dbc`` shipped in
+this package: through the layout ``hw.frame_codec`` reads from cantools' parse of it once
+(cantools' own ``encode``/``decode`` stay selectable, ``USE_CANTOOLS``, and a test holds the
+two to the same bytes and values); this module adds what a DBC cannot say: the rolling counter
+(4 bits, +1 per frame of an ID), the CRC-8/SAE-J1850 checksum over the arbitration ID and
+payload bytes 0..6, and the rules by which a receiver rejects a malformed frame (wrong DLC, bad
+checksum, stale counter) and counts it. Both ends — the bench client and the software bench —
+use the same ``FrameEncoder`` and ``hw.decoder.FrameDecoder``; the host's decoder is stricter
+(``STATUS_COUNTER_STEP``) and checks each status frame's physics before it is accepted
+(``hw.plausibility``).
 
 The checksum and counter guard against faults, not against a sender who knows this file: a
 CRC-8 is no secret. A random frame on a status ID passes the checksum 1 time in 256 and the
@@ -27,7 +30,13 @@ import can
 import cantools
 from cantools.database.can import Database, Message
 
+from hw.frame_codec import FrameLayout
 from sim.errors import BenchError
+
+USE_CANTOOLS = False
+"""Encode and decode through cantools' generic ``Message.encode``/``decode`` instead of the
+layout (``frame_layout``): the reference the codec test compares with, and the baseline of
+``benchmarks/bench_b1_accelerated.py``. Read when an encoder or decoder is made."""
 
 DBC_FILE = "minihil.dbc"
 
@@ -159,6 +168,12 @@ def frame_checksum(frame_id: int, payload: bytes) -> int:
 
 
 @cache
+def frame_layout(message: Message) -> FrameLayout:
+    """The packing layout of one of the database's frames, read from it once."""
+    return FrameLayout.of(message, f"hw/{DBC_FILE}")
+
+
+@cache
 def _counter_signal(message: Message) -> str:
     return next(s.name for s in message.signals if s.name.endswith("Counter"))
 
@@ -205,6 +220,7 @@ class FrameEncoder:
     def __init__(self) -> None:
         self._db = load_database()
         self._counters: dict[int, int] = {}
+        self._cantools = USE_CANTOOLS
 
     def encode(self, frame: str, signals: Mapping[str, float | int | str]) -> can.Message:
         """One ``can.Message`` of ``frame`` with ``signals`` (counter and checksum added)."""
@@ -233,7 +249,10 @@ class FrameEncoder:
         values[_counter_signal(message)] = counter
         values[_checksum_signal(message)] = 0
         # Every value is within its range (saturated above): cantools' own check is redundant.
-        payload = bytearray(message.encode(values, strict=False))
+        if self._cantools:
+            payload = bytearray(message.encode(values, strict=False))
+        else:
+            payload = frame_layout(message).pack(values)
         value = frame_checksum(message.frame_id, bytes(payload)) if checksum is None else checksum
         if _checksum_is_last_byte(message):
             payload[FRAME_LENGTH - 1] = value  # what a second encode would give, at half the cost
