@@ -158,9 +158,11 @@ class BenchDrivetrain:
         log_path: Path | str | None = None,
         bench: BenchParams = DEFAULT_BENCH,
         pump: Callable[[], None] | None = None,
+        bus: can.BusABC | None = None,
     ) -> BenchDrivetrain:
-        """Open ``spec``'s bus, connect to the bench (reset, standby) and return the client."""
-        bus = open_bus(spec)
+        """Open ``spec``'s bus (or take ``bus``, open on it), connect to the bench (reset,
+        standby) and return the client; it closes the bus."""
+        bus = open_bus(spec) if bus is None else bus
         log = TrafficLog(log_path) if log_path is not None else None
         client = cls(
             bus, scaling, config, spec=spec, bench=bench, log=log, owns_bus=True, pump=pump

@@ -35,8 +35,10 @@ class SignalLayout:
     signed: bool
     to_raw: Callable[[Any], int | float]
     """cantools' ``numeric_scaled_to_raw`` of the signal (rounding as cantools rounds)."""
-    to_physical: Callable[[int, bool], Any]
-    """cantools' ``raw_to_scaled`` of the signal (an int stays an int where cantools keeps it)."""
+    scale: int | float
+    offset: int | float
+    """``raw·scale + offset`` is cantools' ``raw_to_scaled`` without choices: both ints where
+    cantools keeps an int (no scaling, or integer scaling), else floats."""
     choice_to_number: Callable[[str], int] | None
     """A choice name's raw value (signals with choices only)."""
     mask: int
@@ -62,7 +64,8 @@ class FrameLayout:
         signals = []
         for sig in message.signals:
             conv = sig.conversion
-            if sig.byte_order != "little_endian" or conv.is_float:
+            linear = _linear(conv)
+            if sig.byte_order != "little_endian" or conv.is_float or linear is None:
                 raise BenchError(
                     f"{where}: signal {message.name}.{sig.name}: only little-endian integer "
                     "signals are supported"
@@ -77,7 +80,8 @@ class FrameLayout:
                     length=sig.length,
                     signed=sig.is_signed,
                     to_raw=conv.numeric_scaled_to_raw,
-                    to_physical=conv.raw_to_scaled,
+                    scale=linear.scale,
+                    offset=linear.offset,
                     choice_to_number=conv.choice_to_number if conv.choices else None,
                     mask=(1 << sig.length) - 1,
                     low=-half if sig.is_signed else 0,
@@ -114,5 +118,18 @@ class FrameLayout:
             raw = (word >> sig.start) & sig.mask
             if sig.signed and raw >> (sig.length - 1):
                 raw -= 1 << sig.length
-            out[sig.name] = sig.to_physical(raw, False)
+            out[sig.name] = raw * sig.scale + sig.offset
         return out
+
+
+def _linear(conv: Any) -> Any | None:
+    """The conversion that scales a signal's raw value (a choice table's own, if it has one):
+    identity (scale 1, offset 0 as ints), integer or float linear — all ``raw·scale + offset``."""
+    inner = getattr(conv, "_conversion", conv)
+    if type(inner).__name__ not in {
+        "IdentityConversion",
+        "LinearIntegerConversion",
+        "LinearConversion",
+    }:
+        return None
+    return inner

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
 
+import can
+
 from host.die_with_parent import REALTIME_FLAG
 from host.private_tmp import PrivateTmpError, make_private_dir, remove_private_dir, temporary_file
 from hw.bus import BRIDGE_INTERFACE, DEFAULT_BITRATE, BusSpec, open_bus
@@ -279,6 +281,17 @@ class LockstepBench:
     pump: LockstepPump
     """Answers the commands waiting on the bench's side (the client calls it after a send)."""
 
+    def client_bus(self) -> can.BusABC | None:
+        """The client's bus: the bench answers on it as it sends (``LockstepBus``); None
+        with ``LOCKSTEP_OVER_VIRTUAL_BUS``: the client opens ``spec`` and pumps."""
+        return None if LOCKSTEP_OVER_VIRTUAL_BUS else self.pump.client_bus()
+
+
+LOCKSTEP_OVER_VIRTUAL_BUS = False
+"""The client of an in-process lock step sends over the ``virtual`` channel (python-can's
+copies and queue) instead of ``LockstepBus``: the path before it, kept as the lock-step
+benchmark's baseline. The frames are the same either way."""
+
 
 @contextlib.contextmanager
 def lockstep_bench(
@@ -304,16 +317,20 @@ def bench_drivetrain(
     seed: int = 0,
     timeout_ms: float = DEFAULT_WATCHDOG_S * 1000.0,
     pump: Callable[[], None] | None = None,
+    bus: can.BusABC | None = None,
 ) -> Iterator[BenchDrivetrain]:
     """The drivetrain for configurations B1–B3: the bench client, connected and reset.
 
     With ``spec`` None the software bench is started here (the embedded default) and stopped
     afterwards; otherwise the client connects to the bench at ``spec`` (a real adapter).
-    ``can_log`` (``.blf``/``.asc``) records the client's traffic next to the run.
+    ``can_log`` (``.blf``/``.asc``) records the client's traffic next to the run. ``bus``:
+    already open on ``spec`` (a lock-step bench's ``client_bus``).
     """
     with contextlib.ExitStack() as stack:
         if spec is None:
             spec = stack.enter_context(embedded_bench(timeout_ms=timeout_ms, seed=seed)).spec
-        client = BenchDrivetrain.open(spec, scaling, config, log_path=can_log, pump=pump)
+        client = BenchDrivetrain.open(
+            spec, scaling, config, log_path=can_log, pump=pump, bus=bus
+        )
         stack.callback(client.close)
         yield client

@@ -20,6 +20,7 @@ definitions are shared (``add_arguments``) so that the two stay the same.
 from __future__ import annotations
 
 import argparse
+import collections
 import signal
 import sys
 import threading
@@ -47,11 +48,24 @@ LOCKSTEP_POLL_S = 0.1
 
 
 class LockstepPump:
-    """The software bench in lock step on ``bus``, run by whoever calls ``pump``."""
+    """The software bench in lock step on ``bus``, run by whoever calls ``pump``; its client
+    in this process sends on ``client_bus()``, which it answers at once."""
 
     def __init__(self, bus: can.BusABC, config: EmulatorConfig) -> None:
         self.bus = bus
         self.emulator = BenchEmulator(config, start_s=0.0)
+
+    def client_bus(self) -> LockstepBus:
+        """The client's end: each frame sent is answered before ``send`` returns."""
+        return LockstepBus(self.answer, str(self.bus.channel_info))
+
+    def answer(self, msg: can.Message) -> list[can.Message]:
+        """The bench's status frames for one frame from its client, as received frames."""
+        out = self.emulator.exchange_step(msg)
+        for frame in out:
+            frame.timestamp = time.time()  # as the virtual bus stamps and marks what it delivers
+            frame.is_rx = True
+        return out
 
     def pump(self) -> None:
         """Answer every frame waiting on the bench's side of the bus (none: nothing to do)."""
@@ -59,6 +73,28 @@ class LockstepPump:
             for frame in self.emulator.exchange_step(msg):
                 frame.timestamp = time.time()
                 self.bus.send(frame)
+
+
+class LockstepBus(can.BusABC):
+    """A client's bus to a bench in this process, in lock step: ``send`` hands the frame to the
+    bench and queues its answer for ``recv``. What python-can's ``virtual`` bus would carry,
+    without its deep copy per frame and its locked queue (a third of an exchange's cost in
+    accelerated B1): nothing else is on a lock-step channel, and no thread shares it."""
+
+    def __init__(self, answer: Callable[[can.Message], list[can.Message]], channel: str) -> None:
+        super().__init__(channel=channel)
+        self.channel_info = f"lock step with the software bench ({channel})"
+        self._answer = answer
+        self._queue: collections.deque[can.Message] = collections.deque()
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._queue.extend(self._answer(msg))
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        return self._queue.popleft() if self._queue else None  # answered already, or never
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return self.recv(), False
 
 
 def command_filter() -> list[dict[str, int | bool]]:

@@ -80,6 +80,7 @@ class BenchSession:
                         config=replace(config, lockstep=True),
                         can_log=can_log,
                         pump=virtual.pump.pump,
+                        bus=virtual.client_bus(),
                     )
                 )
             except BaseException:
