@@ -15,6 +15,7 @@ on random payloads.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -41,6 +42,9 @@ class SignalLayout:
     cantools keeps an int (no scaling, or integer scaling), else floats."""
     choice_to_number: Callable[[str], int] | None
     """A choice name's raw value (signals with choices only)."""
+    minimum: float
+    maximum: float
+    """The DBC's physical range (±inf where it has none): ``pack_saturated`` clips to it."""
     mask: int
     low: int
     """Smallest raw value the bits hold (two's complement if signed)."""
@@ -83,6 +87,8 @@ class FrameLayout:
                     scale=linear.scale,
                     offset=linear.offset,
                     choice_to_number=conv.choice_to_number if conv.choices else None,
+                    minimum=-math.inf if sig.minimum is None else sig.minimum,
+                    maximum=math.inf if sig.maximum is None else sig.maximum,
                     mask=(1 << sig.length) - 1,
                     low=-half if sig.is_signed else 0,
                     high=half - 1 if sig.is_signed else 2 * half - 1,
@@ -104,6 +110,34 @@ class FrameLayout:
                 raw = int(sig.to_raw(value))  # an int already: no float signals here
             if not sig.low <= raw <= sig.high:
                 raise ValueError(f"{self.name}.{sig.name}: raw {raw} does not fit")
+            word |= (raw & sig.mask) << sig.start
+        return bytearray(word.to_bytes(self.length, "little"))
+
+    def pack_saturated(
+        self, values: Mapping[str, Any], counter_name: str, counter: int, checksum_name: str
+    ) -> bytearray:
+        """``pack`` of what ``hw.protocol.FrameEncoder.encode_raw`` makes of ``values``: a
+        signal not given is 0, a number (not a bool) is clipped to the DBC's range, the
+        counter is ``counter`` and the checksum 0 — in one pass, the same bytes."""
+        word = 0
+        for sig in self.signals:
+            name = sig.name
+            if name == counter_name:
+                value: Any = counter
+            elif name == checksum_name:
+                value = 0
+            else:
+                value = values.get(name, 0)
+                if isinstance(value, int | float) and not isinstance(value, bool):
+                    value = min(max(value, sig.minimum), sig.maximum)
+            if isinstance(value, str):
+                if sig.choice_to_number is None:
+                    raise ValueError(f"{self.name}.{name}: no choice {value!r}")
+                raw = sig.choice_to_number(value)
+            else:
+                raw = int(sig.to_raw(value))
+            if not sig.low <= raw <= sig.high:
+                raise ValueError(f"{self.name}.{name}: raw {raw} does not fit")
             word |= (raw & sig.mask) << sig.start
         return bytearray(word.to_bytes(self.length, "little"))
 

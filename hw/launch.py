@@ -329,8 +329,6 @@ def bench_drivetrain(
     with contextlib.ExitStack() as stack:
         if spec is None:
             spec = stack.enter_context(embedded_bench(timeout_ms=timeout_ms, seed=seed)).spec
-        client = BenchDrivetrain.open(
-            spec, scaling, config, log_path=can_log, pump=pump, bus=bus
-        )
+        client = BenchDrivetrain.open(spec, scaling, config, log_path=can_log, pump=pump, bus=bus)
         stack.callback(client.close)
         yield client

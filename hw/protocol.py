@@ -240,6 +240,14 @@ class FrameEncoder:
     ) -> can.Message:
         """Encode with an explicit counter and (if given) a deliberately chosen checksum."""
         message = self._db.get_message_by_name(frame)
+        if not self._cantools and checksum is None and _checksum_is_last_byte(message):
+            payload = frame_layout(message).pack_saturated(
+                signals, _counter_signal(message), counter, _checksum_signal(message)
+            )
+            payload[FRAME_LENGTH - 1] = frame_checksum(message.frame_id, bytes(payload))
+            return can.Message(
+                arbitration_id=message.frame_id, data=payload, is_extended_id=False, is_rx=False
+            )
         values: dict[str, Any] = {}
         for name, lo, hi in _signal_ranges(message):
             value = signals.get(name, 0)

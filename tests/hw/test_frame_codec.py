@@ -8,6 +8,7 @@ import itertools
 import math
 import random
 from collections.abc import Iterator
+from typing import Any
 
 import can
 import cantools
@@ -38,36 +39,34 @@ def _same(a: dict, b: dict) -> None:
     assert {k: type(v) for k, v in a.items()} == {k: type(v) for k, v in b.items()}
 
 
-@pytest.fixture
-def cantools_path(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
-    """Encoders and decoders made inside use cantools' generic path (the reference)."""
-    monkeypatch.setattr(protocol, "USE_CANTOOLS", True)
-    yield
-
-
 def test_every_frame_of_a_lockstep_run_is_what_cantools_makes_of_it() -> None:
     """A whole lock-step run (30 s of WLTC 3b: ~3,000 commands and ~6,300 status frames):
     each frame's bytes decode to what cantools decodes, and cantools encodes those values to
-    the same bytes — counter and CRC-8 included; each values→bytes the run made, cantools too."""
-    packed: list[tuple[FrameLayout, dict, bytes]] = []
-    original = FrameLayout.pack
+    the same bytes — counter and CRC-8 included; and every frame the run encoded, cantools'
+    path encodes from the same values to the same bytes."""
+    encoded: list[tuple[str, dict, int, bytes]] = []
+    original = FrameEncoder.encode_raw
 
-    def pack(self: FrameLayout, values: dict) -> bytearray:
-        out = original(self, values)
-        packed.append((self, dict(values), bytes(out)))
+    def encode_raw(self: FrameEncoder, frame: str, signals: dict, **kw: Any) -> can.Message:
+        out = original(self, frame, signals, **kw)
+        encoded.append((frame, dict(signals), kw["counter"], bytes(out.data)))
         return out
 
-    FrameLayout.pack = pack  # type: ignore[method-assign]
+    FrameEncoder.encode_raw = encode_raw  # type: ignore[method-assign]
     try:
         run = lockstep_run(30.0)
     finally:
-        FrameLayout.pack = original  # type: ignore[method-assign]
+        FrameEncoder.encode_raw = original  # type: ignore[method-assign]
     frames = list(itertools.chain(run.commands, *run.answers))
     assert len(run.commands) > 3000 and len(frames) > 9000
-    assert len(packed) >= len(frames)
-    for layout, values, data in packed:
-        message = DB.get_message_by_name(layout.name)
-        assert message.encode(values, strict=False) == data
+    assert len(encoded) >= len(frames)
+    protocol.USE_CANTOOLS = True
+    try:
+        reference = FrameEncoder()
+    finally:
+        protocol.USE_CANTOOLS = False
+    for frame, values, counter, data in encoded:  # the physical values the run encoded
+        assert bytes(reference.encode_raw(frame, values, counter=counter).data) == data
     for msg in frames:
         message = DB.get_message_by_frame_id(msg.arbitration_id)
         data = bytes(msg.data)
