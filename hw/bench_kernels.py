@@ -234,3 +234,12 @@ def advance(
         watchdog_s,
     )
     return from_array(s), ran, event
+
+
+def warm_up() -> None:
+    """Compile ``run_steps`` (or load it from numba's cache) now: a real-time bench must not
+    stall its first 10 ms cycle on it (a fresh clone compiles for a second or two)."""
+    run_steps(
+        np.zeros(6), 1, True, False, 0.0, 0.0, 0.0, constants(phys.DEFAULT_BENCH),
+        PHYSICS_DT, False, 0.0, 0, 0.0, 1.0,
+    )  # fmt: skip

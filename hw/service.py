@@ -31,6 +31,7 @@ from pathlib import Path
 
 import can
 
+from hw.bench_kernels import warm_up
 from hw.bus import DEFAULT_BITRATE, BusSpec, TrafficLog, open_bus
 from hw.emulator import DEFAULT_WATCHDOG_S, PHYSICS_DT_S, BenchEmulator, EmulatorConfig
 from hw.protocol import CMD, load_database
@@ -157,6 +158,7 @@ def serve(
         spec = replace(spec, options={**spec.options, "can_filters": command_filter()})
     bus = _BenchBus(spec, log_path)
     try:
+        warm_up()  # before the clock starts: not in the bench's first cycle
         emulator = BenchEmulator(config, start_s=0.0 if lockstep else clock())
         reported = 0
         if on_ready is not None:
