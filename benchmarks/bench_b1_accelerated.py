@@ -27,6 +27,7 @@ import argparse
 import collections
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -64,31 +65,41 @@ def set_reference(on: bool) -> None:
     hw.launch.LOCKSTEP_OVER_VIRTUAL_BUS = on
 
 
-def command(config: str, path: str, runs: Path, duration: float | None) -> tuple[float, float]:
-    """(wall s, simulated s) of one whole command in a fresh interpreter."""
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def command(
+    config: str, path: str, runs: Path, duration: float | None
+) -> tuple[float, float, float]:
+    """(wall s, CPU s, simulated s) of one whole command in a fresh interpreter (its node
+    processes' CPU included: they are its children's children, reaped by it)."""
     args = ["run", config, "--mode", "accelerated", "--quiet", "--runs-dir", str(runs)]
     if duration is not None:
         args += ["--duration", str(duration)]
     code = CHILD.format(setup=REFERENCE if path == "reference" else "")
     env = {**os.environ, "RERUN_ANALYTICS": "0"}
-    t0 = time.perf_counter()
+    cpu0, t0 = _children_cpu_s(), time.perf_counter()
     out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
                          env=env, cwd=ROOT, check=False)  # fmt: skip
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _children_cpu_s() - cpu0
     if out.returncode != 0:
         raise SystemExit(f"{config} ({path}): exit {out.returncode}: {out.stderr[-400:]}")
     newest = max(runs.glob("*/run.json"), key=lambda p: p.stat().st_mtime)
     meta = json.loads(newest.read_text())
     if meta["status"] != "complete":
         raise SystemExit(f"{config} ({path}): {meta['status']}: {meta.get('reason')}")
-    return wall, float(meta["simulated_s"])
+    return wall, cpu, float(meta["simulated_s"])
 
 
 def part1(args: argparse.Namespace) -> None:
     configs = [c.strip() for c in args.configs.split(",") if c.strip()]
-    runs_of: dict[str, list[tuple[float, float]]] = collections.defaultdict(list)
+    runs_of: dict[str, list[tuple[float, float, float]]] = collections.defaultdict(list)
     with tempfile.TemporaryDirectory() as tmp:
         runs = Path(tmp)
+        for config in ("A1", *configs):  # numba's cache filled, bytecode compiled: not timed
+            command(config, "compiled", runs, 2.0)
         for _ in range(args.repeat):
             for key in ("A1", *(f"{c} {p}" for c in configs for p in ("compiled", "reference"))):
                 config, _, path = key.partition(" ")
@@ -96,18 +107,22 @@ def part1(args: argparse.Namespace) -> None:
     print(f"whole command, accelerated, {args.duration or CYCLE_S:g} s of WLTC 3b, "
           f"medians of {args.repeat} (interleaved)")  # fmt: skip
     med: dict[str, float] = {}
-    for key, pairs in runs_of.items():
-        walls = [w for w, _ in pairs]
+    cpu: dict[str, float] = {}
+    for key, runs3 in runs_of.items():
+        walls = [w for w, _, _ in runs3]
         med[key] = statistics.median(walls)
-        sim = pairs[0][1]
-        print(f"  {key:<14} {med[key]:7.2f} s = {sim / med[key]:7.1f}x real time  "
+        cpu[key] = statistics.median(c for _, c, _ in runs3)
+        sim = runs3[0][2]
+        print(f"  {key:<14} {med[key]:7.2f} s = {sim / med[key]:7.1f}x real time; "
+              f"CPU {cpu[key]:6.2f} s = {sim / cpu[key]:7.1f}x per CPU s  "
               f"(runs {' '.join(f'{w:.2f}' for w in walls)})")  # fmt: skip
     for c in configs:
         fast, ref = med[f"{c} compiled"], med[f"{c} reference"]
-        sim = runs_of[f"{c} compiled"][0][1]
+        sim = runs_of[f"{c} compiled"][0][2]
         verdict = "met" if sim / fast >= GOAL else "NOT met"
-        print(f"  {c}: compiled/reference {ref / fast:.2f}x faster; goal >= {GOAL:g}x real time: "
-              f"{verdict} ({sim / fast:.1f}x); A1 {sim / med['A1']:.1f}x")  # fmt: skip
+        print(f"  {c}: compiled/reference {ref / fast:.2f}x faster wall, "
+              f"{cpu[f'{c} reference'] / cpu[f'{c} compiled']:.2f}x per CPU s; goal >= {GOAL:g}x "
+              f"real time: {verdict} ({sim / fast:.1f}x); A1 {sim / med['A1']:.1f}x")  # fmt: skip
     print(f"  load average now {os.getloadavg()[0]:.1f}")
 
 
