@@ -19,6 +19,7 @@ from hw.protocol import (
 
 MAX_REPORTED_REJECTS = 65535
 """``CmdRejectedPerS`` saturates here (16 bits)."""
+_FAULT_BITS = tuple((int(bit), sig) for bit, sig in FAULT_SIGNALS.items())
 
 
 def encode_status(
@@ -42,9 +43,8 @@ def encode_status(
             },
         )
     if name == STATUS_ELEC:
-        signals: dict[str, float | int] = {
-            sig: int(bool(faults & bit)) for bit, sig in FAULT_SIGNALS.items()
-        }
+        bits = int(faults)  # plain ints: an IntFlag's & costs a microsecond, seven per frame
+        signals: dict[str, float | int] = {sig: int(bool(bits & bit)) for bit, sig in _FAULT_BITS}
         signals.update(
             PhaseCurrent=measurement.phase_current_a,
             DcPower=measurement.dc_power_w,
