@@ -153,8 +153,11 @@ class Timers:
         return lambda: setattr(owner, attr, original)
 
 
-def breakdown(exchanges: int, reference: bool) -> tuple[float, dict[str, float]]:
-    """(wall s of the loop, exclusive s by part) of ``exchanges`` lock-step B1 exchanges."""
+def breakdown(
+    exchanges: int, reference: bool, *, instrument: bool = True
+) -> tuple[float, dict[str, float]]:
+    """(wall s of the loop, exclusive s by part) of ``exchanges`` lock-step B1 exchanges;
+    not ``instrument``: no timers, and the parts are only the loop's CPU s (``cpu``)."""
     set_reference(reference)
     import hw.bench_kernels
     import hw.bench_physics
@@ -170,32 +173,40 @@ def breakdown(exchanges: int, reference: bool) -> tuple[float, dict[str, float]]
     from sim.presets import load_preset
 
     timers = Timers()
-    undo = [
-        timers.wrap(hw.client.BenchDrivetrain, "exchange", "bench client (law, link, telemetry)"),
-        timers.wrap(hw.emulator.BenchEmulator, "exchange_step", "bench state machine"),
-        timers.wrap(hw.emulator.kernels, "advance", "bench physics"),
-        timers.wrap(hw.emulator.phys, "step", "bench physics"),
-        timers.wrap(hw.emulator.phys, "measure", "bench measurement noise"),
-        timers.wrap(hw.protocol.FrameEncoder, "encode_raw", "codec: encode + CRC"),
-        timers.wrap(hw.decoder.FrameDecoder, "decode", "codec: decode + CRC + counter"),
-        timers.wrap(hw.plausibility.StatusCheck, "check", "plausibility check"),
-        timers.wrap(hw.client.BenchDrivetrain, "latest_signals", "bench columns of the row"),
-    ]
+    undo = (
+        []
+        if not instrument
+        else [
+            timers.wrap(
+                hw.client.BenchDrivetrain, "exchange", "bench client (law, link, telemetry)"
+            ),
+            timers.wrap(hw.emulator.BenchEmulator, "exchange_step", "bench state machine"),
+            timers.wrap(hw.emulator.kernels, "advance", "bench physics"),
+            timers.wrap(hw.emulator.phys, "step", "bench physics"),
+            timers.wrap(hw.emulator.phys, "measure", "bench measurement noise"),
+            timers.wrap(hw.protocol.FrameEncoder, "encode_raw", "codec: encode + CRC"),
+            timers.wrap(hw.decoder.FrameDecoder, "decode", "codec: decode + CRC + counter"),
+            timers.wrap(hw.plausibility.StatusCheck, "check", "plausibility check"),
+            timers.wrap(hw.client.BenchDrivetrain, "latest_signals", "bench columns of the row"),
+        ]
+    )
     preset = load_preset("default")
     seconds = exchanges / 100.0
     try:
         session = BenchSession.open(preset, lockstep=True, seed=0)
         timers.excl.clear()
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         run_direct(preset, load_cycle("wltc-class3b"), seconds, batch=200,
                    on_batch=lambda *_: True, drivetrain=session.drivetrain,
                    extra=session.signals, extra_columns=BENCH_COLUMNS)  # fmt: skip
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         session.close()
     finally:
         for u in undo:
             u()
         set_reference(False)
+    if not instrument:
+        return wall, {"cpu": cpu}
     parts = dict(timers.excl)
     parts["models and loop (the rest)"] = wall - sum(parts.values())
     return wall, parts
@@ -220,6 +231,12 @@ def part2(args: argparse.Namespace) -> None:
         bench = total - med[p]["models and loop (the rest)"]
         print(f"  {p}: {total:.1f} µs per exchange = {1e4 / total:.0f}x real time for the loop; "
               f"the bench's share {bench:.1f} µs")  # fmt: skip
+    for p in ("compiled", "reference"):
+        plain = [breakdown(n, p == "reference", instrument=False) for _ in range(args.repeat)]
+        wall = statistics.median(w for w, _ in plain) * 1e6 / n
+        cpu = statistics.median(c["cpu"] for _, c in plain) * 1e6 / n
+        print(f"  {p}, no timers: {wall:.1f} µs wall, {cpu:.1f} µs CPU per exchange "
+              f"({1e4 / wall:.0f}x real time, {1e4 / cpu:.0f}x per CPU s)")  # fmt: skip
     budget = (CYCLE_S / GOAL - 2.0) / (CYCLE_S * 100) * 1e6
     print(f"  budget for {GOAL:g}x whole command (1800 s in {CYCLE_S / GOAL:g} s, ~2 s start-up "
           f"and files): {budget:.0f} µs per exchange, models included")  # fmt: skip
