@@ -105,6 +105,9 @@ def _label(x: float, profile: str | None) -> str:
 
 
 def _toml(v: Any) -> str:
+    """A value of a configuration row: a string, or the ``fmus`` pairs as an inline table."""
+    if isinstance(v, (tuple, list)):
+        return "{" + ", ".join(f"{_toml(role)} = {_toml(path)}" for role, path in v) + "}"
     return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 

@@ -15,7 +15,7 @@ import pytest
 
 from analysis.curve import instability
 from console.cli import main
-from console.sweep import LOST_PEER, parse_grid
+from console.sweep import LOST_PEER, parse_grid, plan_sweep
 from host.ports import free_port
 from sim.errors import ConfigError
 from tests.linkhelp import wait_until
@@ -196,3 +196,21 @@ def _listening(port: int) -> bool:
     except OSError:
         return False
     return True
+
+
+def test_a_sweep_of_an_fmu_configuration_keeps_its_fmus(tmp_path: Path) -> None:
+    """The grid's configurations file is read back as the configurations it was written from:
+    a configuration's FMUs (a table) included, each point with the base's mapping."""
+    from link.plan.configs import load_configurations
+
+    mapping = tmp_path / 'my "vehicle".toml'  # a quote in the path survives the file
+    mine = tmp_path / "mine.toml"
+    a2 = {
+        k: v for k, v in load_configurations()["A2"].as_dict().items() if k not in ("name", "fmus")
+    }
+    rows = "".join(f'{k} = "{v}"\n' for k, v in a2.items())
+    mine.write_text(f"[A2f]\n{rows}fmus = {{ II = 'my \"vehicle\".toml' }}\n")
+    plan = plan_sweep("A2f", [0.4], tmp_path / "sw", configs_file=mine)
+    written = load_configurations(plan.configs_file)
+    for point in (plan.baseline, *plan.points):
+        assert dict(written[point.config].fmus) == {"II": str(mapping)}

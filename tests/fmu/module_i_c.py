@@ -114,7 +114,7 @@ static void model_init(Inst* m) {
     D->y[TEMP_C] = R(bat_ambient_c);
 }
 """
-MODULE_I_C += open(Path(__file__).with_name("module_i_step.c")).read()
+MODULE_I_C += Path(__file__).with_name("module_i_step.c").read_text()
 
 
 def cycle_resource(preset: Preset, cycle: DriveCycle) -> bytes:

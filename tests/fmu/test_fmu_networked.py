@@ -102,7 +102,8 @@ def test_an_fmu_module_i_drives_the_bench_and_its_fault_stops_it_safely(
         "XilModuleI.fmu"), "[parameters]\nfault_mode = 1.0\nfault_t = 20.0\n")  # fmt: skip
     req = RunRequest(config="B1", duration_s=DURATION, mode="accelerated",
                      runs_dir=tmp_path / "fault", fmus={"I": fault})  # fmt: skip
-    with pytest.raises(RunAbortedError, match=r"node I: FMU XilModuleI .*doStep failed at t = 20"):
+    # In one process (accelerated B1) or on node I, the fault is named by the FMU and the call.
+    with pytest.raises(RunAbortedError, match=r"FMU XilModuleI .*doStep failed at t = 20"):
         execute_run(req, None, None)
     aborted = load_run(next((tmp_path / "fault").iterdir()))
     assert aborted.status == "aborted" and 1500 < len(aborted.signals) <= 2000

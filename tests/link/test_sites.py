@@ -309,5 +309,5 @@ def test_xilbench_run_rejects_an_unknown_option() -> None:
     assert out.stderr.strip().splitlines() == [
         "xilbench: error: unknown option 'bogus'; known: endpoint, remote, tls_root_ca, "
         "tls_cert, tls_key, appear_timeout_s, peer_timeout_s, model, router, can_interface, "
-        "can_channel, can_bitrate, insecure, scheduling"
+        "can_channel, can_bitrate, insecure, scheduling, transport"
     ]
