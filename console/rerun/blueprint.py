@@ -65,6 +65,20 @@ _BENCH_VIEWS = (
 """B configurations: the MiniHiL bench's measurements and commands."""
 
 
+_Y_RANGES = {"Battery SOC [%]": (0.0, 100.0)}
+
+
+"""Views whose quantity has a natural range get it as their y axis: a SOC that barely moves
+in a short run otherwise fills the view with ticks like "59.999 999 91". The axis is not
+locked, so the view still zooms in on a drift."""
+
+
+LEGEND_CORNER = rrb.components.Corner2D.LeftTop
+
+
+"""Where a view's legend goes: a following view's newest data is at its right edge."""
+
+
 TABLE9_ENTITY = "/link/table9_mean_s"
 
 
@@ -146,6 +160,11 @@ def send_reference(rec: rr.RecordingStream, mean_s: float, t0_s: float, t1_s: fl
     send_batch(rec, np.array([t0_s, t1_s]), {"link_table9_mean_s": np.full(2, mean_s)})
 
 
+def _legend(series: int) -> rrb.PlotLegend:
+    """A legend in the corner for several series; none for one (the view's title names it)."""
+    return rrb.PlotLegend(corner=LEGEND_CORNER, visible=series > 1)
+
+
 def blueprint(
     window_s: float | None = None, bench: bool = False, baseline: bool = False
 ) -> rrb.Blueprint:
@@ -161,19 +180,22 @@ def blueprint(
         if window_s
         else None
     )
-    views = [
-        rrb.TimeSeriesView(
-            name=name,
-            origin="/",
-            contents=[
-                e
-                for s in signals
-                for e in (_view_entities(s) if baseline else [f"+ {entity_for(s)}"])
-            ],
-            time_ranges=ranges,
+    views = []
+    for name, signals in (*_VIEWS, *(_BENCH_VIEWS if bench else ())):
+        contents = [
+            e for s in signals for e in (_view_entities(s) if baseline else [f"+ {entity_for(s)}"])
+        ]
+        y_range = _Y_RANGES.get(name)
+        views.append(
+            rrb.TimeSeriesView(
+                name=name,
+                origin="/",
+                contents=contents,
+                time_ranges=ranges,
+                axis_y=rrb.ScalarAxis(range=y_range, zoom_lock=False) if y_range else None,
+                plot_legend=_legend(len(contents)),
+            )
         )
-        for name, signals in (*_VIEWS, *(_BENCH_VIEWS if bench else ()))
-    ]
     # The data ages are /link entities too, but have their own view ("Data age [s]").
     ages = [f"- {entity_for(s)}" for s in ("demand_age_s", "feedback_age_s")]
     views.append(
@@ -182,11 +204,15 @@ def blueprint(
             origin="/link",
             contents=["+ /link/**", *ages],
             time_ranges=ranges,
+            plot_legend=_legend(2),
         )
     )
     views.append(
         rrb.TimeSeriesView(
-            name="Loop health: lateness, compute time [s]", origin="/health", time_ranges=ranges
+            name="Loop health: lateness, compute time [s]",
+            origin="/health",
+            time_ranges=ranges,
+            plot_legend=_legend(2),
         )
     )
     return rrb.Blueprint(

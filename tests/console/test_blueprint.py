@@ -63,3 +63,43 @@ def test_a2_recording_has_the_table9_line_beside_the_roundtrips(tmp_path: Path) 
     assert np.all(mean == 0.4) and t.min() == 0.0 and t.max() == pytest.approx(3.0)
     t_rtt, _ = read_scalars(run.path / RECORDING, "/link/rtt_s")
     assert t.max() <= t_rtt.max() + 1e-9  # never ahead of the data
+
+
+def saved_view_properties(bp: rrb.Blueprint, path: Path) -> dict[str, dict[str, Any]]:
+    """View name -> its stored properties (``ScalarAxis:range``, ``PlotLegend:corner`` …), as
+    a viewer reads them from a file saved with ``bp``."""
+    import rerun as rr
+
+    rec = rr.RecordingStream("blueprint_test", recording_id="r1")
+    rec.save(path, default_blueprint=bp)
+    rec.flush()
+    rec.disconnect()
+    reader = rr.chunk.RrdReader(str(path))
+    names: dict[str, str] = {}
+    props: dict[str, dict[str, Any]] = {}
+    for entry in reader.blueprints():
+        for chunk in reader.store(store=entry).stream().to_chunks():
+            d = chunk.to_record_batch().to_pydict()
+            entity = str(chunk.entity_path)
+            for key, cells in d.items():
+                if key == "ViewBlueprint:display_name":
+                    names[entity] = cells[-1][0]
+                elif key.startswith(("ScalarAxis:", "PlotLegend:")):
+                    view = entity.rsplit("/", 1)[0]
+                    props.setdefault(view, {})[key] = cells[-1][0]
+    return {names[v]: p for v, p in props.items() if v in names}
+
+
+def test_soc_view_spans_0_to_100_and_legends_sit_in_a_corner(tmp_path: Path) -> None:
+    for baseline in (False, True):
+        props = saved_view_properties(blueprint(baseline=baseline), tmp_path / f"{baseline}.rrd")
+        soc = props["Battery SOC [%]"]
+        assert soc["ScalarAxis:range"] == [0.0, 100.0] and soc["ScalarAxis:zoom_lock"] is False
+        # A power swings through zero: no fixed range would hold every run's.
+        assert "ScalarAxis:range" not in props["Battery power [W]"]
+        corners = {p["PlotLegend:corner"] for p in props.values()}
+        assert corners == {1}  # Corner2D.LeftTop: away from a following view's newest data
+        assert props["Torque [N·m]"]["PlotLegend:visible"] is True
+        # One series alone needs no legend; beside its baseline it does.
+        assert props["Fuel cell power [W]"]["PlotLegend:visible"] is baseline
+    assert props["Loop health: lateness, compute time [s]"]["PlotLegend:visible"] is True
