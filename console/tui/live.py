@@ -20,6 +20,7 @@ from console.overlay import DEVIATION_SIGNALS, Baseline, DeviationTracker
 from console.run_status import display_status
 from console.tui.live_link import LinkView, LogLine, RttStats
 from console.tui.live_window import PlotWindow
+from link.record.observer import KERNELS_WARM
 from sim.units import KMH_PER_MPS
 
 if TYPE_CHECKING:
@@ -33,6 +34,7 @@ LATE_S = 0.001
 _NODE_EVENT = re.compile(r"^(?:node|peer) (?P<name>\S+) (?P<state>online|offline)\b")
 _NODE_STARTED = re.compile(r"^started node (?P<name>\S+) \(pid (?P<pid>\d+)\)")
 _RUN_STARTED = re.compile(r"^run \S+ started\b")
+_NODE_READY = re.compile(r"^node (?P<name>\S+) ready\b")
 
 # The signals the live view plots (run-folder names, ARCHITECTURE.md), display unit and scale.
 PLOTS: dict[str, tuple[str, tuple[str, ...], float, str]] = {
@@ -254,8 +256,14 @@ class LiveModel:
             if m:
                 self.nodes[m["name"]] = f"started (pid {m['pid']})"
                 self.stage = "nodes starting, compiling their models"
+            if KERNELS_WARM in text:
+                m = _NODE_READY.match(text)
+                if m:  # READY: its kernels are warm and its peer is up
+                    self.nodes[m["name"]] = "ready"
+                ready = " and ".join(n for n, state in self.nodes.items() if state == "ready")
+                self.stage = f"{KERNELS_WARM}, node {ready} ready" if m else KERNELS_WARM
             if _RUN_STARTED.match(text):
-                self.stage = "started, kernels warming up (first exchange)"
+                self.stage = "started, first exchange"
             if text.startswith(WLTP_EVENT):
                 self.violations += 1
             if self.bench_fault is None and "bench fault" in text:

@@ -46,7 +46,7 @@ from link.record.collector import (
     health_frame,
     merge_signals,
 )
-from link.record.observer import Level
+from link.record.observer import KERNELS_WARM, Level
 from sim.errors import LinkError
 
 EventCallback = Callable[[Level, str], None]
@@ -274,9 +274,15 @@ class Controller:
     def _handshake(self, session: SealedSession) -> None:
         hello = _hellos(self.plan, self.placement.remote_role, self.secret.key)
         deadline = time.monotonic() + self.placement.appear_timeout_s + 60.0
+        announced: set[str] = set()
         while True:
             with self.watch.cond:
                 missing = [r for r in ("I", "II") if r not in self.watch.ready]
+            for r in sorted({"I", "II"} - set(missing) - announced):
+                # A node says READY once its throwaway module has loaded the kernels and
+                # its peer is up: the start-up stage the console shows next.
+                self.on_event("info", f"node {r} ready: {KERNELS_WARM}")
+                announced.add(r)
             if not missing:
                 return
             for r in missing:

@@ -20,6 +20,16 @@ Level = Literal["info", "warning", "error"]
 BATCH_SAMPLES = 200
 """Samples per live batch of a direct run (2 s of simulated time at 100 Hz)."""
 
+KERNELS_WARM = "models compiled, kernels warm"
+"""The start-up stage after which a run's first exchanges come at the compiled speed: an
+in-process run says it with its first exchanges (the kernels load at their first call), a node
+with its READY (it steps a throwaway module first). The console shows it as a stage."""
+
+
+def kernels_warm_event(elapsed_s: float) -> str:
+    """The event's text: the stage and how long the loading took."""
+    return f"{KERNELS_WARM} ({elapsed_s:.1f} s)"
+
 
 @dataclass(frozen=True)
 class SampleBatch:

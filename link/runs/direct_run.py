@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from link.plan.runplan import RunPlan
-from link.record.observer import BATCH_SAMPLES, RunObserver, SampleBatch
+from link.record.observer import BATCH_SAMPLES, RunObserver, SampleBatch, kernels_warm_event
 from link.runs.direct import SIGNALS, run_direct
 from link.runs.finish import RunOutcome, run_suspect
 from sim.units import EXCHANGE_DT, KMH_PER_MPS
@@ -93,6 +93,8 @@ def _run(
     speed_col = SIGNALS.index("vehicle_speed_mps")
 
     def on_batch(start: int, end: int, data: np.ndarray) -> bool:
+        if not start:  # the first batch: its compiled calls have loaded the kernels
+            observer.on_event("info", kernels_warm_event(time.monotonic() - wall0))
         rows = data[start:end]
         if journal is not None:
             journal.append_rows(JOURNAL_PART, columns, rows)  # a view: final, never rewritten
@@ -108,7 +110,7 @@ def _run(
         )
         return not stop.is_set()
 
-    wall0 = time.monotonic()
+    wall0 = time.monotonic()  # (read by on_batch, which run_direct calls)
     data, m1, m2, fault = run_direct(
         plan.preset,
         plan.cycle,

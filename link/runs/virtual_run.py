@@ -27,7 +27,7 @@ from link.plan.options import transport_option
 from link.plan.runplan import ResolvedRun, RunPlan
 from link.protocol.wire import Role
 from link.record.collector import Collector, health_frame
-from link.record.observer import RunObserver, SampleBatch
+from link.record.observer import RunObserver, SampleBatch, kernels_warm_event
 from link.record.summary import link_table
 from link.runs.direct_run import PLACEMENT_OPTIONS
 from link.runs.finish import RunOutcome, report_bench, run_suspect
@@ -91,7 +91,7 @@ class VirtualRun:
             observer.on_finish("failed", None)
             writer.discard()
             raise
-        stream = _Stream(one, two, self.schedules, writer, observer, stop)
+        stream = _Stream(one, two, self.schedules, writer, observer, stop, t0)
         reason = None
         try:
             if compiled(one, two):
@@ -182,15 +182,19 @@ class _Stream:
         writer: RunWriter,
         observer: RunObserver,
         stop: threading.Event,
+        t0: float,
     ) -> None:
         self.one, self.two, self.observer, self.stop = one, two, observer, stop
         self.schedules = schedules
         self.journal = writer.journal
         self.emitted = 0
+        self.t0 = t0
 
     def step(self) -> bool:
         lo, hi = self.emitted, min(self.one.done, self.two.done)
         if hi > lo:
+            if not lo:  # the first exchanges: their compiled calls have loaded the kernels
+                self.observer.on_event("info", kernels_warm_event(time.perf_counter() - self.t0))
             self._emit(lo, hi)
             self.emitted = hi
         return not self.stop.is_set()
