@@ -27,6 +27,7 @@ def write_run(
     with_link: bool = False,
     reason: str | None = None,
     mode: str = "accelerated",
+    cycle: str = "wltc-class3b",
 ) -> Path:
     """A committed run folder through the real RunWriter, with smooth made-up signals."""
     t = np.arange(n) * 0.01
@@ -55,7 +56,7 @@ def write_run(
         {
             "run_id": run_id,
             "config": {"name": config, "criterion": criterion},
-            "cycle": "wltc-class3b",
+            "cycle": cycle,
             # The preset's values: the tolerances are shares of its ratings.
             "preset": load_preset("default").as_dict(),
             "status": status,

@@ -159,3 +159,38 @@ async def test_nothing_is_clipped_or_wrapped(tmp_path: Path, size: tuple[int, in
         (toast,) = app.screen.query(Toast)
         log = app.query_one("#log").region
         assert not toast.region.overlaps(log)  # the newest events stay readable
+
+
+@SIZES
+async def test_every_cycle_name_is_whole_in_setup_and_in_the_runs_table(
+    tmp_path: Path, size: tuple[int, int]
+) -> None:
+    """At 80 columns the runs table scrolled its cycle off as "wltc-cl"; the Setup select
+    holds each shipped name, and a CSV cycle is stored by its file's stem."""
+    from textual.widgets import DataTable, Select
+
+    from console.tui.setup_pane import CYCLES
+    from tests.console.console_helpers import write_run
+
+    names = (*CYCLES, "my_city_loop")  # the last: `--cycle my_city_loop.csv`
+    for i, name in enumerate(names):
+        write_run(tmp_path, f"20261213-08000{i}-A1-aaa{i}", cycle=name, mode="realtime")
+    app = XilbenchApp(runs_dir=tmp_path)
+    async with app.run_test(size=size) as pilot:
+        await pilot.pause()
+        for name in CYCLES:
+            app.query_one("#cycle", Select).value = name
+            await pilot.pause()
+            (row,) = [r for r in screen_text(app).splitlines() if " Cycle " in r]
+            assert f" {name} " in row, row
+        app.action_tab("runs")
+        await pilot.pause()
+        await pilot.pause()
+        table = app.query_one("#runs-table", DataTable)
+        assert table.row_count == len(names)
+        assert table.virtual_size.width <= table.size.width  # nothing off to the side
+        screen = screen_text(app)
+        for i, name in enumerate(names):
+            (row,) = [r for r in screen.splitlines() if f"-A1-aaa{i}" in r]
+            assert f" {name} " in row, row
+        assert ("Date (UTC)" in screen) is (size[0] >= 100)  # the run id says it at 80
