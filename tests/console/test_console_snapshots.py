@@ -108,7 +108,9 @@ def test_compare_screen(
     async def compared(pilot: Pilot[Any]) -> None:
         await pilot.press("3", "c")
         await pilot.app.workers.wait_for_complete()
-        await pilot.pause()
+        # Past the screen's 0.2 s check of the tables' widths (the hint on a wide one), which
+        # a fast host otherwise beats and a slow one does not.
+        await pilot.pause(0.6)
 
     assert snap_compare(XilbenchApp(runs_dir=runs), run_before=compared, terminal_size=size)
 
