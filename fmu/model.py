@@ -238,3 +238,27 @@ def load_bound(mapping_path: Path, role: Role, columns: tuple[str, ...] = ()) ->
 
     mapping = load_mapping(mapping_path)
     return bind(read_fmu(mapping.fmu_path), mapping, role, columns)
+
+
+LISTED = ("input", "output", "parameter", "local")
+"""The causalities ``xilbench fmu inspect`` lists and the console counts as bound or unbound."""
+
+
+def bound_variables(binding: Binding) -> dict[str, str]:
+    """FMU variable -> what the mapping binds it to, in ``xilbench fmu inspect``'s words."""
+    mapping, bound = binding.mapping, {}
+    for table in ("inputs", "outputs", "signals"):
+        for signal, var in getattr(mapping, table).items():
+            bound.setdefault(var, f"{table[:-1] if table != 'signals' else 'column'} {signal}")
+    for var, column in mapping.record.items():
+        bound[var] = f"record as {column} [{binding.record_units.get(column) or '-'}]"
+    for var, value in mapping.parameters.items():
+        bound[var] = f"parameter = {value:g}"
+    return bound
+
+
+def unbound_variables(binding: Binding) -> list[str]:
+    """The FMU's listed variables the mapping leaves alone (their start values hold)."""
+    bound = bound_variables(binding)
+    return [v.name for v in binding.info.variables.values() if v.causality in LISTED
+            and v.name not in bound]  # fmt: skip

@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from fmu.mapping import load_mapping
-    from fmu.model import read_fmu
+    from fmu.model import LISTED, bound_variables, read_fmu
 
     mapping_path = args.mapping
     if args.file.suffix.lower() == ".toml":
@@ -44,16 +44,10 @@ def main(args: argparse.Namespace) -> int:
 
         binding = bind_role(role, mapping.path)
         print(f"mapping      {mapping.path} (role {role}, sha256 {mapping.checksum[:16]})")
-        for table in ("inputs", "outputs", "signals"):
-            for signal, var in getattr(mapping, table).items():
-                bound.setdefault(var, f"{table[:-1] if table != 'signals' else 'column'} {signal}")
-        for var, column in mapping.record.items():
-            bound[var] = f"record as {column} [{binding.record_units.get(column) or '-'}]"
-        for var in mapping.parameters:
-            bound[var] = f"parameter = {mapping.parameters[var]:g}"
+        bound = bound_variables(binding)
     print("variables")
     for v in info.variables.values():
-        if v.causality not in ("input", "output", "parameter", "local"):
+        if v.causality not in LISTED:
             continue
         where = bound.get(v.name, "unbound" if mapping is not None else "")
         unit = v.unit or "-"

@@ -30,6 +30,8 @@ class Problem:
     """For the options box's lower border (fits at 80 columns)."""
     words: str
     """The whole sentence (notice, ``ConfigError``)."""
+    reason: str = ""
+    """The reason alone, without the file it is about (where that file is already shown)."""
 
 
 @lru_cache(maxsize=16)
@@ -127,3 +129,65 @@ def preset_problem(text: str, load: bool = False) -> Problem | None:
         except XilbenchError as err:
             return Problem("preset", "preset: does not load", f"run options: preset: {err}")
     return None
+
+
+@dataclass(frozen=True)
+class FmuFacts:
+    """A mapping file bound to its FMU, as the Setup tab shows it (``xilbench fmu inspect``'s
+    facts: the FMU's name, its FMI version, how many variables are bound and unbound)."""
+
+    name: str
+    fmi_version: str
+    bound: int
+    unbound: int
+
+
+def fmu_check(text: str, role: str, load: bool = False) -> FmuFacts | Problem | None:
+    """The ``FMU`` field: ``None`` (no FMU: the built-in models), the bound FMU's facts, or why
+    the mapping file does not bind for ``role``. The file is read and bound as it is typed
+    (an FMU is checked without loading any code of it); ``load`` reads it again whatever the
+    cache holds (``s``: the file may have changed since)."""
+    ref = text.strip()
+    if not ref:
+        return None
+    path = Path(ref)
+    if len(ref) > 4096 or "\0" in ref or path.suffix.lower() != ".toml":
+        return Problem("fmu", "fmu: a mapping .toml file", f"run options: FMU mapping {ref[:60]!r}"
+                       " is not a mapping file (MAPPING.toml, as for --fmu)")  # fmt: skip
+    try:
+        stat = path.stat()
+    except OSError:
+        stat = None
+    if stat is None or not path.is_file():
+        return Problem(
+            "fmu", "fmu: no such file", f"run options: FMU mapping file {ref!r} not found"
+        )
+    if load:
+        _bound.cache_clear()
+    return _bound(str(path.resolve()), role, stat.st_mtime_ns, stat.st_size)
+
+
+@lru_cache(maxsize=32)
+def _bound(path: str, role: str, _mtime_ns: int, _size: int) -> FmuFacts | Problem:
+    """Bind once per file version and role (a keystroke elsewhere does not read it again)."""
+    from fmu.model import FmuInfo, bound_variables, unbound_variables
+    from link.plan.fmus import bind_role
+    from sim.errors import FmuError
+
+    try:
+        binding = bind_role(role, Path(path))
+    except XilbenchError as err:
+        short = "fmu: the FMU does not load" if isinstance(err, FmuError) else "fmu: does not bind"
+        folder = str(Path(path).parent) + "/"
+        reason = str(err).replace(f"{path}: ", "", 1).replace(folder, "")
+        return Problem("fmu", short, f"run options: FMU {role}: {err}", reason)
+    except Exception as err:  # a bug in a check run on every keystroke must not end the console
+        words = f"run options: FMU {role}: {path}: {err!r}"
+        return Problem("fmu", "fmu: cannot be read", words, repr(err))
+    info: FmuInfo = binding.info
+    return FmuFacts(
+        info.model_name,
+        info.fmi_version,
+        len(bound_variables(binding)),
+        len(unbound_variables(binding)),
+    )
