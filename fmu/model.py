@@ -246,7 +246,7 @@ LISTED = ("input", "output", "parameter", "local")
 
 def bound_variables(binding: Binding) -> dict[str, str]:
     """FMU variable -> what the mapping binds it to, in ``xilbench fmu inspect``'s words."""
-    mapping, bound = binding.mapping, {}
+    mapping, bound = binding.mapping, dict[str, str]()
     for table in ("inputs", "outputs", "signals"):
         for signal, var in getattr(mapping, table).items():
             bound.setdefault(var, f"{table[:-1] if table != 'signals' else 'column'} {signal}")

@@ -6,19 +6,17 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from rich.markup import escape
 from textual.app import ComposeResult
-from textual.containers import Grid, Horizontal, Vertical
+from textual.containers import Grid, Horizontal
 from textual.widgets import DataTable, Input, Label, Select, Static
 
 from console.tui.setup_checks import (
-    FmuFacts,
     Problem,
     duration_problem,
-    fmu_check,
     preset_problem,
     seed_problem,
 )
+from console.tui.setup_fmu import FmuChoice, fmu_row
 from link.plan.configs import TestConfiguration
 
 if TYPE_CHECKING:
@@ -31,8 +29,6 @@ MODES: tuple[tuple[str, Mode], ...] = (("accel.", "accelerated"), ("real time", 
 """Shown as the Runs table words them: "accelerated" did not fit its select at 80 columns."""
 COMPENSATIONS = (("off", "none"), ("predict", "predictor"), ("model", "model"))
 """Delay compensation at the coupling point (``link.emulation.compensation``)."""
-FMU_ROLES = (("FMU drive", "drivetrain"), ("FMU II", "II"), ("FMU I", "I"))
-"""The role select stands where a field's label stands: the row then fits 80 columns."""
 CHECKED = ("duration", "seed", "preset", "fmu")
 
 
@@ -51,7 +47,7 @@ def refusal(cfg: TestConfiguration, mode: str) -> str | None:
     return mode_error(cfg, mode)
 
 
-class SetupPane(Vertical):
+class SetupPane(FmuChoice):
     """Choose what to run. ``request()`` turns the form into a ``RunRequest``."""
 
     def __init__(
@@ -60,8 +56,6 @@ class SetupPane(Vertical):
         super().__init__(**kwargs)  # type: ignore[arg-type]
         self.configs = configs
         self.runs_dir = runs_dir
-        self._details: tuple[str, str] | None = None
-        """The Selected box's text before its fmu line, and its "runs here" words."""
 
     def compose(self) -> ComposeResult:
         table: DataTable[str] = DataTable(id="configs", cursor_type="row", zebra_stripes=True)
@@ -115,15 +109,7 @@ class SetupPane(Vertical):
                 yield Input(placeholder="software|if:channel", id="can", compact=True)
                 yield Label("Rerun viewer")
                 yield Input(placeholder="none|serve|URL", id="viewer", compact=True)
-                yield Select(
-                    FMU_ROLES,
-                    value="drivetrain",
-                    allow_blank=False,
-                    id="fmu-role",
-                    compact=True,
-                    type_to_search=False,
-                )
-                yield Input(placeholder="none|MAPPING.toml", id="fmu", compact=True)
+                yield from fmu_row()
 
     def on_mount(self) -> None:
         table: DataTable[str] = self.query_one("#configs", DataTable)
@@ -172,7 +158,7 @@ class SetupPane(Vertical):
     def problems(self, load: bool = False) -> list[Problem]:
         """What is wrong with the typed options now (``load``: read the preset in full)."""
         value = {n: self.query_one(f"#{n}", Input).value for n in CHECKED}
-        fmu = self.fmu(load)
+        fmu = self.fmu(self.selected, load)
         found = (
             duration_problem(value["duration"], str(self.query_one("#cycle", Select).value)),
             seed_problem(value["seed"]),
@@ -180,24 +166,6 @@ class SetupPane(Vertical):
             fmu if isinstance(fmu, Problem) else None,
         )
         return [p for p in found if p is not None]
-
-    @property
-    def fmu_role(self) -> str:
-        return str(self.query_one("#fmu-role", Select).value)
-
-    def fmu(self, load: bool = False) -> FmuFacts | Problem | None:
-        """The FMU field: none, the bound FMU's facts, or why it does not bind (or apply)."""
-        found = fmu_check(self.query_one("#fmu", Input).value, self.fmu_role, load)
-        cfg = self.selected
-        if found is not None and cfg is not None and cfg.drivetrain == "bench":
-            if self.fmu_role != "I":  # (the plan refuses it too, after the run has begun)
-                return Problem(
-                    "fmu",
-                    "fmu: the bench is Module II here",
-                    f"run options: {cfg.name} runs the bench as Module II's drivetrain: only "
-                    "an FMU as Module I applies",
-                )
-        return found
 
     def check_fields(self, load: bool = False) -> list[Problem]:
         """Mark the fields that are wrong and say the first problem under the options."""
@@ -208,29 +176,8 @@ class SetupPane(Vertical):
         box = self.query_one("#options")
         box.border_subtitle = f"[b]{problems[0].short}[/]" if problems else ""
         box.set_class(bool(problems), "-problem")
-        self._show_fmu()
+        self.show_fmu(self.selected)
         return problems
-
-    def _show_fmu(self) -> None:
-        """The Selected box's ``fmu`` line: the FMU's name and FMI version, or why its mapping
-        does not bind; its lower border: the variables bound and unbound, or the reason (the
-        whole sentence is also the field's tooltip)."""
-        found, field = self.fmu(), self.query_one("#fmu", Input)
-        details = self.query_one("#config-details", Static)
-        details.set_class(isinstance(found, Problem), "-problem")
-        field.tooltip = found.words if isinstance(found, Problem) else None
-        if found is None:
-            line, details.border_subtitle = "none (the built-in models)", ""
-        elif isinstance(found, Problem):
-            line = f"[b red]{found.short.removeprefix('fmu: ')}[/]"
-            reason = found.reason or found.words.removeprefix("run options: ")
-            details.border_subtitle = f"[b]{escape(reason)}[/]"
-        else:
-            line = f"{escape(found.name)}, FMI {found.fmi_version}"
-            details.border_subtitle = f"FMU {found.bound} bound, {found.unbound} unbound"
-        if self._details:
-            head, runs = self._details
-            details.update(f"{head}fmu          {line}\nruns here    {runs}")
 
     @property
     def mode(self) -> str:
@@ -319,13 +266,8 @@ class SetupPane(Vertical):
             viewer=None if viewer in ("", "none") else viewer,
             options=options,
             compensation=self._compensation(),
-            fmus=self._fmus(),
+            fmus=self.fmus(),
         )
-
-    def _fmus(self) -> dict[str, Path]:
-        """The FMU field as ``--fmu ROLE=MAPPING.toml`` gives it (checked by ``problems``)."""
-        text = self.query_one("#fmu", Input).value.strip()
-        return {self.fmu_role: Path(text)} if text else {}
 
     def _compensation(self) -> str:
         select = self.query_one("#compensation", Select)
