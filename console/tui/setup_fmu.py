@@ -30,6 +30,11 @@ def fmu_row() -> Iterator[Widget]:
     yield Input(placeholder="none|MAPPING.toml", id="fmu", compact=True)
 
 
+def fit(text: str, room: int) -> str:
+    """``text`` cut to ``room`` characters: the Selected box's lines never wrap."""
+    return text if len(text) <= room else text[: room - 1] + "…"
+
+
 class FmuChoice(Vertical):
     """The FMU part of the Setup pane (a base of ``SetupPane``)."""
 
@@ -61,16 +66,20 @@ class FmuChoice(Vertical):
         details = self.query_one("#config-details", Static)
         details.set_class(isinstance(found, Problem), "-problem")
         field.tooltip = found.words if isinstance(found, Problem) else None
+        room = max(details.content_size.width - 13, 23)
         if found is None:
-            line, details.border_subtitle = "none (built-in models)", ""
+            named = ", ".join(
+                f"{role} {Path(path).name}" for role, path in (cfg.fmus if cfg else ())
+            )
+            line = fit(f"{named} (config)", room) if named else "none (built-in models)"
+            details.border_subtitle = ""
         elif isinstance(found, Problem):
             line = f"[b red]{found.short.removeprefix('fmu: ')}[/]"
             reason = found.reason or found.words.removeprefix("run options: ")
             details.border_subtitle = f"[b]{escape(reason)}[/]"
         else:
-            room = max(details.content_size.width - 13, 23) - len(f", FMI {found.fmi_version}")
-            name = found.name if len(found.name) <= room else found.name[: room - 1] + "…"
-            line = f"{escape(name)}, FMI {found.fmi_version}"  # one line: it never wraps
+            version = f", FMI {found.fmi_version}"
+            line = f"{escape(fit(found.name, room - len(version)))}{version}"
             details.border_subtitle = f"FMU {found.bound} bound, {found.unbound} unbound"
         if self._details:
             head, runs = self._details

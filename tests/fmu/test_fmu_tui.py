@@ -66,6 +66,14 @@ async def test_a_valid_mapping_shows_the_fmus_name_version_and_bindings(
         await pilot.pause()
         assert app.query_one("#fmu", Input).has_class("-bad")
         assert "fmu: does not bind" in screen_text(app)
+        # B1 runs the bench as Module II's drivetrain: only an FMU as Module I applies there.
+        await pick(app, pilot, "II", str(fmus.module_ii_mapping))
+        assert not app.query("Input.-bad")
+        assert "fmu          XilModuleII, FMI 2.0" in screen_text(app)
+        app.setup_pane.select("B1")
+        await pilot.pause()
+        assert app.query_one("#fmu", Input).has_class("-bad")
+        assert "fmu: the bench is Module II here" in screen_text(app)
 
 
 def bad_mappings(fmus: BuiltFmus, tmp: Path) -> list[tuple[str, str, str]]:
@@ -140,3 +148,20 @@ async def test_a_drivetrain_fmu_run_from_the_console_records_the_fmu(
     assert entry["name"] == "XilDrivetrain" and entry["fmi_version"] == "2.0"
     assert len(entry["sha256"]) == 64 and len(entry["mapping_sha256"]) == 64
     assert meta["mode"] == "accelerated" and meta["status"] == "complete"
+
+
+async def test_a_configuration_files_fmus_are_named_and_the_field_overrides_them(
+    tmp_path: Path, fmus: BuiltFmus
+) -> None:
+    from tests.fmu.test_fmu_configs import configs
+
+    file = configs(tmp_path, f'{{ II = "{fmus.simple_mapping}" }}')
+    app = XilbenchApp(runs_dir=tmp_path / "runs", config_file=file, run_fn=never_run)
+    async with app.run_test(size=(80, 24)) as pilot:
+        app.setup_pane.select("A2-vehicle")
+        await pilot.pause()
+        assert "fmu          II simple.toml (config)" in screen_text(app)
+        assert app.setup_pane.request().fmus == {}  # the plan takes them from the file
+        await pick(app, pilot, "II", str(fmus.module_ii_mapping))
+        assert app.setup_pane.request().fmus == {"II": fmus.module_ii_mapping}
+        assert "fmu          XilModuleII, FMI 2.0" in screen_text(app)
