@@ -7,10 +7,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from textual.app import ComposeResult
-from textual.containers import Grid, Horizontal, Vertical
+from textual.containers import Grid, Horizontal
 from textual.widgets import DataTable, Input, Label, Select, Static
 
-from console.tui.setup_checks import Problem, duration_problem, preset_problem, seed_problem
+from console.tui.setup_checks import (
+    Problem,
+    duration_problem,
+    preset_problem,
+    seed_problem,
+)
+from console.tui.setup_fmu import FmuChoice, fmu_row
 from link.plan.configs import TestConfiguration
 
 if TYPE_CHECKING:
@@ -23,6 +29,7 @@ MODES: tuple[tuple[str, Mode], ...] = (("accel.", "accelerated"), ("real time", 
 """Shown as the Runs table words them: "accelerated" did not fit its select at 80 columns."""
 COMPENSATIONS = (("off", "none"), ("predict", "predictor"), ("model", "model"))
 """Delay compensation at the coupling point (``link.emulation.compensation``)."""
+CHECKED = ("duration", "seed", "preset", "fmu")
 
 
 def refusal(cfg: TestConfiguration, mode: str) -> str | None:
@@ -40,7 +47,7 @@ def refusal(cfg: TestConfiguration, mode: str) -> str | None:
     return mode_error(cfg, mode)
 
 
-class SetupPane(Vertical):
+class SetupPane(FmuChoice):
     """Choose what to run. ``request()`` turns the form into a ``RunRequest``."""
 
     def __init__(
@@ -102,6 +109,7 @@ class SetupPane(Vertical):
                 yield Input(placeholder="software|if:channel", id="can", compact=True)
                 yield Label("Rerun viewer")
                 yield Input(placeholder="none|serve|URL", id="viewer", compact=True)
+                yield from fmu_row()
 
     def on_mount(self) -> None:
         table: DataTable[str] = self.query_one("#configs", DataTable)
@@ -140,20 +148,22 @@ class SetupPane(Vertical):
     def on_select_changed(self, event: Select.Changed) -> None:
         if event.select.id == "mode":
             self._show(self.selected)  # say at once whether this mode can run
-        elif event.select.id == "cycle":
-            self.check_fields()  # the duration's bound is the cycle's length
+        elif event.select.id in ("cycle", "fmu-role"):
+            self.check_fields()  # the duration's bound is the cycle's length; a mapping's role
 
     def on_input_changed(self, event: Input.Changed) -> None:
-        if event.input.id in ("duration", "seed", "preset"):
+        if event.input.id in CHECKED:
             self.check_fields()
 
     def problems(self, load: bool = False) -> list[Problem]:
         """What is wrong with the typed options now (``load``: read the preset in full)."""
-        value = {n: self.query_one(f"#{n}", Input).value for n in ("duration", "seed", "preset")}
+        value = {n: self.query_one(f"#{n}", Input).value for n in CHECKED}
+        fmu = self.fmu(self.selected, load)
         found = (
             duration_problem(value["duration"], str(self.query_one("#cycle", Select).value)),
             seed_problem(value["seed"]),
             preset_problem(value["preset"], load=load),
+            fmu if isinstance(fmu, Problem) else None,
         )
         return [p for p in found if p is not None]
 
@@ -161,11 +171,12 @@ class SetupPane(Vertical):
         """Mark the fields that are wrong and say the first problem under the options."""
         problems = self.problems(load)
         bad = {p.field for p in problems}
-        for name in ("duration", "seed", "preset"):
+        for name in CHECKED:
             self.query_one(f"#{name}", Input).set_class(name in bad, "-bad")
         box = self.query_one("#options")
         box.border_subtitle = f"[b]{problems[0].short}[/]" if problems else ""
         box.set_class(bool(problems), "-problem")
+        self.show_fmu(self.selected)
         return problems
 
     @property
@@ -175,6 +186,7 @@ class SetupPane(Vertical):
     def _show(self, cfg: TestConfiguration | None) -> None:
         details = self.query_one("#config-details", Static)
         if cfg is None:
+            self._details = None
             details.update("no configuration")
             return
         refused = refusal(cfg, self.mode)
@@ -190,19 +202,21 @@ class SetupPane(Vertical):
             )
         else:
             runs = "[b green]yes[/]"
-        details.update(
+        # (the fmu line, before "runs here": a long refusal wraps below it, not over it)
+        self._details = (
             f"[b]{cfg.name}[/]  {cfg.environment}\n"
             f"location     {cfg.location}\n"
             f"delay        {cfg.delay}\n"
             f"coupling     {cfg.coupling}\n"
             f"link model   {cfg.link}\n"
             f"drivetrain   {cfg.drivetrain}\n"
-            f"compared to  {cfg.criterion}\n"
-            f"runs here    {runs}"
+            f"compared to  {cfg.criterion}\n",
+            runs,
         )
         self.query_one("#endpoint", Input).disabled = cfg.location != "two-sites"
         self.query_one("#can", Input).disabled = cfg.drivetrain != "bench"
         self.query_one("#compensation", Select).disabled = cfg.coupling != "network"
+        self.check_fields()  # (an FMU's role may not apply to this configuration)
 
     def request(self) -> RunRequest:
         """The form as a ``RunRequest``; ``ConfigError`` names the field that is wrong."""
@@ -252,6 +266,7 @@ class SetupPane(Vertical):
             viewer=None if viewer in ("", "none") else viewer,
             options=options,
             compensation=self._compensation(),
+            fmus=self.fmus(),
         )
 
     def _compensation(self) -> str:
