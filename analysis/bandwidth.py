@@ -48,8 +48,10 @@ class BlockLength:
     m: np.ndarray
     """Flat-top window length (lags)."""
     g: np.ndarray
+    """Ĝ, in units of the series over its largest |value| squared (as Ω̂)."""
     lrv: np.ndarray
-    """Ω̂: the flat-top long-run variance (can be ≤ 0 for an oscillating series)."""
+    """Ω̂: the flat-top long-run variance (can be ≤ 0 for an oscillating series), of the series
+    over its largest |value|: every block length is free of the scale."""
     stationary: np.ndarray
     circular: np.ndarray
 
@@ -77,6 +79,10 @@ def _first_quiet_run(abs_acorr: np.ndarray, cv: float, kn: int) -> np.ndarray:
 def block_length(y: np.ndarray, m_max: int | None = None) -> BlockLength:
     """Politis–White–Patton block lengths of each series on the last axis."""
     y = np.asarray(y, dtype=np.float64)
+    # On the series over its largest |value|: a diverging run (an unstable loop's 1e76, whose
+    # d² is then 1e152) squares and multiplies without overflow, and nothing here has a scale.
+    peak = np.max(np.abs(y), axis=-1, keepdims=True) if y.shape[-1] else np.ones((*y.shape[:-1], 1))
+    y = y / np.where(np.isfinite(peak) & (peak > 0), peak, 1.0)
     n = y.shape[-1]
     kn = max(5, int(np.log10(n)))
     m_max = default_m_max(n) if m_max is None else max(kn + 1, min(int(m_max), n - 2))

@@ -39,7 +39,7 @@ pairs at once.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import special
@@ -200,6 +200,23 @@ def _sd_bounds(
 def deviation_intervals(d: np.ndarray, alpha: float) -> DeviationIntervals:
     """Mean, RMS and SD intervals of each deviation trace in ``d`` (last axis: time)."""
     d = np.asarray(d, dtype=np.float64)
+    # Worked out on each trace over its largest |value| and scaled back: a diverging run (an
+    # unstable loop's 1e76) has a d⁴ beyond float range in Var(RMS²), and nothing else here
+    # has a scale. Scaled back, such a run's RMS may be inf, which is what it is.
+    peak = np.max(np.abs(d), axis=-1) if d.shape[-1] else np.ones(d.shape[:-1])
+    unit = np.where(np.isfinite(peak) & (peak > 0), peak, 1.0)
+    iv = _unit_intervals(d / unit[..., None], alpha)
+    with np.errstate(over="ignore"):
+        one = {k: getattr(iv, k) * unit for k in _SCALE_1}
+        two = {k: getattr(iv, k) * (unit * unit) for k in ("ms", "ms_se")}
+    return replace(iv, **one, **two)
+
+
+_SCALE_1 = ("mean", "mean_se", "mean_low", "mean_high", "rms_low", "rms_high", "sd_low", "sd_high")
+"""The fields in the trace's unit (``ms`` and ``ms_se`` are in its square; the rest are free)."""
+
+
+def _unit_intervals(d: np.ndarray, alpha: float) -> DeviationIntervals:
     n = d.shape[-1]
     rho = lag1_autocorrelation(d)
     nu = plugin_df(rho, n)

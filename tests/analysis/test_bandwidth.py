@@ -43,3 +43,19 @@ def test_short_and_degenerate_traces_are_defined(n: int) -> None:
     # Nothing varies in d² (identical traces, a constant offset): no memory, all cosines.
     flat = deviation_intervals(np.full(n, 2.0), 0.05)
     assert float(flat.ms_df) == min(16, max(2, int(0.4 * n ** (2 / 3))))
+
+
+def test_a_diverging_trace_has_a_block_length_without_overflow() -> None:
+    """An unstable loop's deviation grows to 1e76 (d² 1e152): the same block lengths as the
+    trace scaled down, and no overflow (warnings are errors in this suite)."""
+    rng = np.random.default_rng(3)
+    d = ar1(rng, 1, 9001, 0.9)[0] * np.exp(np.linspace(0.0, 175.0, 9001))
+    huge = block_length(d**2, m_max=1125)
+    small = block_length((d / 1e76) ** 2, m_max=1125)
+    np.testing.assert_allclose(huge.stationary, small.stationary, rtol=1e-9)
+    np.testing.assert_allclose(huge.memory, small.memory, rtol=1e-9)
+    # The intervals of a trace do not depend on its unit, up to float range.
+    big, one = deviation_intervals(d * 1e4, 0.05), deviation_intervals(d / 1e76, 0.05)
+    assert float(big.ms_df) == float(one.ms_df)
+    assert float(big.episodes) == pytest.approx(float(one.episodes), rel=1e-12)
+    assert float(big.rms_low) / 1e80 == pytest.approx(float(one.rms_low), rel=1e-9)
