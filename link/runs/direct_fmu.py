@@ -20,9 +20,9 @@ from link.coupling.steppers import ModuleIIStepper, build_stepper
 from link.coupling.stepping import Stepper
 from link.plan.runplan import RunPlan
 from link.protocol.wire import Role
-from link.record.observer import BATCH_SAMPLES, RunObserver, SampleBatch
+from link.record.observer import BATCH_SAMPLES, RunObserver
 from link.runs.direct import SIGNALS
-from link.runs.direct_run import JOURNAL_PART, direct_tables
+from link.runs.direct_run import direct_tables, publish_rows
 from link.runs.finish import RunOutcome
 from sim.errors import XilbenchError
 from sim.modules import ModuleI, ModuleII
@@ -61,7 +61,8 @@ def run_direct_fmu(
                     done = k + 1
             except XilbenchError as err:
                 fault = str(err)
-            _publish(data[start:done], start, columns, journal, observer, live_check)
+            if done > start:
+                publish_rows(data[start:done], start, columns, journal, observer, live_check)
     finally:
         m1.close()
         m2.close()
@@ -94,31 +95,6 @@ def _row(
     """One exchange's values after ``time_s``: Module I's, Module II's, rtt 0, the records."""
     own = [row1[c] for c in c1[:n1]] + [row2[c] for c in c2[:n2]]
     return [*own, 0.0, *(row1[c] for c in c1[n1:]), *(row2[c] for c in c2[n2:])]
-
-
-def _publish(
-    rows: np.ndarray,
-    start: int,
-    columns: tuple[str, ...],
-    journal: Journal | None,
-    observer: RunObserver,
-    live_check: LiveTraceCheck,
-) -> None:
-    if not len(rows):
-        return
-    if journal is not None:
-        journal.append_rows(JOURNAL_PART, columns, rows)
-    speed = rows[:, SIGNALS.index("vehicle_speed_mps")] * KMH_PER_MPS
-    for t, off in live_check.update(start, speed):
-        observer.on_event(
-            "warning", f"WLTP trace left the ±2 km/h band at {t:.2f} s ({off:+.1f} km/h)"
-        )
-    observer.on_samples(
-        SampleBatch(
-            time_s=rows[:, 0].copy(),
-            columns={name: rows[:, i].copy() for i, name in enumerate(columns) if i},
-        )
-    )
 
 
 def _energy(*steppers: object) -> dict[str, float]:

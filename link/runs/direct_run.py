@@ -90,24 +90,11 @@ def _run(
     columns = (*SIGNALS, *extra_columns)
     times = np.arange(plan.n_exchanges) * EXCHANGE_DT
     live_check = LiveTraceCheck(times, plan.cycle.speed_at(times) * KMH_PER_MPS)
-    speed_col = SIGNALS.index("vehicle_speed_mps")
 
     def on_batch(start: int, end: int, data: np.ndarray) -> bool:
         if not start:  # the first batch: its compiled calls have loaded the kernels
             observer.on_event("info", kernels_warm_event(time.monotonic() - wall0))
-        rows = data[start:end]
-        if journal is not None:
-            journal.append_rows(JOURNAL_PART, columns, rows)  # a view: final, never rewritten
-        for t, off in live_check.update(start, rows[:, speed_col] * KMH_PER_MPS):
-            observer.on_event(
-                "warning", f"WLTP trace left the ±2 km/h band at {t:.2f} s ({off:+.1f} km/h)"
-            )
-        observer.on_samples(
-            SampleBatch(
-                time_s=rows[:, 0].copy(),
-                columns={name: rows[:, i].copy() for i, name in enumerate(columns) if i},
-            )
-        )
+        publish_rows(data[start:end], start, columns, journal, observer, live_check)
         return not stop.is_set()
 
     wall0 = time.monotonic()  # (read by on_batch, which run_direct calls)
@@ -164,3 +151,28 @@ def direct_tables(signals: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
 
 def direct_sites() -> list[dict[str, object]]:
     return [{"module": "I+II", "site": "local", "process": os.getpid()}]
+
+
+def publish_rows(
+    rows: np.ndarray,
+    start: int,
+    columns: tuple[str, ...],
+    journal: Journal | None,
+    observer: RunObserver,
+    live_check: LiveTraceCheck,
+) -> None:
+    """One batch of a direct run's rows: into the journal (a view: final, never rewritten),
+    through the live WLTP trace check, and to the observer."""
+    if journal is not None:
+        journal.append_rows(JOURNAL_PART, columns, rows)
+    speed = rows[:, SIGNALS.index("vehicle_speed_mps")] * KMH_PER_MPS
+    for t, off in live_check.update(start, speed):
+        observer.on_event(
+            "warning", f"WLTP trace left the ±2 km/h band at {t:.2f} s ({off:+.1f} km/h)"
+        )
+    observer.on_samples(
+        SampleBatch(
+            time_s=rows[:, 0].copy(),
+            columns={name: rows[:, i].copy() for i, name in enumerate(columns) if i},
+        )
+    )

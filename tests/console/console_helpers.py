@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -89,8 +90,13 @@ def read_events(path: Path, entity: str = "/events") -> list[tuple[float, str]]:
     """
     import rerun as rr
 
+    return events_of(rr.chunk.RrdReader(str(path)).store().stream().to_chunks(), entity)
+
+
+def events_of(chunks: Iterable[Any], entity: str = "/events") -> list[tuple[float, str]]:
+    """The text log entries of ``entity`` in ``chunks``, as ``read_events`` gives them."""
     rows: list[tuple[float, bytes, str]] = []
-    for chunk in rr.chunk.RrdReader(str(path)).store().stream().to_chunks():
+    for chunk in chunks:
         if str(chunk.entity_path) != entity or chunk.is_static:
             continue
         d = chunk.to_record_batch().to_pydict()

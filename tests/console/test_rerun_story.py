@@ -13,7 +13,7 @@ from console.overlay import Baseline
 from console.rerun.blueprint import blueprint
 from console.rerun.recorder import RerunRecorder
 from link.run import SampleBatch
-from tests.console.console_helpers import read_events
+from tests.console.console_helpers import events_of, read_events
 from tests.console.test_blueprint import views
 from tests.console.test_console_streaming import SavingViewer, saving_viewer  # noqa: F401
 
@@ -24,20 +24,9 @@ def streamed_events(path: Path) -> list[tuple[float, str]]:
     import rerun as rr
     from rerun.error_utils import RerunWarning
 
-    rows = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RerunWarning)
-        chunks = list(rr.chunk.RrdReader(str(path)).stream().to_chunks())
-    for chunk in chunks:
-        if str(chunk.entity_path) != "/events" or chunk.is_static:
-            continue
-        d = chunk.to_record_batch().to_pydict()
-        for row_id, t, texts in zip(
-            d["rerun.controls.RowId"], d["sim_time"], d["TextLog:text"], strict=True
-        ):
-            rows.append((t.total_seconds(), bytes(row_id), str(texts[0])))
-    rows.sort()
-    return [(t, text) for t, _, text in rows]
+        return events_of(rr.chunk.RrdReader(str(path)).stream().to_chunks())
 
 
 def test_views_hold_what_their_names_say() -> None:
